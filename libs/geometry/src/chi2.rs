@@ -103,7 +103,10 @@ mod tests {
             ] {
                 let q = quantile(dof, c).unwrap();
                 let p = chi2_cdf(dof, q);
-                assert!((p - c.probability()).abs() < 1e-6, "dof {dof} {c:?}: cdf {p}");
+                assert!(
+                    (p - c.probability()).abs() < 1e-6,
+                    "dof {dof} {c:?}: cdf {p}"
+                );
             }
         }
         assert_eq!(quantile(4, Confidence::P95), None);
@@ -115,7 +118,10 @@ mod tests {
         assert!(lo < 3.0 && hi > 3.0);
         // Bar-Shalom's example: 50 runs, 2 dof -> [1.5, 2.6] at 95%.
         let (lo, hi) = nees_bounds(2, 50, Confidence::P95);
-        assert!((lo - 1.5).abs() < 0.05 && (hi - 2.6).abs() < 0.05, "{lo} {hi}");
+        assert!(
+            (lo - 1.5).abs() < 0.05 && (hi - 2.6).abs() < 0.05,
+            "{lo} {hi}"
+        );
     }
 
     #[test]

@@ -26,7 +26,9 @@ pub fn is_covariance(m: &Matrix3<f64>, tol: f64) -> bool {
         return false;
     }
     let sym = (m + m.transpose()) * 0.5;
-    sym.symmetric_eigenvalues().iter().all(|&l| l >= -tol * scale)
+    sym.symmetric_eigenvalues()
+        .iter()
+        .all(|&l| l >= -tol * scale)
 }
 
 #[cfg(test)]

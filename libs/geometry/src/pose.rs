@@ -115,17 +115,7 @@ impl Pose2 {
     pub fn j_inverse(&self) -> Matrix3<f64> {
         let (s, c) = self.theta.sin_cos();
         let (x, y) = (self.x, self.y);
-        Matrix3::new(
-            -c,
-            -s,
-            x * s - y * c,
-            s,
-            -c,
-            x * c + y * s,
-            0.0,
-            0.0,
-            -1.0,
-        )
+        Matrix3::new(-c, -s, x * s - y * c, s, -c, x * c + y * s, 0.0, 0.0, -1.0)
     }
 
     /// The difference `self - other` as a vector with the angle wrapped: the innovation of a

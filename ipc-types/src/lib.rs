@@ -1,0 +1,117 @@
+//! Fixed-layout samples of every topic of the pipeline (DESIGN.md section 3).
+//!
+//! One module per topic. Each defines the `#[repr(C)]`, [`ZeroCopySend`] payload, implements
+//! [`Topic`] (service name, QoS, header access, `validate()`), and asserts its size and
+//! alignment at compile time, so that a layout change is a deliberate, versioned act: bump the
+//! `/vN` of the type name whenever the layout changes, and mixed versions refuse to connect.
+//!
+//! Layout rules: fixed capacity only (`MAX_*` constants), no pointers, units in field names, and
+//! enumerations stored as their `u8` code with a typed accessor. Storing the code rather than the
+//! enum means a corrupt or foreign publisher can never make a subscriber read an invalid enum
+//! value; `validate()` rejects unknown codes with a reason instead. Every field is an integer, a
+//! float or an array of them, so the all-zero bit pattern is a valid value of every payload:
+//! that is what [`loan_zeroed`] relies on to build large samples in place.
+//!
+//! This crate depends on iceoryx2 only, and is the only crate allowed `unsafe` (one block, in
+//! [`loan_zeroed`]).
+
+mod header;
+mod text;
+pub mod topics;
+mod validate;
+
+use core::mem::MaybeUninit;
+use iceoryx2::prelude::ZeroCopySend;
+use iceoryx2::sample_mut::SampleMut;
+use iceoryx2::sample_mut_uninit::SampleMutUninit;
+
+pub use header::{Header, MAX_TRACE, Stage, TraceEvent, TraceStamp};
+pub use text::{FixedText, text_from_bytes};
+pub use topics::*;
+pub use validate::{Invalid, check_covariance, check_finite};
+
+/// Per-topic quality of service: the iceoryx2 service settings, defined once here and used by
+/// every publisher and subscriber (and by `robotctl`), so that all ports of a topic agree.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Qos {
+    /// Samples a late-joining subscriber receives on connect.
+    pub history: usize,
+    /// Samples buffered per subscriber; the oldest is overwritten when full (safe overflow).
+    pub subscriber_buffer: usize,
+    pub max_publishers: usize,
+    pub max_subscribers: usize,
+    /// Samples a publisher may hold on loan at once.
+    pub max_loans: usize,
+}
+
+impl Qos {
+    /// The default for a 10 Hz stream: the newest sample matters, a little slack for bursts.
+    /// Subscriber capacity leaves room for the pipeline, `robotctl echo`, recorders and the
+    /// profiler at once.
+    pub const STREAM: Qos = Qos {
+        history: 1,
+        subscriber_buffer: 4,
+        max_publishers: 2,
+        max_subscribers: 16,
+        max_loans: 2,
+    };
+}
+
+/// A topic: one payload type, one service name, one QoS.
+pub trait Topic: ZeroCopySend + core::fmt::Debug + Sized + 'static {
+    /// The service name below the namespace, e.g. `lidar/scan` (full name `robot/lidar/scan`).
+    const SERVICE: &'static str;
+    const QOS: Qos;
+    fn header(&self) -> &Header;
+    fn header_mut(&mut self) -> &mut Header;
+    /// Checks the sample before use: NaN, infinities, out-of-range counts, unknown enum codes,
+    /// covariances that are not symmetric positive semi-definite.
+    fn validate(&self) -> Result<(), Invalid>;
+}
+
+/// Marks payloads whose all-zero bit pattern is a valid value.
+///
+/// # Safety
+/// Implement only for `#[repr(C)]` types made of integers, floats and arrays of such types
+/// (no `bool`, `char`, enums, references or pointers). Every topic of this crate qualifies by
+/// the layout rules above.
+#[allow(unsafe_code)]
+pub unsafe trait Zeroable {}
+
+/// Initialises a loaned sample to all zeros in place and hands it out ready to fill.
+///
+/// This is how large samples (a [`TrinocularFrame`] is 900 KiB) are written straight into shared
+/// memory without ever being built on the stack.
+pub fn loan_zeroed<S, T, H>(mut uninit: SampleMutUninit<S, MaybeUninit<T>, H>) -> SampleMut<S, T, H>
+where
+    S: iceoryx2::service::Service,
+    T: Zeroable + core::fmt::Debug + ZeroCopySend,
+    H: core::fmt::Debug + ZeroCopySend,
+{
+    // SAFETY: `T: Zeroable` guarantees that zero bytes are a valid `T`, and `payload_mut` points
+    // to properly aligned, exclusively loaned memory of `size_of::<T>()` bytes.
+    #[allow(unsafe_code)]
+    unsafe {
+        uninit.payload_mut().as_mut_ptr().write_bytes(0, 1);
+        uninit.assume_init()
+    }
+}
+
+/// The full service name of a topic in a namespace.
+pub fn service_name(namespace: &str, service: &str) -> String {
+    format!("{namespace}/{service}")
+}
+
+/// Every topic's service name, for tools that must know them all (robotctl, the supervisor).
+pub const ALL_SERVICES: [&str; 10] = [
+    LidarScan::SERVICE,
+    Odometry::SERVICE,
+    TrinocularFrame::SERVICE,
+    DoorObservation::SERVICE,
+    SectorScan::SERVICE,
+    PlanarScan::SERVICE,
+    DoorEstimate::SERVICE,
+    MotorCommand::SERVICE,
+    Heartbeat::SERVICE,
+    GroundTruth::SERVICE,
+];

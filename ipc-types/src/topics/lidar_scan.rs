@@ -1,0 +1,92 @@
+use super::{Header, Qos, Topic, Zeroable, check_count, check_finite_f32};
+use crate::validate::{Invalid, check_finite};
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Beams of the largest scan: 1081 steps over 270 degrees (Hokuyo UTM-30LX class).
+pub const MAX_BEAMS: usize = 1081;
+
+/// One laser scan as read from the device, in the laser frame, not motion corrected.
+///
+/// `header.stamp_ns` is the host time of the first beam; beam `i` was measured at
+/// `stamp_ns + i * beam_dt_ns`. Published by lidar-stream at the scan rate (10 Hz).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("robot::LidarScan/v1")]
+pub struct LidarScan {
+    pub header: Header,
+    /// The sensor's own 24-bit millisecond counter at the scan (for diagnostics).
+    pub device_stamp_ms: u32,
+    /// Beams in use in `range_m`.
+    pub count: u32,
+    /// Time between two consecutive beams.
+    pub beam_dt_ns: u32,
+    /// Duration of one scan (one revolution).
+    pub scan_period_ns: u32,
+    /// Angle of beam 0 in the laser frame (counter-clockwise, 0 = forward).
+    pub first_angle_rad: f32,
+    /// Angle between consecutive beams (positive: counter-clockwise order).
+    pub angle_step_rad: f32,
+    pub min_range_m: f32,
+    pub max_range_m: f32,
+    /// Range of each beam; 0 means no return (out of range, or an error code from the device).
+    pub range_m: [f32; MAX_BEAMS],
+    pub _reserved: u32,
+}
+
+// SAFETY: integers, floats and arrays of them only.
+#[allow(unsafe_code)]
+unsafe impl Zeroable for LidarScan {}
+
+const _: () = assert!(core::mem::size_of::<LidarScan>() == 280 + 32 + 4 * MAX_BEAMS + 4);
+const _: () = assert!(core::mem::align_of::<LidarScan>() == 8);
+
+impl LidarScan {
+    /// The beams in use.
+    pub fn ranges(&self) -> &[f32] {
+        &self.range_m[..(self.count as usize).min(MAX_BEAMS)]
+    }
+}
+
+impl Topic for LidarScan {
+    const SERVICE: &'static str = "lidar/scan";
+    const QOS: Qos = Qos::STREAM;
+
+    fn header(&self) -> &Header {
+        &self.header
+    }
+
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
+
+    fn validate(&self) -> Result<(), Invalid> {
+        self.header.validate()?;
+        let n = check_count("count", self.count, MAX_BEAMS)?;
+        if n == 0 {
+            return Err(Invalid::new("count", "empty scan"));
+        }
+        check_finite(
+            "geometry",
+            &[
+                self.first_angle_rad.into(),
+                self.angle_step_rad.into(),
+                self.min_range_m.into(),
+                self.max_range_m.into(),
+            ],
+        )?;
+        if self.angle_step_rad == 0.0 {
+            return Err(Invalid::new("angle_step_rad", "zero angular step"));
+        }
+        if !(self.max_range_m > 0.0
+            && self.min_range_m >= 0.0
+            && self.min_range_m < self.max_range_m)
+        {
+            return Err(Invalid::new("max_range_m", "range limits out of order"));
+        }
+        check_finite_f32("range_m", &self.range_m[..n])?;
+        if self.range_m[..n].iter().any(|&r| r < 0.0) {
+            return Err(Invalid::new("range_m", "negative range"));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,74 @@
+use super::{Header, Pose, Qos, Topic, Zeroable};
+use crate::validate::{Invalid, check_finite};
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Bits of [`Odometry::flags`], from the base's status packet.
+pub mod base_flags {
+    pub const MOTORS_ENABLED: u32 = 1 << 0;
+    pub const LEFT_STALL: u32 = 1 << 1;
+    pub const RIGHT_STALL: u32 = 1 << 2;
+    pub const BUMPER: u32 = 1 << 3;
+    /// The base reports its wheels stopped.
+    pub const STOPPED: u32 = 1 << 4;
+    pub const ALL: u32 = MOTORS_ENABLED | LEFT_STALL | RIGHT_STALL | BUMPER | STOPPED;
+}
+
+/// Integrated wheel odometry of the base, published by motor-command per status packet (10 Hz).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("robot::Odometry/v1")]
+pub struct Odometry {
+    pub header: Header,
+    /// Pose of the robot in the `odom` frame (unwrapped from the base's wrapping counters).
+    pub pose_odom: Pose,
+    /// Forward velocity.
+    pub v_mps: f64,
+    /// Angular velocity, counter-clockwise positive.
+    pub w_radps: f64,
+    pub battery_v: f32,
+    /// [`base_flags`] bits.
+    pub flags: u32,
+}
+
+// SAFETY: integers, floats and arrays of them only.
+#[allow(unsafe_code)]
+unsafe impl Zeroable for Odometry {}
+
+const _: () = assert!(core::mem::size_of::<Odometry>() == 280 + 24 + 16 + 8);
+const _: () = assert!(core::mem::align_of::<Odometry>() == 8);
+
+impl Odometry {
+    pub fn has(&self, flag: u32) -> bool {
+        self.flags & flag != 0
+    }
+}
+
+impl Topic for Odometry {
+    const SERVICE: &'static str = "odometry";
+    const QOS: Qos = Qos {
+        // Stages that integrate motion between two samples must not lose one in a burst.
+        subscriber_buffer: 16,
+        ..Qos::STREAM
+    };
+
+    fn header(&self) -> &Header {
+        &self.header
+    }
+
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
+
+    fn validate(&self) -> Result<(), Invalid> {
+        self.header.validate()?;
+        self.pose_odom.validate("pose_odom")?;
+        check_finite(
+            "velocity",
+            &[self.v_mps, self.w_radps, self.battery_v.into()],
+        )?;
+        if self.flags & !base_flags::ALL != 0 {
+            return Err(Invalid::new("flags", "unknown flag bits"));
+        }
+        Ok(())
+    }
+}

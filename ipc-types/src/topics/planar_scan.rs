@@ -1,0 +1,71 @@
+use super::{Header, MAX_BEAMS, Pose, Qos, Topic, Zeroable, check_count, check_finite_f32};
+use crate::validate::{Invalid, check_finite};
+use iceoryx2::prelude::ZeroCopySend;
+
+/// A fully motion-corrected scan in polar form, as if every beam had been measured at once from
+/// the laser pose at `header.stamp_ns`. Published by scan-correction every N-th scan (1 Hz), for
+/// the hole detector.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("robot::PlanarScan/v1")]
+pub struct PlanarScan {
+    pub header: Header,
+    /// Odometry pose of the robot at `header.stamp_ns`: relocation aligns the scan with its
+    /// odometry-driven prediction through it.
+    pub robot_in_odom: Pose,
+    pub count: u32,
+    pub first_angle_rad: f32,
+    pub angle_step_rad: f32,
+    pub max_range_m: f32,
+    /// Corrected range per beam, in the laser frame; 0 = no return.
+    pub range_m: [f32; MAX_BEAMS],
+    pub _reserved: u32,
+}
+
+// SAFETY: integers, floats and arrays of them only.
+#[allow(unsafe_code)]
+unsafe impl Zeroable for PlanarScan {}
+
+const _: () = assert!(core::mem::size_of::<PlanarScan>() == 280 + 24 + 16 + 4 * MAX_BEAMS + 4);
+const _: () = assert!(core::mem::align_of::<PlanarScan>() == 8);
+
+impl PlanarScan {
+    pub fn ranges(&self) -> &[f32] {
+        &self.range_m[..(self.count as usize).min(MAX_BEAMS)]
+    }
+}
+
+impl Topic for PlanarScan {
+    const SERVICE: &'static str = "scan/planar";
+    const QOS: Qos = Qos::STREAM;
+
+    fn header(&self) -> &Header {
+        &self.header
+    }
+
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
+
+    fn validate(&self) -> Result<(), Invalid> {
+        self.header.validate()?;
+        self.robot_in_odom.validate("robot_in_odom")?;
+        let n = check_count("count", self.count, MAX_BEAMS)?;
+        check_finite(
+            "geometry",
+            &[
+                self.first_angle_rad.into(),
+                self.angle_step_rad.into(),
+                self.max_range_m.into(),
+            ],
+        )?;
+        if self.angle_step_rad == 0.0 || self.max_range_m <= 0.0 {
+            return Err(Invalid::new("angle_step_rad", "degenerate scan geometry"));
+        }
+        check_finite_f32("range_m", &self.range_m[..n])?;
+        if self.range_m[..n].iter().any(|&r| r < 0.0) {
+            return Err(Invalid::new("range_m", "negative range"));
+        }
+        Ok(())
+    }
+}

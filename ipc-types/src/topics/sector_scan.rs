@@ -1,0 +1,74 @@
+use super::{Header, Point2, Pose, Qos, Topic, Zeroable, check_count, check_finite_f32};
+use crate::validate::Invalid;
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Sectors per scan, at most.
+pub const MAX_SECTORS: usize = 180;
+/// Scans whose representative points are integrated (the paper uses the last 10).
+pub const MAX_SCANS_INTEGRATED: usize = 10;
+pub const MAX_SECTOR_POINTS: usize = MAX_SECTORS * MAX_SCANS_INTEGRATED;
+
+/// The obstacle points the navigator works on: one representative (nearest) point per sector of
+/// each of the last scans, motion corrected and expressed in the current laser frame.
+/// Published by scan-correction for every scan (10 Hz).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("robot::SectorScan/v1")]
+pub struct SectorScan {
+    pub header: Header,
+    /// Odometry pose of the robot at the reference time of the newest scan.
+    pub robot_in_odom: Pose,
+    /// Sectors per scan.
+    pub sectors: u32,
+    /// Scans integrated into `point`.
+    pub scans: u32,
+    /// Points in use in `point`.
+    pub count: u32,
+    pub _reserved: u32,
+    /// In the current laser frame.
+    pub point: [Point2; MAX_SECTOR_POINTS],
+}
+
+// SAFETY: integers, floats and arrays of them only.
+#[allow(unsafe_code)]
+unsafe impl Zeroable for SectorScan {}
+
+const _: () = assert!(core::mem::size_of::<SectorScan>() == 280 + 24 + 16 + 8 * MAX_SECTOR_POINTS);
+const _: () = assert!(core::mem::align_of::<SectorScan>() == 8);
+
+impl SectorScan {
+    pub fn points(&self) -> &[Point2] {
+        &self.point[..(self.count as usize).min(MAX_SECTOR_POINTS)]
+    }
+}
+
+impl Topic for SectorScan {
+    const SERVICE: &'static str = "scan/sectors";
+    const QOS: Qos = Qos::STREAM;
+
+    fn header(&self) -> &Header {
+        &self.header
+    }
+
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
+
+    fn validate(&self) -> Result<(), Invalid> {
+        self.header.validate()?;
+        self.robot_in_odom.validate("robot_in_odom")?;
+        check_count("sectors", self.sectors, MAX_SECTORS)?;
+        check_count("scans", self.scans, MAX_SCANS_INTEGRATED)?;
+        let n = check_count("count", self.count, MAX_SECTOR_POINTS)?;
+        if n > (self.sectors * self.scans) as usize {
+            return Err(Invalid::new(
+                "count",
+                "more points than sectors times scans",
+            ));
+        }
+        for p in &self.point[..n] {
+            check_finite_f32("point", &[p.x_m, p.y_m])?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,32 @@
+//! The flags every process shares (DESIGN.md section 8).
+
+use crate::Namespace;
+use crate::logging::LogFormat;
+use std::path::PathBuf;
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct CommonArgs {
+    /// Prefix of every service name, so several robots or tests share a machine.
+    #[arg(long, env = Namespace::ENV, default_value = Namespace::DEFAULT, value_parser = parse_namespace)]
+    pub namespace: Namespace,
+
+    /// Log format on stderr: `json` for journald and log shippers. Filter with RUST_LOG.
+    #[arg(long, value_enum, default_value_t = LogFormat::Text)]
+    pub log_format: LogFormat,
+}
+
+/// The config flags of a process that has a config file.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ConfigArgs {
+    /// TOML config file; the documented defaults apply without it.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+
+    /// Load and validate the config, print it, and exit (0 when valid).
+    #[arg(long)]
+    pub check_config: bool,
+}
+
+fn parse_namespace(s: &str) -> Result<Namespace, String> {
+    Namespace::new(s).map_err(|e| e.to_string())
+}

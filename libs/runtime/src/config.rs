@@ -1,0 +1,96 @@
+//! Config loading in two steps (STYLE.md): a TOML file into serde structs with
+//! `deny_unknown_fields`, then the crate's own `validate()` with no I/O. Errors name the file.
+
+use serde::de::DeserializeOwned;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("reading config {path}: {source}")]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("parsing config {path}: {reason}")]
+    Parse { path: PathBuf, reason: String },
+    #[error("config {path}: {reason}")]
+    Invalid { path: PathBuf, reason: String },
+}
+
+/// Reads and parses `path`.
+pub fn load<T: DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        path: path.to_owned(),
+        source,
+    })?;
+    parse(&text, path)
+}
+
+/// Parses `text` as the contents of `path` (only named in errors).
+pub fn parse<T: DeserializeOwned>(text: &str, path: &Path) -> Result<T, ConfigError> {
+    toml::from_str(text).map_err(|e| ConfigError::Parse {
+        path: path.to_owned(),
+        reason: e.to_string().trim_end().replace('\n', " "),
+    })
+}
+
+/// Loads `path` if given, else the defaults; then validates with `validate`.
+pub fn load_validated<T, V, E>(
+    path: Option<&Path>,
+    validate: impl FnOnce(T) -> Result<V, E>,
+) -> Result<V, ConfigError>
+where
+    T: DeserializeOwned + Default,
+    E: std::fmt::Display,
+{
+    let raw = match path {
+        Some(p) => load(p)?,
+        None => T::default(),
+    };
+    validate(raw).map_err(|e| ConfigError::Invalid {
+        path: path.map_or_else(|| PathBuf::from("<defaults>"), Path::to_owned),
+        reason: e.to_string(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, Default, serde::Deserialize)]
+    #[serde(deny_unknown_fields, default)]
+    struct Demo {
+        rate_hz: f64,
+    }
+
+    fn check(d: Demo) -> Result<f64, String> {
+        if d.rate_hz > 0.0 {
+            Ok(d.rate_hz)
+        } else {
+            Err("rate_hz must be positive".into())
+        }
+    }
+
+    #[test]
+    fn errors_name_the_file_and_the_reason() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("demo.toml");
+        std::fs::write(&p, "rate_hz = 10.0\n").unwrap();
+        assert_eq!(load_validated(Some(&p), check).unwrap(), 10.0);
+        std::fs::write(&p, "rate = 10.0\n").unwrap();
+        let e = load_validated(Some(&p), check).unwrap_err().to_string();
+        assert!(
+            e.contains("demo.toml") && e.contains("unknown field"),
+            "{e}"
+        );
+        std::fs::write(&p, "rate_hz = -1.0\n").unwrap();
+        let e = load_validated(Some(&p), check).unwrap_err().to_string();
+        assert!(e.contains("demo.toml") && e.contains("positive"), "{e}");
+        let e = load_validated(Some(&dir.path().join("missing.toml")), check)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("missing.toml"), "{e}");
+        assert!(load_validated(None, check).is_err());
+    }
+}

@@ -1,0 +1,136 @@
+use crate::{Context, Publisher, Result, clock, systemd};
+use ipc_types::{Heartbeat, ProcessState};
+use std::time::Duration;
+
+/// The process's health: its heartbeat on `health` (10 Hz), its event counters (bad input,
+/// reconnects, missed deadlines...), and the systemd watchdog ping. Call [`Health::tick`] from
+/// the loop after every wake-up; it publishes only when a period is due.
+#[derive(Debug)]
+pub struct Health {
+    publisher: Publisher<Heartbeat>,
+    process: String,
+    state: ProcessState,
+    reason: String,
+    counters: Vec<(&'static str, u64)>,
+    cycles: u64,
+    period_ns: u64,
+    next_beat_ns: u64,
+    watchdog: Option<systemd::Watchdog>,
+}
+
+impl Health {
+    pub const PERIOD: Duration = Duration::from_millis(100);
+
+    pub fn new(ctx: &Context) -> Result<Self> {
+        Ok(Health {
+            publisher: Publisher::new(ctx)?,
+            process: ctx.process().to_owned(),
+            state: ProcessState::Starting,
+            reason: String::new(),
+            counters: Vec::new(),
+            cycles: 0,
+            period_ns: Self::PERIOD.as_nanos() as u64,
+            next_beat_ns: 0,
+            watchdog: systemd::Watchdog::from_env(),
+        })
+    }
+
+    /// Marks the process ready: `READY=1` to systemd, and a `running` heartbeat at once.
+    pub fn ready(&mut self) -> Result<()> {
+        self.state = ProcessState::Running;
+        systemd::notify_ready();
+        self.beat()
+    }
+
+    /// Sets the state and the reason shown in the heartbeat; logs the change.
+    pub fn set_state(&mut self, state: ProcessState, reason: &str) {
+        if state != self.state || reason != self.reason {
+            match state {
+                ProcessState::Degraded => tracing::warn!(reason, "degraded"),
+                _ => tracing::info!(state = state.name(), reason, "state"),
+            }
+        }
+        self.state = state;
+        reason.clone_into(&mut self.reason);
+    }
+
+    pub fn state(&self) -> ProcessState {
+        self.state
+    }
+
+    /// Adds `n` to the counter `name`.
+    pub fn count(&mut self, name: &'static str, n: u64) {
+        match self.counters.iter_mut().find(|(k, _)| *k == name) {
+            Some((_, v)) => *v += n,
+            None => self.counters.push((name, n)),
+        }
+    }
+
+    /// Sets the counter `name` (for counters kept elsewhere, e.g. a subscriber's).
+    pub fn set_counter(&mut self, name: &'static str, value: u64) {
+        match self.counters.iter_mut().find(|(k, _)| *k == name) {
+            Some((_, v)) => *v = value,
+            None => self.counters.push((name, value)),
+        }
+    }
+
+    pub fn counter(&self, name: &str) -> u64 {
+        self.counters
+            .iter()
+            .find(|(k, _)| *k == name)
+            .map_or(0, |(_, v)| *v)
+    }
+
+    /// Reports a missed deadline of `what`: counted, logged (rate limited by powers of two).
+    pub fn missed_deadline(&mut self, what: &str) {
+        self.count("missed_deadlines", 1);
+        let n = self.counter("missed_deadlines");
+        if n.is_power_of_two() {
+            tracing::warn!(input = what, total = n, "missed deadline");
+        }
+    }
+
+    /// One loop cycle done: pings the watchdog and publishes the heartbeat if it is due.
+    pub fn tick(&mut self) -> Result<()> {
+        self.cycles += 1;
+        if clock::now_ns() >= self.next_beat_ns {
+            self.beat()?;
+        }
+        Ok(())
+    }
+
+    fn beat(&mut self) -> Result<()> {
+        let now = clock::now_ns();
+        self.next_beat_ns = now + self.period_ns;
+        if let Some(w) = &mut self.watchdog {
+            w.ping(now);
+        }
+        let Health {
+            process,
+            state,
+            reason,
+            counters,
+            cycles,
+            ..
+        } = self;
+        self.publisher.send(|hb| {
+            hb.header.stamp_ns = now;
+            hb.set_process_name(process);
+            hb.pid = std::process::id();
+            hb.state = *state as u8;
+            hb.cycles = *cycles;
+            hb.set_reason(reason);
+            for (name, value) in counters.iter() {
+                hb.set_counter(name, *value);
+            }
+        })?;
+        Ok(())
+    }
+
+    /// Publishes a last `stopping` heartbeat.
+    pub fn stopping(&mut self, reason: &str) -> Result<()> {
+        self.set_state(ProcessState::Stopping, reason);
+        systemd::notify_stopping();
+        self.beat()
+    }
+}

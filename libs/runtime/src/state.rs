@@ -1,0 +1,142 @@
+//! Small state files that must survive a process restart (a SIGKILL included).
+//!
+//! They live under `$ROBOT_STATE_DIR` (default `/tmp/robot-state`; the systemd units point it to
+//! the service's `StateDirectory`), one folder per namespace and process. Writes are atomic
+//! (write a temporary file, then rename), so a kill mid-write leaves the previous state.
+
+use crate::Namespace;
+use std::path::{Path, PathBuf};
+
+pub const ENV: &str = "ROBOT_STATE_DIR";
+const DEFAULT_DIR: &str = "/tmp/robot-state";
+
+/// The state folder of one process.
+#[derive(Debug, Clone)]
+pub struct StateStore {
+    dir: PathBuf,
+}
+
+impl StateStore {
+    pub fn new(namespace: &Namespace, process: &str) -> Self {
+        let root = std::env::var_os(ENV)
+            .map(PathBuf::from)
+            .unwrap_or_else(|| PathBuf::from(DEFAULT_DIR));
+        StateStore {
+            dir: root.join(namespace.as_str()).join(process),
+        }
+    }
+
+    pub fn at(dir: impl Into<PathBuf>) -> Self {
+        StateStore { dir: dir.into() }
+    }
+
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    fn path(&self, key: &str) -> PathBuf {
+        self.dir.join(key.replace('/', "_"))
+    }
+
+    /// Atomically replaces the state `key`.
+    pub fn save(&self, key: &str, contents: &str) -> std::io::Result<()> {
+        std::fs::create_dir_all(&self.dir)?;
+        let path = self.path(key);
+        let tmp = path.with_extension("tmp");
+        std::fs::write(&tmp, contents)?;
+        std::fs::rename(&tmp, &path)
+    }
+
+    /// The state `key`, if it was saved before.
+    pub fn load(&self, key: &str) -> Option<String> {
+        std::fs::read_to_string(self.path(key)).ok()
+    }
+}
+
+/// Sequence numbers that keep increasing across restarts without a file write per sample.
+///
+/// The publisher reserves blocks of [`SeqReservation::BLOCK`] numbers: the end of the current
+/// block is saved before any number of it is used, and a restarted publisher starts at the
+/// saved end. Numbers of a block cut short by a crash are skipped, so a restart shows as a gap.
+#[derive(Debug)]
+pub struct SeqReservation {
+    store: StateStore,
+    key: String,
+    next: u64,
+    reserved_until: u64,
+    warned: bool,
+}
+
+impl SeqReservation {
+    pub const BLOCK: u64 = 1000;
+
+    pub fn open(namespace: &Namespace, process: &str, service: &str) -> Self {
+        Self::in_store(StateStore::new(namespace, process), service)
+    }
+
+    pub fn in_store(store: StateStore, service: &str) -> Self {
+        let key = format!("{service}.seq");
+        let start = store
+            .load(&key)
+            .and_then(|s| s.trim().parse::<u64>().ok())
+            .unwrap_or(0);
+        SeqReservation {
+            store,
+            key,
+            next: start,
+            reserved_until: start,
+            warned: false,
+        }
+    }
+
+    pub fn take(&mut self) -> u64 {
+        if self.next >= self.reserved_until {
+            self.reserved_until = self.next + Self::BLOCK;
+            let saved = self.store.save(&self.key, &self.reserved_until.to_string());
+            if let Err(e) = saved
+                && !self.warned
+            {
+                tracing::warn!(dir = %self.store.dir().display(), error = %e,
+                    "cannot save the sequence reservation: seq restarts from 0 after a restart");
+                self.warned = true;
+            }
+        }
+        let seq = self.next;
+        self.next += 1;
+        seq
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sequence_continues_after_a_restart() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = StateStore::at(dir.path());
+        let mut a = SeqReservation::in_store(store.clone(), "lidar/scan");
+        let first: Vec<u64> = (0..5).map(|_| a.take()).collect();
+        assert_eq!(first, vec![0, 1, 2, 3, 4]);
+        drop(a); // a crash: nothing more is saved
+        let mut b = SeqReservation::in_store(store.clone(), "lidar/scan");
+        let after = b.take();
+        assert!(after > 4, "restarted at {after}");
+        for _ in 0..(2 * SeqReservation::BLOCK) {
+            b.take();
+        }
+        let last = b.take();
+        let mut c = SeqReservation::in_store(store, "lidar/scan");
+        assert!(c.take() > last);
+    }
+
+    #[test]
+    fn state_round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = StateStore::at(dir.path().join("x"));
+        assert_eq!(store.load("door"), None);
+        store.save("door", "1 2 3").unwrap();
+        store.save("door", "4 5 6").unwrap();
+        assert_eq!(store.load("door").as_deref(), Some("4 5 6"));
+    }
+}

@@ -1,0 +1,90 @@
+//! `robotctl`: the operator's tool for a running pipeline (DESIGN.md section 8).
+//!
+//! - `robotctl echo SERVICE [--count N] [--json]` prints the samples of one topic, every field
+//!   included, one JSON object per line with `--json`.
+//! - `robotctl list` shows the namespace's topics with their publisher and subscriber counts.
+//!
+//! It reads topics only; it never publishes on a pipeline topic.
+#![forbid(unsafe_code)]
+
+mod echo;
+pub mod json;
+mod list;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+use runtime::CommonArgs;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "robotctl",
+    version,
+    about = "Inspect the running robot pipeline"
+)]
+pub struct Cli {
+    #[command(flatten)]
+    pub common: CommonArgs,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Print the samples of a topic as they arrive.
+    Echo(echo::EchoArgs),
+    /// List the topics of the namespace with their publisher and subscriber counts.
+    List,
+}
+
+pub fn run(cli: Cli) -> Result<()> {
+    let shutdown = runtime::Shutdown::install()?;
+    let process = format!("robotctl-{}", std::process::id());
+    let ctx = runtime::Context::new(cli.common.namespace, &process, None, shutdown)?;
+    match cli.command {
+        Command::Echo(args) => echo::run(&ctx, &args),
+        Command::List => list::run(&ctx),
+    }
+}
+
+/// Calls `$body` with `$T` bound to the payload type of the service named `$service`, or
+/// evaluates `$unknown` when no topic has that name.
+#[macro_export]
+macro_rules! with_topic {
+    ($service:expr, $T:ident => $body:expr, _ => $unknown:expr) => {{
+        use ipc_types::*;
+        let s: &str = $service;
+        if s == LidarScan::SERVICE {
+            type $T = LidarScan;
+            $body
+        } else if s == Odometry::SERVICE {
+            type $T = Odometry;
+            $body
+        } else if s == TrinocularFrame::SERVICE {
+            type $T = TrinocularFrame;
+            $body
+        } else if s == DoorObservation::SERVICE {
+            type $T = DoorObservation;
+            $body
+        } else if s == SectorScan::SERVICE {
+            type $T = SectorScan;
+            $body
+        } else if s == PlanarScan::SERVICE {
+            type $T = PlanarScan;
+            $body
+        } else if s == DoorEstimate::SERVICE {
+            type $T = DoorEstimate;
+            $body
+        } else if s == MotorCommand::SERVICE {
+            type $T = MotorCommand;
+            $body
+        } else if s == Heartbeat::SERVICE {
+            type $T = Heartbeat;
+            $body
+        } else if s == GroundTruth::SERVICE {
+            type $T = GroundTruth;
+            $body
+        } else {
+            $unknown
+        }
+    }};
+}

@@ -1,0 +1,17 @@
+//! `robotctl`: inspect the running pipeline. See `robotctl --help`.
+#![forbid(unsafe_code)]
+
+use clap::Parser;
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    let cli = robotctl::Cli::parse();
+    runtime::logging::init(cli.common.log_format);
+    match robotctl::run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("robotctl: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
