@@ -1,4 +1,4 @@
-use super::{Header, Pose, Qos, Topic, Zeroable};
+use super::{Header, Pose, Qos};
 use crate::validate::{Invalid, check_covariance, check_finite};
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -52,10 +52,6 @@ pub struct DoorEstimate {
     pub _reserved: [u8; 3],
 }
 
-// SAFETY: integers, floats and arrays of them only.
-#[allow(unsafe_code)]
-unsafe impl Zeroable for DoorEstimate {}
-
 const _: () = assert!(core::mem::size_of::<DoorEstimate>() == 280 + 24 + 72 + 24 + 24 + 16 + 16);
 const _: () = assert!(core::mem::align_of::<DoorEstimate>() == 8);
 
@@ -65,20 +61,10 @@ impl DoorEstimate {
     }
 }
 
-impl Topic for DoorEstimate {
-    const SERVICE: &'static str = "door/estimate";
-    const QOS: Qos = Qos::STREAM;
+topic!(DoorEstimate, "door/estimate", Qos::STREAM);
 
-    fn header(&self) -> &Header {
-        &self.header
-    }
-
-    fn header_mut(&mut self) -> &mut Header {
-        &mut self.header
-    }
-
-    fn validate(&self) -> Result<(), Invalid> {
-        self.header.validate()?;
+impl DoorEstimate {
+    fn check(&self) -> Result<(), Invalid> {
         let status = self
             .status()
             .ok_or(Invalid::new("status", "unknown status code"))?;

@@ -1,4 +1,4 @@
-use super::{Header, Pose, Qos, Topic, Zeroable};
+use super::{Header, Pose, Qos};
 use crate::validate::{Invalid, check_covariance, check_finite};
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -58,10 +58,6 @@ pub struct DoorObservation {
     pub _reserved: [u8; 6],
 }
 
-// SAFETY: integers, floats and arrays of them only.
-#[allow(unsafe_code)]
-unsafe impl Zeroable for DoorObservation {}
-
 const _: () = assert!(core::mem::size_of::<DoorObservation>() == 280 + 24 + 72 + 8 + 8);
 const _: () = assert!(core::mem::align_of::<DoorObservation>() == 8);
 
@@ -75,24 +71,18 @@ impl DoorObservation {
     }
 }
 
-impl Topic for DoorObservation {
-    const SERVICE: &'static str = "door/vision";
-    const QOS: Qos = Qos {
+topic!(
+    DoorObservation,
+    "door/vision",
+    Qos {
         // A door found once must reach a relocation process started later.
         history: 4,
         ..Qos::STREAM
-    };
-
-    fn header(&self) -> &Header {
-        &self.header
     }
+);
 
-    fn header_mut(&mut self) -> &mut Header {
-        &mut self.header
-    }
-
-    fn validate(&self) -> Result<(), Invalid> {
-        self.header.validate()?;
+impl DoorObservation {
+    fn check(&self) -> Result<(), Invalid> {
         let source = self
             .source()
             .ok_or(Invalid::new("source", "unknown source code"))?;

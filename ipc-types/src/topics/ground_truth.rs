@@ -1,4 +1,4 @@
-use super::{Header, Pose, Qos, Topic, Zeroable};
+use super::{Header, Pose, Qos};
 use crate::validate::{Invalid, check_finite};
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -20,10 +20,6 @@ pub struct GroundTruth {
     pub _reserved: u32,
 }
 
-// SAFETY: integers, floats and arrays of them only.
-#[allow(unsafe_code)]
-unsafe impl Zeroable for GroundTruth {}
-
 const _: () = assert!(core::mem::size_of::<GroundTruth>() == 280 + 48 + 16 + 16);
 const _: () = assert!(core::mem::align_of::<GroundTruth>() == 8);
 
@@ -32,20 +28,10 @@ impl GroundTruth {
     pub const PASSED_DOOR: u32 = 2;
 }
 
-impl Topic for GroundTruth {
-    const SERVICE: &'static str = "sim/ground_truth";
-    const QOS: Qos = Qos::STREAM;
+topic!(GroundTruth, "sim/ground_truth", Qos::STREAM);
 
-    fn header(&self) -> &Header {
-        &self.header
-    }
-
-    fn header_mut(&mut self) -> &mut Header {
-        &mut self.header
-    }
-
-    fn validate(&self) -> Result<(), Invalid> {
-        self.header.validate()?;
+impl GroundTruth {
+    fn check(&self) -> Result<(), Invalid> {
         self.robot_in_world.validate("robot_in_world")?;
         self.door_in_world.validate("door_in_world")?;
         check_finite("velocity", &[self.v_mps, self.w_radps])?;

@@ -1,4 +1,4 @@
-use super::{Header, Qos, Topic, Zeroable};
+use super::{Header, Qos};
 use crate::text::{FixedText, text_from_bytes, write};
 use crate::validate::Invalid;
 use iceoryx2::prelude::ZeroCopySend;
@@ -69,10 +69,6 @@ pub struct Heartbeat {
     pub reason: FixedText<MAX_REASON>,
 }
 
-// SAFETY: integers, floats and arrays of them only.
-#[allow(unsafe_code)]
-unsafe impl Zeroable for Heartbeat {}
-
 const _: () = assert!(
     core::mem::size_of::<Heartbeat>()
         == 280 + MAX_NAME + 8 + 8 + 8 + 32 * MAX_COUNTERS + MAX_REASON
@@ -121,27 +117,21 @@ impl Heartbeat {
     }
 }
 
-impl Topic for Heartbeat {
-    const SERVICE: &'static str = "health";
-    const QOS: Qos = Qos {
+topic!(
+    Heartbeat,
+    "health",
+    Qos {
         history: 0,
         // Every process publishes here; the supervisor must not lose one's beat to another's.
         subscriber_buffer: 64,
         max_publishers: 32,
         max_subscribers: 8,
         max_loans: 2,
-    };
-
-    fn header(&self) -> &Header {
-        &self.header
     }
+);
 
-    fn header_mut(&mut self) -> &mut Header {
-        &mut self.header
-    }
-
-    fn validate(&self) -> Result<(), Invalid> {
-        self.header.validate()?;
+impl Heartbeat {
+    fn check(&self) -> Result<(), Invalid> {
         self.state()
             .ok_or(Invalid::new("state", "unknown state code"))?;
         if self.process[0] == 0 {
@@ -157,6 +147,7 @@ impl Topic for Heartbeat {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::Topic;
 
     #[test]
     fn counters_are_set_by_name() {

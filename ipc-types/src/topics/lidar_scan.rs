@@ -1,4 +1,4 @@
-use super::{Header, Qos, Topic, Zeroable, check_count, check_finite_f32};
+use super::{Header, Qos, check_count, check_finite_f32};
 use crate::validate::{Invalid, check_finite};
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -33,10 +33,6 @@ pub struct LidarScan {
     pub _reserved: u32,
 }
 
-// SAFETY: integers, floats and arrays of them only.
-#[allow(unsafe_code)]
-unsafe impl Zeroable for LidarScan {}
-
 const _: () = assert!(core::mem::size_of::<LidarScan>() == 280 + 32 + 4 * MAX_BEAMS + 4);
 const _: () = assert!(core::mem::align_of::<LidarScan>() == 8);
 
@@ -47,20 +43,10 @@ impl LidarScan {
     }
 }
 
-impl Topic for LidarScan {
-    const SERVICE: &'static str = "lidar/scan";
-    const QOS: Qos = Qos::STREAM;
+topic!(LidarScan, "lidar/scan", Qos::STREAM);
 
-    fn header(&self) -> &Header {
-        &self.header
-    }
-
-    fn header_mut(&mut self) -> &mut Header {
-        &mut self.header
-    }
-
-    fn validate(&self) -> Result<(), Invalid> {
-        self.header.validate()?;
+impl LidarScan {
+    fn check(&self) -> Result<(), Invalid> {
         let n = check_count("count", self.count, MAX_BEAMS)?;
         if n == 0 {
             return Err(Invalid::new("count", "empty scan"));

@@ -1,5 +1,34 @@
 //! One module per topic of DESIGN.md section 3.
 
+/// Makes `$T` a [`Topic`] on `$service` with `$qos`; `validate()` checks the header, then the
+/// type's own `check()`. Also marks `$T` [`Zeroable`]: every topic obeys the layout rules of the
+/// crate documentation (integers, floats and arrays of them only).
+macro_rules! topic {
+    ($T:ty, $service:literal, $qos:expr) => {
+        // SAFETY: integers, floats and arrays of them only (the crate's layout rules).
+        #[allow(unsafe_code)]
+        unsafe impl $crate::Zeroable for $T {}
+
+        impl $crate::Topic for $T {
+            const SERVICE: &'static str = $service;
+            const QOS: $crate::Qos = $qos;
+
+            fn header(&self) -> &$crate::Header {
+                &self.header
+            }
+
+            fn header_mut(&mut self) -> &mut $crate::Header {
+                &mut self.header
+            }
+
+            fn validate(&self) -> Result<(), $crate::Invalid> {
+                self.header.validate()?;
+                self.check()
+            }
+        }
+    };
+}
+
 mod door_estimate;
 mod door_observation;
 mod ground_truth;
@@ -78,13 +107,12 @@ pub(crate) fn check_finite_f32(field: &'static str, values: &[f32]) -> Result<()
     }
 }
 
-pub(crate) use crate::Zeroable;
 pub use crate::{Header, Qos, Topic};
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{Stage, TraceEvent};
+    use crate::{Stage, TraceEvent, Zeroable};
 
     /// A zeroed sample on the heap (a zeroed payload is valid memory by the `Zeroable` rules).
     fn zeroed<T: Zeroable>() -> Box<T> {

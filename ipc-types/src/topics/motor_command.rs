@@ -1,4 +1,4 @@
-use super::{Header, Qos, Topic, Zeroable};
+use super::{Header, Qos};
 use crate::validate::{Invalid, check_finite};
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -16,10 +16,6 @@ pub struct MotorCommand {
     pub valid_until_ns: u64,
 }
 
-// SAFETY: integers, floats and arrays of them only.
-#[allow(unsafe_code)]
-unsafe impl Zeroable for MotorCommand {}
-
 const _: () = assert!(core::mem::size_of::<MotorCommand>() == 280 + 24);
 const _: () = assert!(core::mem::align_of::<MotorCommand>() == 8);
 
@@ -27,24 +23,18 @@ const _: () = assert!(core::mem::align_of::<MotorCommand>() == 8);
 const MAX_V_MPS: f64 = 2.0;
 const MAX_W_RADPS: f64 = 2.0 * core::f64::consts::PI;
 
-impl Topic for MotorCommand {
-    const SERVICE: &'static str = "motor/command";
-    const QOS: Qos = Qos {
+topic!(
+    MotorCommand,
+    "motor/command",
+    Qos {
         // Only the newest command counts.
         subscriber_buffer: 2,
         ..Qos::STREAM
-    };
-
-    fn header(&self) -> &Header {
-        &self.header
     }
+);
 
-    fn header_mut(&mut self) -> &mut Header {
-        &mut self.header
-    }
-
-    fn validate(&self) -> Result<(), Invalid> {
-        self.header.validate()?;
+impl MotorCommand {
+    fn check(&self) -> Result<(), Invalid> {
         check_finite("velocity", &[self.v_mps, self.w_radps])?;
         if self.v_mps.abs() > MAX_V_MPS {
             return Err(Invalid::new("v_mps", "beyond any base's speed"));

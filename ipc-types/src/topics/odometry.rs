@@ -1,4 +1,4 @@
-use super::{Header, Pose, Qos, Topic, Zeroable};
+use super::{Header, Pose, Qos};
 use crate::validate::{Invalid, check_finite};
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -30,10 +30,6 @@ pub struct Odometry {
     pub flags: u32,
 }
 
-// SAFETY: integers, floats and arrays of them only.
-#[allow(unsafe_code)]
-unsafe impl Zeroable for Odometry {}
-
 const _: () = assert!(core::mem::size_of::<Odometry>() == 280 + 24 + 16 + 8);
 const _: () = assert!(core::mem::align_of::<Odometry>() == 8);
 
@@ -43,24 +39,18 @@ impl Odometry {
     }
 }
 
-impl Topic for Odometry {
-    const SERVICE: &'static str = "odometry";
-    const QOS: Qos = Qos {
+topic!(
+    Odometry,
+    "odometry",
+    Qos {
         // Stages that integrate motion between two samples must not lose one in a burst.
         subscriber_buffer: 16,
         ..Qos::STREAM
-    };
-
-    fn header(&self) -> &Header {
-        &self.header
     }
+);
 
-    fn header_mut(&mut self) -> &mut Header {
-        &mut self.header
-    }
-
-    fn validate(&self) -> Result<(), Invalid> {
-        self.header.validate()?;
+impl Odometry {
+    fn check(&self) -> Result<(), Invalid> {
         self.pose_odom.validate("pose_odom")?;
         check_finite(
             "velocity",

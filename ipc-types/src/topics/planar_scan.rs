@@ -1,4 +1,4 @@
-use super::{Header, MAX_BEAMS, Pose, Qos, Topic, Zeroable, check_count, check_finite_f32};
+use super::{Header, MAX_BEAMS, Pose, Qos, check_count, check_finite_f32};
 use crate::validate::{Invalid, check_finite};
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -22,10 +22,6 @@ pub struct PlanarScan {
     pub _reserved: u32,
 }
 
-// SAFETY: integers, floats and arrays of them only.
-#[allow(unsafe_code)]
-unsafe impl Zeroable for PlanarScan {}
-
 const _: () = assert!(core::mem::size_of::<PlanarScan>() == 280 + 24 + 16 + 4 * MAX_BEAMS + 4);
 const _: () = assert!(core::mem::align_of::<PlanarScan>() == 8);
 
@@ -35,20 +31,10 @@ impl PlanarScan {
     }
 }
 
-impl Topic for PlanarScan {
-    const SERVICE: &'static str = "scan/planar";
-    const QOS: Qos = Qos::STREAM;
+topic!(PlanarScan, "scan/planar", Qos::STREAM);
 
-    fn header(&self) -> &Header {
-        &self.header
-    }
-
-    fn header_mut(&mut self) -> &mut Header {
-        &mut self.header
-    }
-
-    fn validate(&self) -> Result<(), Invalid> {
-        self.header.validate()?;
+impl PlanarScan {
+    fn check(&self) -> Result<(), Invalid> {
         self.robot_in_odom.validate("robot_in_odom")?;
         let n = check_count("count", self.count, MAX_BEAMS)?;
         check_finite(

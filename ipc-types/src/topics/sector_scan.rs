@@ -1,4 +1,4 @@
-use super::{Header, Point2, Pose, Qos, Topic, Zeroable, check_count, check_finite_f32};
+use super::{Header, Point2, Pose, Qos, check_count, check_finite_f32};
 use crate::validate::Invalid;
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -29,10 +29,6 @@ pub struct SectorScan {
     pub point: [Point2; MAX_SECTOR_POINTS],
 }
 
-// SAFETY: integers, floats and arrays of them only.
-#[allow(unsafe_code)]
-unsafe impl Zeroable for SectorScan {}
-
 const _: () = assert!(core::mem::size_of::<SectorScan>() == 280 + 24 + 16 + 8 * MAX_SECTOR_POINTS);
 const _: () = assert!(core::mem::align_of::<SectorScan>() == 8);
 
@@ -42,20 +38,10 @@ impl SectorScan {
     }
 }
 
-impl Topic for SectorScan {
-    const SERVICE: &'static str = "scan/sectors";
-    const QOS: Qos = Qos::STREAM;
+topic!(SectorScan, "scan/sectors", Qos::STREAM);
 
-    fn header(&self) -> &Header {
-        &self.header
-    }
-
-    fn header_mut(&mut self) -> &mut Header {
-        &mut self.header
-    }
-
-    fn validate(&self) -> Result<(), Invalid> {
-        self.header.validate()?;
+impl SectorScan {
+    fn check(&self) -> Result<(), Invalid> {
         self.robot_in_odom.validate("robot_in_odom")?;
         check_count("sectors", self.sectors, MAX_SECTORS)?;
         check_count("scans", self.scans, MAX_SCANS_INTEGRATED)?;

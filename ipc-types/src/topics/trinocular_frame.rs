@@ -1,4 +1,4 @@
-use super::{Header, Qos, Topic, Zeroable};
+use super::{Header, Qos};
 use crate::validate::Invalid;
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -22,31 +22,21 @@ pub struct TrinocularFrame {
     pub image: [[u8; IMAGE_PIXELS]; CAMERAS],
 }
 
-// SAFETY: integers, floats and arrays of them only.
-#[allow(unsafe_code)]
-unsafe impl Zeroable for TrinocularFrame {}
-
 const _: () = assert!(core::mem::size_of::<TrinocularFrame>() == 280 + 16 + CAMERAS * IMAGE_PIXELS);
 const _: () = assert!(core::mem::align_of::<TrinocularFrame>() == 8);
 
-impl Topic for TrinocularFrame {
-    const SERVICE: &'static str = "camera/trinocular";
-    const QOS: Qos = Qos {
+topic!(
+    TrinocularFrame,
+    "camera/trinocular",
+    Qos {
         subscriber_buffer: 2,
         max_subscribers: 8,
         ..Qos::STREAM
-    };
-
-    fn header(&self) -> &Header {
-        &self.header
     }
+);
 
-    fn header_mut(&mut self) -> &mut Header {
-        &mut self.header
-    }
-
-    fn validate(&self) -> Result<(), Invalid> {
-        self.header.validate()?;
+impl TrinocularFrame {
+    fn check(&self) -> Result<(), Invalid> {
         if self.width as usize != IMAGE_WIDTH || self.height as usize != IMAGE_HEIGHT {
             return Err(Invalid::new("width", "image size is not 640x480"));
         }
