@@ -1,0 +1,394 @@
+//! The hole detector of DESIGN.md section 5: doors are runs of no-return beams of door width.
+
+use crate::config::{ConfigError, HoleConfig, LaserConfig};
+use crate::deskew::Beam;
+use geometry::{Pose2, Vector2};
+
+/// A valid beam next to a hole.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Flank {
+    /// Index of the beam in the scan given to [`HoleDetector::detect`].
+    pub beam: usize,
+    /// Polar coordinates in the **laser** frame (what the range noise model is written in).
+    pub rho_m: f64,
+    pub theta_rad: f64,
+    /// The point in the **robot** frame.
+    pub in_robot: Vector2<f64>,
+}
+
+/// A candidate door.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hole {
+    /// Door pose in the robot frame: the midpoint of the flanks, `theta` the normal of the line
+    /// through them, pointing away from the robot (`x_RL (+) z_laser`).
+    pub door_in_robot: Pose2,
+    /// Flank to flank distance.
+    pub width_m: f64,
+    /// The flank before the run of no-return beams (lower beam index) and the one after it.
+    pub start: Flank,
+    pub end: Flank,
+}
+
+/// Step-shaped detector: `HoleDetector::new(&cfg)`, then `detect` once per planar scan. Scratch
+/// buffers are reused, so a steady-state call does not allocate.
+#[derive(Debug, Clone)]
+pub struct HoleDetector {
+    cfg: HoleConfig,
+    mount: Pose2,
+    rho: Vec<f64>,
+    filtered: Vec<f64>,
+    holes: Vec<Hole>,
+}
+
+impl HoleDetector {
+    pub fn new(cfg: &LaserConfig) -> Result<Self, ConfigError> {
+        cfg.validate()?;
+        Ok(HoleDetector {
+            cfg: cfg.holes,
+            mount: cfg.mount.pose(),
+            rho: Vec::new(),
+            filtered: Vec::new(),
+            holes: Vec::new(),
+        })
+    }
+
+    /// Finds every hole of door width in `beams`.
+    ///
+    /// `beams` is one planar scan in the **laser** frame, in beam order (angle increasing), as
+    /// [`crate::ScanCorrector`] produces it; `rho_m == 0` (or non-finite) is no return. The
+    /// holes come out in the **robot** frame, where the door EKF lives.
+    ///
+    /// `predicted_door_in_robot` is the EKF's prediction; with it, step 1 (distance filter)
+    /// drops returns more than `edge_margin_m` beyond the predicted door line, i.e. what is
+    /// seen through the door. The rule is per beam against the line through the predicted
+    /// edges rather than one radius ("farther than the farther edge"): seen obliquely, the wall
+    /// past the far jamb is farther than that jamb but on the door line, and a radius would cut
+    /// it away and merge it into the hole. `None` skips the filter.
+    pub fn detect(&mut self, beams: &[Beam], predicted_door_in_robot: Option<&Pose2>) -> &[Hole] {
+        self.holes.clear();
+        let n = beams.len();
+        self.rho.clear();
+        self.rho.extend(beams.iter().map(|b| {
+            if b.rho_m.is_finite() && b.rho_m > 0.0 && b.theta_rad.is_finite() {
+                b.rho_m
+            } else {
+                0.0
+            }
+        }));
+
+        // 1. distance filter
+        if let Some(door) = predicted_door_in_robot.filter(|d| d.is_finite()) {
+            let door_l = self.mount.relative(door);
+            let c = door_l.position();
+            let mut normal = Vector2::new(door_l.theta.cos(), door_l.theta.sin());
+            let mut offset = normal.dot(&c);
+            if offset < 0.0 {
+                normal = -normal;
+                offset = -offset;
+            }
+            // A laser (nearly) on the door line has no "beyond"; skip the filter then.
+            if offset > 1e-3 {
+                let limit = offset + self.cfg.edge_margin_m;
+                for (r, b) in self.rho.iter_mut().zip(beams) {
+                    // n . p <= rho: nearer returns cannot be beyond, skip their trigonometry
+                    if *r > limit {
+                        let (s, c) = b.theta_rad.sin_cos();
+                        if *r * (normal.x * c + normal.y * s) > limit {
+                            *r = 0.0;
+                        }
+                    }
+                }
+            }
+        }
+
+        // 2. median filter (the ends keep their value)
+        let w = self.cfg.median_window;
+        let h = w / 2;
+        self.filtered.clear();
+        self.filtered.extend_from_slice(&self.rho);
+        if h > 0 && n >= w {
+            let mut win = [0.0f64; 7];
+            for i in h..n - h {
+                let src = &self.rho[i - h..=i + h];
+                let win = &mut win[..w];
+                win.copy_from_slice(src);
+                win.sort_unstable_by(f64::total_cmp);
+                self.filtered[i] = win[h];
+            }
+        }
+
+        // 3. maximal runs of rho = 0 with a valid beam on both sides
+        let mut i = 0;
+        while i < n {
+            if self.filtered[i] > 0.0 {
+                i += 1;
+                continue;
+            }
+            let first = i;
+            while i < n && self.filtered[i] <= 0.0 {
+                i += 1;
+            }
+            // run is first..i; flanks first-1 and i
+            if first == 0 || i >= n {
+                continue;
+            }
+            let start = self.flank(beams, first - 1, -1);
+            let end = self.flank(beams, i, 1);
+            let width = (end.in_robot - start.in_robot).norm();
+            if !(self.cfg.min_width_m..=self.cfg.max_width_m).contains(&width) {
+                continue;
+            }
+            // 4. midpoint and normal away from the robot
+            let mid = (start.in_robot + end.in_robot) * 0.5;
+            let d = end.in_robot - start.in_robot;
+            let mut normal = Vector2::new(-d.y, d.x);
+            if normal.dot(&mid) < 0.0 {
+                normal = -normal;
+            }
+            self.holes.push(Hole {
+                door_in_robot: Pose2::new(mid.x, mid.y, normal.y.atan2(normal.x)),
+                width_m: width,
+                start,
+                end,
+            });
+        }
+        &self.holes
+    }
+
+    /// The flank next to a hole, searched from beam `k` outwards (`step` = -1 before the hole,
+    /// +1 after it): the first beam with a real return (one that survived the distance filter).
+    /// A beam that only the median made valid is skipped: with window 5 a spurious return two
+    /// beams inside the hole becomes the median of the edge beam, and would be taken for the
+    /// jamb. Falls back to the median's value at `k` if no real return is within half a window.
+    fn flank(&self, beams: &[Beam], k: usize, step: isize) -> Flank {
+        let h = self.cfg.median_window / 2;
+        let mut found = None;
+        for j in 0..=h {
+            let Some(idx) = k.checked_add_signed(step * j as isize) else {
+                break;
+            };
+            match self.rho.get(idx) {
+                Some(&r) if r > 0.0 => {
+                    found = Some((idx, r));
+                    break;
+                }
+                Some(_) => {}
+                None => break,
+            }
+        }
+        let (idx, rho) = found.unwrap_or_else(|| (k, self.filtered.get(k).copied().unwrap_or(0.0)));
+        let theta = beams.get(idx).map_or(0.0, |b| b.theta_rad);
+        let p = Vector2::new(rho * theta.cos(), rho * theta.sin());
+        Flank {
+            beam: idx,
+            rho_m: rho,
+            theta_rad: theta,
+            in_robot: self.mount.transform_point(p),
+        }
+    }
+
+    /// The holes of the last call.
+    pub fn last(&self) -> &[Hole] {
+        &self.holes
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::ScanGeometry;
+    use crate::deskew::{ScanCorrector, Twist};
+    use crate::synth::{Segment, raycast, room_with_door, room_without_door, seg};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use rand_distr::{Distribution, Normal};
+
+    const MOUNT: Pose2 = Pose2 {
+        x: 0.15,
+        y: 0.0,
+        theta: 0.0,
+    };
+
+    /// The door of `room_with_door` in the world, normal pointing out of the room.
+    fn door_world() -> Pose2 {
+        Pose2::new(6.0, 2.0, 0.0)
+    }
+
+    fn scan(world: &[Segment], robot: &Pose2, seed: u64) -> Vec<Beam> {
+        let geom = ScanGeometry::default();
+        let laser = robot.compose(&MOUNT);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let noise = Normal::new(0.0, 0.01).unwrap();
+        let ranges: Vec<f32> = (0..1081)
+            .map(|i| {
+                let r = raycast(world, &laser, geom.beam_angle(i), geom.max_range_m);
+                if r > 0.0 {
+                    (r + noise.sample(&mut rng)) as f32
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let mut c = ScanCorrector::new(MOUNT);
+        c.correct(0, &geom, &ranges, Twist::default())
+            .unwrap()
+            .beams
+            .clone()
+    }
+
+    fn detector(median_window: usize) -> HoleDetector {
+        let mut cfg = LaserConfig::default();
+        cfg.mount.x_m = MOUNT.x;
+        cfg.holes.median_window = median_window;
+        HoleDetector::new(&cfg).unwrap()
+    }
+
+    /// A slightly wrong prediction, as the EKF would give.
+    fn predicted(robot: &Pose2) -> Pose2 {
+        robot
+            .relative(&door_world())
+            .compose(&Pose2::new(0.15, -0.1, 0.05))
+    }
+
+    fn near_door(h: &Hole, robot: &Pose2) -> bool {
+        let truth = robot.relative(&door_world());
+        (h.door_in_robot.position() - truth.position()).norm() < 0.3
+    }
+
+    #[test]
+    fn finds_the_door_with_the_next_room_visible() {
+        for (k, robot) in [
+            Pose2::new(2.0, 1.8, 0.1),
+            Pose2::new(4.5, 0.8, 0.6),
+            Pose2::new(1.0, 3.0, -0.5),
+        ]
+        .iter()
+        .enumerate()
+        {
+            let beams = scan(&room_with_door(), robot, k as u64);
+            let mut det = detector(3);
+            let holes = det.detect(&beams, Some(&predicted(robot)));
+            let truth = robot.relative(&door_world());
+            let at_door: Vec<_> = holes.iter().filter(|h| near_door(h, robot)).collect();
+            assert_eq!(at_door.len(), 1, "robot {robot:?}: {holes:?}");
+            let h = at_door[0];
+            let e = h.door_in_robot.difference(&truth);
+            assert!(e.x.abs() < 0.04 && e.y.abs() < 0.04, "{e:?}");
+            assert!(e.z.abs() < 0.06, "phi error {}", e.z);
+            assert!((0.86..=0.95).contains(&h.width_m), "width {}", h.width_m);
+            // normal points away from the robot
+            let n = Vector2::new(h.door_in_robot.theta.cos(), h.door_in_robot.theta.sin());
+            assert!(n.dot(&h.door_in_robot.position()) > 0.0);
+            assert!(h.start.beam < h.end.beam);
+
+            // Without the distance filter the far wall seen through the door fills the hole.
+            let mut det = detector(3);
+            let holes = det.detect(&beams, None);
+            assert!(!holes.iter().any(|h| near_door(h, robot)), "{holes:?}");
+        }
+    }
+
+    #[test]
+    fn isolated_spurious_returns_are_removed_by_the_median() {
+        let robot = Pose2::new(2.0, 1.8, 0.1);
+        let mut beams = scan(&room_with_door(), &robot, 3);
+        // after the distance filter the hole would be clean; put returns (dust, a reflection)
+        // in front of the door line, every 6th beam inside the hole
+        let pred = predicted(&robot);
+        let mut det = detector(1);
+        let clean = *det
+            .detect(&beams, Some(&pred))
+            .iter()
+            .find(|h| near_door(h, &robot))
+            .unwrap();
+        let mut k = clean.start.beam + 3;
+        while k < clean.end.beam - 1 {
+            beams[k].rho_m = 2.5;
+            k += 6;
+        }
+        let mut no_median = detector(1);
+        assert!(
+            !no_median
+                .detect(&beams, Some(&pred))
+                .iter()
+                .any(|h| near_door(h, &robot))
+        );
+        for w in [3, 5] {
+            let mut det = detector(w);
+            let holes: Vec<_> = det
+                .detect(&beams, Some(&pred))
+                .iter()
+                .copied()
+                .filter(|h| near_door(h, &robot))
+                .collect();
+            assert_eq!(
+                holes.len(),
+                1,
+                "window {w}: {:?} clean {clean:?}",
+                det.last()
+            );
+            assert!((holes[0].width_m - clean.width_m).abs() < 0.03);
+        }
+    }
+
+    #[test]
+    fn partly_occluded_door_gives_no_door_sized_hole() {
+        let robot = Pose2::new(2.0, 2.0, 0.0);
+        let mut world = room_with_door();
+        // a cabinet side 0.3 m in front of the door hides its upper half: what is left of the
+        // hole runs from the lower jamb to the cabinet's edge, 0.54 m, too narrow for a door
+        world.push(seg([5.7, 2.0], [5.7, 2.8]));
+        let beams = scan(&world, &robot, 4);
+        let mut det = detector(3);
+        let holes = det.detect(&beams, Some(&predicted(&robot)));
+        assert!(holes.is_empty(), "{holes:?}");
+    }
+
+    #[test]
+    fn no_door_no_hole() {
+        for robot in [Pose2::new(2.0, 1.8, 0.1), Pose2::new(4.0, 2.5, -0.3)] {
+            let beams = scan(&room_without_door(), &robot, 5);
+            let mut det = detector(3);
+            assert!(det.detect(&beams, Some(&predicted(&robot))).is_empty());
+            assert!(det.detect(&beams, None).is_empty());
+        }
+    }
+
+    #[test]
+    fn degenerate_input_is_harmless() {
+        let mut det = detector(5);
+        assert!(det.detect(&[], None).is_empty());
+        let beams = [Beam {
+            rho_m: f64::NAN,
+            theta_rad: 0.0,
+        }; 3];
+        assert!(
+            det.detect(&beams, Some(&Pose2::new(f64::NAN, 0.0, 0.0)))
+                .is_empty()
+        );
+    }
+
+    /// The relocation crate rebuilds the door pose from the flanks' polar coordinates to
+    /// propagate their noise; both must agree with what the detector reports.
+    #[test]
+    fn flank_model_agrees_with_relocation() {
+        let robot = Pose2::new(4.5, 0.8, 0.6);
+        let beams = scan(&room_with_door(), &robot, 6);
+        let mut det = detector(3);
+        let h = det
+            .detect(&beams, Some(&predicted(&robot)))
+            .iter()
+            .copied()
+            .find(|h| near_door(h, &robot))
+            .unwrap();
+        let noise = relocation::LaserNoise::default();
+        let m = relocation::DoorMeasurement::from_flanks(
+            relocation::Flank::new(h.start.rho_m, h.start.theta_rad),
+            relocation::Flank::new(h.end.rho_m, h.end.theta_rad),
+            &MOUNT,
+            &noise,
+        )
+        .unwrap();
+        assert!(m.z.difference(&h.door_in_robot).amax() < 1e-12);
+    }
+}

@@ -1,0 +1,388 @@
+//! Configuration: serde structs (`deny_unknown_fields`) with documented defaults, checked by
+//! `validate()` without I/O.
+
+use geometry::chi2::{self, Confidence};
+use geometry::{Matrix3, Pose2, wrap_angle};
+use serde::{Deserialize, Serialize};
+
+/// A configuration value that cannot be used, with the field and the reason.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{field}: must be finite, got {value}")]
+    NotFinite { field: &'static str, value: f64 },
+    #[error("{field}: {reason}")]
+    OutOfRange {
+        field: &'static str,
+        reason: &'static str,
+    },
+}
+
+fn finite(field: &'static str, value: f64) -> Result<f64, ConfigError> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(ConfigError::NotFinite { field, value })
+    }
+}
+
+fn non_negative(field: &'static str, value: f64) -> Result<f64, ConfigError> {
+    let v = finite(field, value)?;
+    if v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(ConfigError::OutOfRange {
+            field,
+            reason: "must be >= 0",
+        })
+    }
+}
+
+fn positive(field: &'static str, value: f64) -> Result<f64, ConfigError> {
+    let v = finite(field, value)?;
+    if v > 0.0 {
+        Ok(v)
+    } else {
+        Err(ConfigError::OutOfRange {
+            field,
+            reason: "must be > 0",
+        })
+    }
+}
+
+/// Odometry noise, the "alpha" model of Probabilistic Robotics (Thrun, Burgard, Fox, table 5.6):
+/// an increment is decomposed into `rot1` (turn towards the displacement), `trans` and `rot2`,
+/// each with an independent zero-mean error of variance
+///
+/// ```text
+/// var(rot1)  = rot_per_rot * rot1^2 + rot_per_trans * trans^2
+/// var(trans) = trans_per_trans * trans^2 + trans_per_rot * (rot1^2 + rot2^2)
+/// var(rot2)  = rot_per_rot * rot2^2 + rot_per_trans * trans^2
+/// ```
+///
+/// so standard deviations grow in proportion to the distance and the rotation of the increment.
+/// As in the book the variances are per increment: the figures hold for the increment period
+/// they were fitted at (odometry at 10 Hz here); a simulator drawing odometry noise must draw
+/// it per odometry increment with the same values, or the filter is not consistent.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OdometryNoise {
+    /// rad^2 per rad^2 of rotation (alpha1; default 0.05^2: 5 % of the rotation, one sigma).
+    pub rot_per_rot: f64,
+    /// rad^2 per m^2 of translation (alpha2; default 0.02^2: 0.02 rad per metre).
+    pub rot_per_trans: f64,
+    /// m^2 per m^2 of translation (alpha3; default 0.03^2: 3 % of the distance).
+    pub trans_per_trans: f64,
+    /// m^2 per rad^2 of rotation (alpha4; default 0.01^2: 1 cm per radian).
+    pub trans_per_rot: f64,
+}
+
+impl Default for OdometryNoise {
+    fn default() -> Self {
+        OdometryNoise {
+            rot_per_rot: 0.05 * 0.05,
+            rot_per_trans: 0.02 * 0.02,
+            trans_per_trans: 0.03 * 0.03,
+            trans_per_rot: 0.01 * 0.01,
+        }
+    }
+}
+
+/// An increment in the `(rot1, trans, rot2)` parameters of the alpha model. A backward
+/// increment has a negative `trans` with `rot1` the turn towards the *opposite* of the
+/// displacement, so backing up is not read as a half turn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RotTransRot {
+    pub rot1: f64,
+    pub trans: f64,
+    pub rot2: f64,
+}
+
+impl RotTransRot {
+    /// Below this displacement `rot1` is undefined; it is taken as 0 (all rotation in `rot2`).
+    const MIN_TRANS_M: f64 = 1e-6;
+
+    pub fn from_increment(u: &Pose2) -> Self {
+        let d = u.x.hypot(u.y);
+        if d < Self::MIN_TRANS_M {
+            return RotTransRot {
+                rot1: 0.0,
+                trans: 0.0,
+                rot2: u.theta,
+            };
+        }
+        let (rot1, trans) = if u.x >= 0.0 {
+            (u.y.atan2(u.x), d)
+        } else {
+            ((-u.y).atan2(-u.x), -d)
+        };
+        RotTransRot {
+            rot1,
+            trans,
+            rot2: wrap_angle(u.theta - rot1),
+        }
+    }
+
+    pub fn to_increment(self) -> Pose2 {
+        let (s, c) = self.rot1.sin_cos();
+        Pose2::new(self.trans * c, self.trans * s, self.rot1 + self.rot2)
+    }
+}
+
+impl OdometryNoise {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        non_negative("odometry.rot_per_rot", self.rot_per_rot)?;
+        non_negative("odometry.rot_per_trans", self.rot_per_trans)?;
+        non_negative("odometry.trans_per_trans", self.trans_per_trans)?;
+        non_negative("odometry.trans_per_rot", self.trans_per_rot)?;
+        Ok(())
+    }
+
+    /// Variances of `(rot1, trans, rot2)` for the increment `m`.
+    pub fn variances(&self, m: &RotTransRot) -> [f64; 3] {
+        let (r1, t, r2) = (m.rot1 * m.rot1, m.trans * m.trans, m.rot2 * m.rot2);
+        [
+            self.rot_per_rot * r1 + self.rot_per_trans * t,
+            self.trans_per_trans * t + self.trans_per_rot * (r1 + r2),
+            self.rot_per_rot * r2 + self.rot_per_trans * t,
+        ]
+    }
+
+    /// `Q`: the covariance of the additive error of the increment `u = (x, y, theta)` (robot k+1
+    /// in robot k), the model's diagonal covariance pushed through `u(rot1, trans, rot2)`.
+    pub fn covariance(&self, u: &Pose2) -> Matrix3<f64> {
+        let m = RotTransRot::from_increment(u);
+        let v = self.variances(&m);
+        let (s, c) = m.rot1.sin_cos();
+        let j = Matrix3::new(-m.trans * s, c, 0.0, m.trans * c, s, 0.0, 1.0, 0.0, 1.0);
+        j * Matrix3::from_diagonal(&v.into()) * j.transpose()
+    }
+}
+
+/// Noise of the laser flank points that make a door measurement.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LaserNoise {
+    /// Range noise, one sigma (default 0.025 m, DESIGN.md section 5).
+    pub range_sigma_m: f64,
+    /// Angle between beams (default 0.25 deg). A jamb lies anywhere between the flank beam and
+    /// the first no-return beam, so each flank's bearing error is taken as uniform over one
+    /// step: sigma = step / sqrt(12). (The flanks are biased outwards by half a step each; the
+    /// biases cancel in the midpoint and in the normal, and only shorten the width.)
+    pub angle_step_rad: f64,
+}
+
+impl Default for LaserNoise {
+    fn default() -> Self {
+        LaserNoise {
+            range_sigma_m: 0.025,
+            angle_step_rad: 0.25f64.to_radians(),
+        }
+    }
+}
+
+impl LaserNoise {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        positive("laser.range_sigma_m", self.range_sigma_m)?;
+        non_negative("laser.angle_step_rad", self.angle_step_rad)?;
+        Ok(())
+    }
+
+    pub fn bearing_sigma_rad(&self) -> f64 {
+        self.angle_step_rad / 12f64.sqrt()
+    }
+}
+
+/// When the door is judged open or closed, and when the estimate is lost.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StatusConfig {
+    /// The door must give a hole when its predicted centre is nearer than this (default 3.0 m:
+    /// at 0.25 deg per beam a 0.9 m door is still ~70 beams wide there).
+    pub check_distance_m: f64,
+    /// ... and within this bearing of the robot's heading (default 1.2 rad, well inside the
+    /// laser's 135 deg half field of view), and the robot is in front of the door.
+    pub check_bearing_rad: f64,
+    /// Consecutive planar scans without a matching hole, while checkable, before the door is
+    /// declared closed (default 3, three seconds at 1 Hz).
+    pub misses_for_closed: u32,
+    /// The estimate is `Lost` when the largest position standard deviation exceeds this
+    /// (default 1.0 m: holes can no longer be told apart from other gaps).
+    pub lost_position_sigma_m: f64,
+}
+
+impl Default for StatusConfig {
+    fn default() -> Self {
+        StatusConfig {
+            check_distance_m: 3.0,
+            check_bearing_rad: 1.2,
+            misses_for_closed: 3,
+            lost_position_sigma_m: 1.0,
+        }
+    }
+}
+
+impl StatusConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        positive("status.check_distance_m", self.check_distance_m)?;
+        positive("status.check_bearing_rad", self.check_bearing_rad)?;
+        if self.misses_for_closed == 0 {
+            return Err(ConfigError::OutOfRange {
+                field: "status.misses_for_closed",
+                reason: "must be >= 1",
+            });
+        }
+        positive("status.lost_position_sigma_m", self.lost_position_sigma_m)?;
+        Ok(())
+    }
+}
+
+/// Everything the door EKF and tracker need (the door-relocation process's config).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RelocationConfig {
+    pub odometry: OdometryNoise,
+    pub laser: LaserNoise,
+    /// Probability of the chi-square gate, 3 dof: one of 0.90, 0.95, 0.99, 0.999 (default 0.99,
+    /// D^2 <= 11.345). At 1 Hz, 0.95 would throw away one true door sighting in twenty; the
+    /// wrong holes this gate must reject (another gap, a door seen 30 deg off) lie at D^2 in
+    /// the hundreds, so the wider gate costs nothing.
+    pub gate_probability: f64,
+    /// The goal is this far beyond the door centre along its normal (default 1.0 m).
+    pub goal_distance_m: f64,
+    pub status: StatusConfig,
+}
+
+impl Default for RelocationConfig {
+    fn default() -> Self {
+        RelocationConfig {
+            odometry: OdometryNoise::default(),
+            laser: LaserNoise::default(),
+            gate_probability: 0.99,
+            goal_distance_m: 1.0,
+            status: StatusConfig::default(),
+        }
+    }
+}
+
+impl RelocationConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.odometry.validate()?;
+        self.laser.validate()?;
+        self.gate()?;
+        finite("goal_distance_m", self.goal_distance_m)?;
+        self.status.validate()?;
+        Ok(())
+    }
+
+    /// The gate threshold `chi2(3, gate_probability)`.
+    pub fn gate(&self) -> Result<f64, ConfigError> {
+        Confidence::from_probability(self.gate_probability)
+            .and_then(|c| chi2::quantile(3, c))
+            .ok_or(ConfigError::OutOfRange {
+                field: "gate_probability",
+                reason: "must be one of 0.90, 0.95, 0.99, 0.999",
+            })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_gate_is_tabulated() {
+        let c = RelocationConfig::default();
+        c.validate().unwrap();
+        assert!((c.gate().unwrap() - 11.344_867).abs() < 1e-6);
+        let c95 = RelocationConfig {
+            gate_probability: 0.95,
+            ..c
+        };
+        assert!((c95.gate().unwrap() - 7.814_728).abs() < 1e-6);
+    }
+
+    #[test]
+    fn bad_values_are_named() {
+        let mut c = RelocationConfig {
+            gate_probability: 0.5,
+            ..RelocationConfig::default()
+        };
+        assert!(matches!(
+            c.validate(),
+            Err(ConfigError::OutOfRange {
+                field: "gate_probability",
+                ..
+            })
+        ));
+        c = RelocationConfig::default();
+        c.odometry.trans_per_trans = -1.0;
+        assert!(c.validate().is_err());
+        c = RelocationConfig::default();
+        c.laser.range_sigma_m = f64::NAN;
+        assert!(matches!(c.validate(), Err(ConfigError::NotFinite { .. })));
+        c = RelocationConfig::default();
+        c.status.misses_for_closed = 0;
+        assert!(c.validate().is_err());
+    }
+
+    #[test]
+    fn config_rejects_unknown_fields_and_fills_defaults() {
+        let c: RelocationConfig =
+            serde_json::from_str(r#"{"gate_probability": 0.95, "status": {"check_distance_m": 2.0, "check_bearing_rad": 1.0, "misses_for_closed": 5, "lost_position_sigma_m": 0.8}}"#)
+                .unwrap();
+        assert_eq!(c.status.misses_for_closed, 5);
+        assert_eq!(c.odometry, OdometryNoise::default());
+        assert!(serde_json::from_str::<RelocationConfig>(r#"{"gate": 0.95}"#).is_err());
+    }
+
+    #[test]
+    fn rot_trans_rot_round_trips_forward_and_backward() {
+        for u in [
+            Pose2::new(0.3, 0.05, 0.2),
+            Pose2::new(-0.2, 0.01, -0.1),
+            Pose2::new(0.0, 0.0, 0.5),
+            Pose2::new(0.0, -0.1, 3.0),
+        ] {
+            let m = RotTransRot::from_increment(&u);
+            assert!(m.to_increment().difference(&u).amax() < 1e-12, "{u:?}");
+            assert!(m.rot1.abs() <= std::f64::consts::FRAC_PI_2 + 1e-12);
+        }
+    }
+
+    /// `Q` against a Monte-Carlo of the model itself: sample (rot1, trans, rot2) errors, rebuild
+    /// the increment, take the sample covariance.
+    #[test]
+    fn odometry_covariance_matches_sampling() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, StandardNormal};
+        let noise = OdometryNoise::default();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for u in [Pose2::new(0.5, 0.1, 0.3), Pose2::new(-0.3, 0.0, 0.1)] {
+            let m = RotTransRot::from_increment(&u);
+            let sd = noise.variances(&m).map(f64::sqrt);
+            let n = 100_000;
+            let mut samples = Vec::with_capacity(n);
+            for _ in 0..n {
+                let e: [f64; 3] = std::array::from_fn(|_| StandardNormal.sample(&mut rng));
+                let s = RotTransRot {
+                    rot1: m.rot1 + sd[0] * e[0],
+                    trans: m.trans + sd[1] * e[1],
+                    rot2: m.rot2 + sd[2] * e[2],
+                }
+                .to_increment();
+                samples.push(s.difference(&u));
+            }
+            let mean = samples.iter().sum::<geometry::Vector3<f64>>() / n as f64;
+            let cov = samples
+                .iter()
+                .map(|d| (d - mean) * (d - mean).transpose())
+                .sum::<Matrix3<f64>>()
+                / (n - 1) as f64;
+            let q = noise.covariance(&u);
+            let rel = (cov - q).amax() / q.amax();
+            assert!(rel < 0.03, "u {u:?}: sample {cov} vs model {q}");
+        }
+        // no motion, no noise
+        assert_eq!(noise.covariance(&Pose2::IDENTITY), Matrix3::zeros());
+    }
+}
