@@ -14,13 +14,21 @@ pub enum DoorStatus {
     Open = 2,
     /// Close enough that the hole must be visible, and it is not: the door is closed.
     Closed = 3,
+    /// The estimate's uncertainty grew past use (no relocation for too long): do not drive to it.
+    Lost = 4,
 }
 
 impl DoorStatus {
     pub fn from_code(c: u8) -> Option<Self> {
-        [Self::Unknown, Self::Predicted, Self::Open, Self::Closed]
-            .into_iter()
-            .find(|s| *s as u8 == c)
+        [
+            Self::Unknown,
+            Self::Predicted,
+            Self::Open,
+            Self::Closed,
+            Self::Lost,
+        ]
+        .into_iter()
+        .find(|s| *s as u8 == c)
     }
 }
 
