@@ -1,0 +1,900 @@
+//! Host side of SCIP 2.0: the incremental reply decoder used by `lidar-stream`.
+
+use std::collections::VecDeque;
+
+use super::command::{Command, Request, ScanMode, ScanRequest, TimeMode};
+use super::{BLOCK_LEN, MAX_LINE_LEN, ScipError, Status, check_summed_line, decode_value};
+
+/// Lines kept for one reply. The longest real reply (an `MD` scan of 1440 steps in 3-character
+/// encoding) has 71 lines; anything longer is garbage or a lost terminator.
+pub const MAX_REPLY_LINES: usize = 128;
+
+/// Replies and errors queued when the caller pushes without pulling; older ones are dropped.
+const MAX_QUEUED: usize = 256;
+/// Commands awaiting their reply in checked mode.
+const MAX_PENDING: usize = 16;
+/// Continuous scan streams tracked at once in checked mode.
+const MAX_STREAMS: usize = 4;
+
+/// `VV` reply.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct VersionInfo {
+    /// `VEND`
+    pub vendor: String,
+    /// `PROD`
+    pub product: String,
+    /// `FIRM`
+    pub firmware: String,
+    /// `PROT`
+    pub protocol: String,
+    /// `SERI`
+    pub serial: String,
+}
+
+/// `PP` reply: what the driver needs to turn steps into angles and codes into ranges.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SensorParameters {
+    /// `MODL`
+    pub model: String,
+    /// `DMIN`: smaller values are error codes, not ranges.
+    pub min_range_mm: u32,
+    /// `DMAX`
+    pub max_range_mm: u32,
+    /// `ARES`: steps in a full revolution (1024 on the URG-04LX, 1440 on the UTM-30LX).
+    pub steps_per_revolution: u32,
+    /// `AMIN`: first measurable step.
+    pub first_step: u32,
+    /// `AMAX`: last measurable step.
+    pub last_step: u32,
+    /// `AFRT`: the step that points straight ahead.
+    pub front_step: u32,
+    /// `SCAN`: motor speed in revolutions per minute.
+    pub scan_rpm: u32,
+}
+
+/// `II` reply: the seven fields SCIP 2.0 defines. All are required, so a reply cut short by a
+/// stray empty line is rejected rather than returned with fields missing. Values are kept as
+/// text because their formats differ between models.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct SensorState {
+    /// `MODL`
+    pub model: String,
+    /// `LASR`: e.g. `OFF` or `ON`.
+    pub laser: String,
+    /// `SCSP`: motor speed.
+    pub scan_speed: String,
+    /// `MESM`: measurement mode.
+    pub measurement_mode: String,
+    /// `SBPS`: serial bit rate.
+    pub bit_rate: String,
+    /// `TIME`: sensor clock.
+    pub time: String,
+    /// `STAT`: sensor health.
+    pub status: String,
+}
+
+impl SensorState {
+    /// `LASR` begins with `ON`.
+    pub fn laser_on(&self) -> bool {
+        self.laser.starts_with("ON")
+    }
+}
+
+/// One scan of a `GD`/`GS` reply or of an `MD`/`MS` stream.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Scan {
+    /// Parameters from the echo. For continuous scans, `mode.scans` is the number of scans
+    /// still to come (see [`Scan::remaining_scans`]).
+    pub request: ScanRequest,
+    pub tag: Option<String>,
+    /// `00` for `GD`/`GS`, `99` for `MD`/`MS` data frames.
+    pub status: Status,
+    /// Sensor millisecond counter (24 bits, wraps; see [`super::timestamp_delta_ms`]).
+    pub timestamp_ms: u32,
+    /// Raw values, one per cluster from `start_step`. Values below `SensorParameters::min_range_mm`
+    /// are sensor error codes (0 is typically "no echo"), not distances.
+    pub ranges_mm: Vec<u32>,
+}
+
+impl Scan {
+    /// Scans still to come in a continuous stream (`None` for single scans). Always 0 for a
+    /// stream started with `scans = 0` (unlimited).
+    pub fn remaining_scans(&self) -> Option<u8> {
+        match self.request.mode {
+            ScanMode::Single => None,
+            ScanMode::Continuous { scans, .. } => Some(scans),
+        }
+    }
+}
+
+/// A complete, verified reply.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Reply {
+    /// Replies without a body (`SCIP2.0`, `BM`, `QT`, `RS`, `TM0`, `TM2`, the `MD`/`MS`
+    /// acknowledgement) and every reply whose status is not success.
+    Status {
+        request: Request,
+        status: Status,
+    },
+    /// `TM1` success: the sensor clock.
+    Time {
+        request: Request,
+        timestamp_ms: u32,
+    },
+    Version {
+        request: Request,
+        info: VersionInfo,
+    },
+    Parameters {
+        request: Request,
+        params: SensorParameters,
+    },
+    State {
+        request: Request,
+        state: SensorState,
+    },
+    Scan(Scan),
+}
+
+impl Reply {
+    /// The echoed command.
+    pub fn request(&self) -> Request {
+        match self {
+            Reply::Status { request, .. }
+            | Reply::Time { request, .. }
+            | Reply::Version { request, .. }
+            | Reply::Parameters { request, .. }
+            | Reply::State { request, .. } => request.clone(),
+            Reply::Scan(scan) => Request {
+                command: Command::Scan(scan.request),
+                tag: scan.tag.clone(),
+            },
+        }
+    }
+
+    pub fn status(&self) -> Status {
+        match self {
+            Reply::Status { status, .. } => *status,
+            Reply::Scan(scan) => scan.status,
+            _ => Status::OK,
+        }
+    }
+}
+
+/// An `MD`/`MS` stream the checked decoder accepts data frames for.
+#[derive(Debug, Clone)]
+struct Stream {
+    /// The request with `scans` zeroed, so frames match whatever their remaining count.
+    key: Request,
+    requested: u8,
+    last_remaining: u8,
+}
+
+impl Stream {
+    fn new(request: &Request) -> Option<Stream> {
+        let Command::Scan(scan) = request.command else {
+            return None;
+        };
+        let ScanMode::Continuous { scans, .. } = scan.mode else {
+            return None;
+        };
+        Some(Stream {
+            key: stream_key(scan, &request.tag),
+            requested: scans,
+            last_remaining: scans,
+        })
+    }
+
+    /// The echo has no sum, so a corrupt remaining count is caught only by its being
+    /// impossible: it must be 0 for unlimited streams and must decrease otherwise.
+    fn accepts(&self, remaining: u8) -> bool {
+        if self.requested == 0 {
+            remaining == 0
+        } else {
+            remaining < self.last_remaining
+        }
+    }
+}
+
+fn stream_key(scan: ScanRequest, tag: &Option<String>) -> Request {
+    Request {
+        command: Command::Scan(scan.with_remaining(0)),
+        tag: tag.clone(),
+    }
+}
+
+/// Incremental SCIP 2.0 reply decoder: [`push`](Self::push) bytes as they arrive, then pull
+/// with [`next_reply`](Self::next_reply).
+///
+/// Each error stands for one dropped reply (or garbage run); the driver counts them. After
+/// garbage, an overlong line or a lost terminator the decoder resumes at the next reply that
+/// verifies completely.
+///
+/// The echo line carries no sum, so a corrupt echo could describe a different command. In
+/// checked mode ([`ReplyDecoder::new`]) the driver registers every command it sends with
+/// [`expect`](Self::expect) and replies whose echo matches none are rejected; this is what
+/// keeps a damaged echo from passing as a valid reply. [`ReplyDecoder::unchecked`] accepts any
+/// echo (for replaying recorded streams).
+///
+/// Limits of the protocol, not of this decoder:
+/// - Two commands outstanding at once whose lines differ in one byte (`TM0`/`TM2`, two `GD`
+///   with neighbouring steps, tags `a1`/`a2`) cannot be told apart if that byte is damaged;
+///   give concurrent commands tags that differ in at least two characters, or wait for each
+///   reply.
+/// - Text values (`VV`, `II`, the `PP` model) are guarded by the 6-bit sum only, which misses a
+///   character changed by +-64 or an inserted `@`: treat them as informational. Numbers,
+///   status codes, timestamps and ranges are checked further (digits only, capitals and
+///   digits, the encoding range, exact block lengths) and do not have this gap.
+#[derive(Debug)]
+pub struct ReplyDecoder {
+    line: Vec<u8>,
+    line_overflow: bool,
+    lines: VecDeque<Vec<u8>>,
+    /// `Some(k)`: the reply is damaged; only lines from index `k` may start a valid reply.
+    resume_at: Option<usize>,
+    window_overflowed: bool,
+    out: VecDeque<Result<Reply, ScipError>>,
+    dropped: u64,
+    checked: bool,
+    pending: VecDeque<Request>,
+    streams: VecDeque<Stream>,
+}
+
+impl Default for ReplyDecoder {
+    fn default() -> Self {
+        ReplyDecoder::new()
+    }
+}
+
+impl ReplyDecoder {
+    /// A decoder that only accepts replies to commands registered with [`expect`](Self::expect).
+    pub fn new() -> ReplyDecoder {
+        ReplyDecoder {
+            line: Vec::with_capacity(MAX_LINE_LEN),
+            line_overflow: false,
+            lines: VecDeque::new(),
+            resume_at: None,
+            window_overflowed: false,
+            out: VecDeque::new(),
+            dropped: 0,
+            checked: true,
+            pending: VecDeque::new(),
+            streams: VecDeque::new(),
+        }
+    }
+
+    /// A decoder that accepts replies with any well-formed echo.
+    pub fn unchecked() -> ReplyDecoder {
+        ReplyDecoder {
+            checked: false,
+            ..ReplyDecoder::new()
+        }
+    }
+
+    /// Registers a command just sent, so its reply (and, for `MD`/`MS`, its data frames) is
+    /// accepted. Replies come in command order; a reply to a later command retires the earlier
+    /// ones whose replies were lost.
+    pub fn expect(&mut self, request: &Request) {
+        if self.pending.len() == MAX_PENDING {
+            self.pending.pop_front();
+        }
+        self.pending.push_back(request.clone());
+    }
+
+    /// Forgets partial input, queued output and expectations (e.g. after reopening the port).
+    pub fn reset(&mut self) {
+        *self = ReplyDecoder {
+            checked: self.checked,
+            dropped: self.dropped,
+            ..ReplyDecoder::new()
+        };
+    }
+
+    /// Replies or errors discarded because the caller did not pull them in time.
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+
+    pub fn push(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            if b == b'\n' {
+                let line = std::mem::take(&mut self.line);
+                if std::mem::take(&mut self.line_overflow) {
+                    self.damage(ScipError::LineTooLong);
+                } else {
+                    self.on_line(line);
+                }
+            } else if self.line.len() < MAX_LINE_LEN {
+                self.line.push(b);
+            } else {
+                self.line_overflow = true;
+            }
+        }
+    }
+
+    /// The next reply or error, oldest first.
+    pub fn next_reply(&mut self) -> Option<Result<Reply, ScipError>> {
+        self.out.pop_front()
+    }
+
+    fn emit(&mut self, item: Result<Reply, ScipError>) {
+        if self.out.len() == MAX_QUEUED {
+            self.out.pop_front();
+            self.dropped += 1;
+        }
+        self.out.push_back(item);
+    }
+
+    fn damage(&mut self, error: ScipError) {
+        self.emit(Err(error));
+        self.resume_at = Some(self.lines.len());
+    }
+
+    fn on_line(&mut self, line: Vec<u8>) {
+        if line.is_empty() {
+            self.finish();
+            return;
+        }
+        if self.lines.len() == MAX_REPLY_LINES {
+            // Slide instead of discarding until the next empty line: a valid reply right
+            // after the garbage must still be found.
+            self.lines.pop_front();
+            if !self.window_overflowed {
+                self.window_overflowed = true;
+                self.emit(Err(ScipError::ReplyTooLong {
+                    max: MAX_REPLY_LINES,
+                }));
+            }
+            self.resume_at = Some(self.resume_at.map_or(0, |k| k.saturating_sub(1)));
+        }
+        self.lines.push_back(line);
+    }
+
+    fn finish(&mut self) {
+        self.window_overflowed = false;
+        if self.lines.is_empty() {
+            // Stray empty lines (e.g. the tail of a dropped reply) carry nothing.
+            self.resume_at = None;
+            return;
+        }
+        let lines: Vec<Vec<u8>> = self.lines.drain(..).collect();
+        let search_from = match self.resume_at.take() {
+            Some(k) => k,
+            None => match self.accept(&lines) {
+                Ok(reply) => {
+                    self.emit(Ok(reply));
+                    return;
+                }
+                Err(e) => {
+                    self.emit(Err(e));
+                    1
+                }
+            },
+        };
+        // A reply whose terminator was lost merges with the next one; the next one is the
+        // suffix that starts with an echo and verifies completely.
+        for k in search_from..lines.len() {
+            let Some(tail) = lines.get(k..) else { break };
+            let starts_with_echo = tail.first().is_some_and(|l| Request::parse(l).is_ok());
+            if starts_with_echo && let Ok(reply) = self.accept(tail) {
+                self.emit(Ok(reply));
+                return;
+            }
+        }
+    }
+
+    fn accept(&mut self, lines: &[Vec<u8>]) -> Result<Reply, ScipError> {
+        let reply = parse_reply(lines)?;
+        self.check_echo(&reply)?;
+        Ok(reply)
+    }
+
+    /// Checked mode: the echo must match a command sent. Mutates the expectations only on
+    /// success, so trying several candidate suffixes is harmless.
+    fn check_echo(&mut self, reply: &Reply) -> Result<(), ScipError> {
+        if !self.checked {
+            return Ok(());
+        }
+        if let Reply::Scan(scan) = reply
+            && let ScanMode::Continuous {
+                scans: remaining, ..
+            } = scan.request.mode
+        {
+            let key = stream_key(scan.request, &scan.tag);
+            if let Some(i) = self.streams.iter().position(|s| s.key == key) {
+                let Some(stream) = self.streams.get_mut(i) else {
+                    return Err(ScipError::UnexpectedEcho);
+                };
+                if !stream.accepts(remaining) {
+                    return Err(ScipError::UnexpectedEcho);
+                }
+                stream.last_remaining = remaining;
+                if stream.requested != 0 && remaining == 0 {
+                    self.streams.remove(i);
+                }
+                return Ok(());
+            }
+            // The acknowledgement was lost: the first data frame starts the stream.
+            let found = self
+                .pending
+                .iter()
+                .enumerate()
+                .find_map(|(i, p)| Stream::new(p).filter(|s| s.key == key).map(|s| (i, s)));
+            let Some((i, mut stream)) = found else {
+                return Err(ScipError::UnexpectedEcho);
+            };
+            if !stream.accepts(remaining) {
+                return Err(ScipError::UnexpectedEcho);
+            }
+            self.pending.drain(..=i);
+            stream.last_remaining = remaining;
+            if !(stream.requested != 0 && remaining == 0) {
+                self.add_stream(stream);
+            }
+            return Ok(());
+        }
+        let request = reply.request();
+        let i = self
+            .pending
+            .iter()
+            .position(|p| *p == request)
+            .ok_or(ScipError::UnexpectedEcho)?;
+        self.pending.drain(..=i);
+        match request.command {
+            Command::LaserOff | Command::Reset => self.streams.clear(),
+            Command::Scan(_) if reply.status().is_ok() => {
+                if let Some(stream) = Stream::new(&request) {
+                    self.streams.retain(|s| s.key != stream.key);
+                    self.add_stream(stream);
+                }
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    fn add_stream(&mut self, stream: Stream) {
+        if self.streams.len() == MAX_STREAMS {
+            self.streams.pop_front();
+        }
+        self.streams.push_back(stream);
+    }
+}
+
+/// Parses one reply (its lines, without the final empty line).
+fn parse_reply(lines: &[Vec<u8>]) -> Result<Reply, ScipError> {
+    let (echo, rest) = lines.split_first().ok_or(ScipError::MissingLine("echo"))?;
+    let request = Request::parse(echo)?;
+    let (status_line, body) = rest.split_first().ok_or(ScipError::MissingLine("status"))?;
+    let status = Status::parse_line(status_line)?;
+    // Body lines are numbered from 2 in errors: 0 is the echo, 1 the status.
+    let ok = status.is_ok();
+    match request.command {
+        Command::Version if ok => {
+            let fields = parse_fields(body)?;
+            let info = VersionInfo {
+                vendor: field(&fields, "VEND")?,
+                product: field(&fields, "PROD")?,
+                firmware: field(&fields, "FIRM")?,
+                protocol: field(&fields, "PROT")?,
+                serial: field(&fields, "SERI")?,
+            };
+            Ok(Reply::Version { request, info })
+        }
+        Command::Parameters if ok => {
+            let fields = parse_fields(body)?;
+            let params = SensorParameters {
+                model: field(&fields, "MODL")?,
+                min_range_mm: number(&fields, "DMIN")?,
+                max_range_mm: number(&fields, "DMAX")?,
+                steps_per_revolution: number(&fields, "ARES")?,
+                first_step: number(&fields, "AMIN")?,
+                last_step: number(&fields, "AMAX")?,
+                front_step: number(&fields, "AFRT")?,
+                scan_rpm: number(&fields, "SCAN")?,
+            };
+            Ok(Reply::Parameters { request, params })
+        }
+        Command::State if ok => {
+            let fields = parse_fields(body)?;
+            let state = SensorState {
+                model: field(&fields, "MODL")?,
+                laser: field(&fields, "LASR")?,
+                scan_speed: field(&fields, "SCSP")?,
+                measurement_mode: field(&fields, "MESM")?,
+                bit_rate: field(&fields, "SBPS")?,
+                time: field(&fields, "TIME")?,
+                status: field(&fields, "STAT")?,
+            };
+            Ok(Reply::State { request, state })
+        }
+        Command::Time(TimeMode::Read) if ok => {
+            let (line, tail) = body
+                .split_first()
+                .ok_or(ScipError::MissingLine("timestamp"))?;
+            if !tail.is_empty() {
+                return Err(ScipError::TrailingLines(tail.len()));
+            }
+            let timestamp_ms = parse_timestamp(line, 2)?;
+            Ok(Reply::Time {
+                request,
+                timestamp_ms,
+            })
+        }
+        Command::Scan(scan) => match (scan.mode, status) {
+            (ScanMode::Single, Status::OK) | (ScanMode::Continuous { .. }, Status::SCAN_DATA) => {
+                parse_scan(scan, request.tag, status, body).map(Reply::Scan)
+            }
+            _ => no_body(Reply::Status { request, status }, body),
+        },
+        _ => no_body(Reply::Status { request, status }, body),
+    }
+}
+
+fn no_body(reply: Reply, body: &[Vec<u8>]) -> Result<Reply, ScipError> {
+    if body.is_empty() {
+        Ok(reply)
+    } else {
+        Err(ScipError::TrailingLines(body.len()))
+    }
+}
+
+fn parse_timestamp(line: &[u8], index: usize) -> Result<u32, ScipError> {
+    let content = check_summed_line(line, index)?;
+    if content.len() != 4 {
+        return Err(ScipError::BadTimestampLine);
+    }
+    decode_value(content)
+}
+
+fn parse_scan(
+    request: ScanRequest,
+    tag: Option<String>,
+    status: Status,
+    body: &[Vec<u8>],
+) -> Result<Scan, ScipError> {
+    let (ts_line, blocks) = body
+        .split_first()
+        .ok_or(ScipError::MissingLine("timestamp"))?;
+    let timestamp_ms = parse_timestamp(ts_line, 2)?;
+    let expected = request.data_len();
+    if blocks.is_empty() {
+        return Err(ScipError::MissingLine("data"));
+    }
+    let mut data = Vec::with_capacity(expected.min(blocks.len() * BLOCK_LEN));
+    let last = blocks.len() - 1;
+    for (i, line) in blocks.iter().enumerate() {
+        let content = check_summed_line(line, i + 3)?;
+        let len = content.len();
+        // Only the last block may be short; this also catches inserted or deleted characters
+        // whose value is a multiple of 64, which the 6-bit sum cannot see.
+        if len == 0 || len > BLOCK_LEN || (i != last && len != BLOCK_LEN) {
+            return Err(ScipError::BadBlockLength { block: i, len });
+        }
+        data.extend_from_slice(content);
+        if data.len() > expected {
+            return Err(ScipError::DataLengthMismatch {
+                expected,
+                actual: data.len(),
+            });
+        }
+    }
+    if data.len() != expected {
+        return Err(ScipError::DataLengthMismatch {
+            expected,
+            actual: data.len(),
+        });
+    }
+    let ranges_mm = data
+        .chunks_exact(request.encoding.width())
+        .map(decode_value)
+        .collect::<Result<Vec<u32>, ScipError>>()?;
+    Ok(Scan {
+        request,
+        tag,
+        status,
+        timestamp_ms,
+        ranges_mm,
+    })
+}
+
+/// `KEY:value;sum` lines. The sum covers `KEY:value`, not the `;` (SCIP 2.0 spec; e.g.
+/// `DMIN:20;4`).
+fn parse_fields(body: &[Vec<u8>]) -> Result<Vec<(String, String)>, ScipError> {
+    body.iter()
+        .enumerate()
+        .map(|(i, line)| {
+            let (&found, rest) = line.split_last().ok_or(ScipError::BadParameterLine)?;
+            let content = rest.strip_suffix(b";").ok_or(ScipError::BadParameterLine)?;
+            let expected = super::checksum(content);
+            if found != expected {
+                return Err(ScipError::BadChecksum {
+                    line: i + 2,
+                    expected,
+                    found,
+                });
+            }
+            let colon = content
+                .iter()
+                .position(|&b| b == b':')
+                .ok_or(ScipError::BadParameterLine)?;
+            let (key, value) = content.split_at(colon);
+            let value = value.get(1..).unwrap_or_default();
+            // Capitals and digits only: a lower-case letter is a digit with bit 6 flipped.
+            if key.is_empty()
+                || !key
+                    .iter()
+                    .all(|&b| b.is_ascii_uppercase() || b.is_ascii_digit())
+            {
+                return Err(ScipError::BadParameterLine);
+            }
+            if !value.iter().all(|&b| (0x20..=0x7e).contains(&b)) {
+                return Err(ScipError::InvalidText);
+            }
+            // Both checked ASCII above.
+            let key = String::from_utf8(key.to_vec()).map_err(|_| ScipError::InvalidText)?;
+            let value = String::from_utf8(value.to_vec()).map_err(|_| ScipError::InvalidText)?;
+            Ok((key, value))
+        })
+        .collect()
+}
+
+fn field(fields: &[(String, String)], key: &'static str) -> Result<String, ScipError> {
+    fields
+        .iter()
+        .find(|(k, _)| k == key)
+        .map(|(_, v)| v.clone())
+        .ok_or(ScipError::MissingParameter(key))
+}
+
+fn number(fields: &[(String, String)], key: &'static str) -> Result<u32, ScipError> {
+    let value = field(fields, key)?;
+    // Digits only (no sign, no spaces): `parse` alone would accept "+20".
+    if value.is_empty() || !value.bytes().all(|b| b.is_ascii_digit()) {
+        return Err(ScipError::BadParameterValue { key });
+    }
+    value
+        .parse()
+        .map_err(|_| ScipError::BadParameterValue { key })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scip::device::{continuous_scan_frame, single_scan_reply, status_reply};
+    use crate::scip::{RangeEncoding, TimeMode};
+
+    fn drain(d: &mut ReplyDecoder) -> Vec<Result<Reply, ScipError>> {
+        std::iter::from_fn(|| d.next_reply()).collect()
+    }
+
+    fn gd() -> Request {
+        Request::parse(b"GD0000000401").unwrap()
+    }
+
+    fn gd_bytes(ts: u32) -> Vec<u8> {
+        single_scan_reply(b"GD0000000401", ts, &[100, 200, 300, 400, 500]).unwrap()
+    }
+
+    #[test]
+    fn decodes_a_hand_written_reply_split_anywhere() {
+        // GS 0000..0001: values 1234 ("CB") and 4095 ("oo"); block "CBoo" sums to 0x163 ->
+        // 0x23 + 0x30 = 'S'. Timestamp "0000" sums to 0xc0 -> '0'.
+        let bytes = b"GS0000000101\n00P\n00000\nCBooS\n\n";
+        for split in 0..bytes.len() {
+            let mut d = ReplyDecoder::unchecked();
+            d.push(&bytes[..split]);
+            d.push(&bytes[split..]);
+            let replies = drain(&mut d);
+            let [Ok(Reply::Scan(scan))] = replies.as_slice() else {
+                panic!("{replies:?}")
+            };
+            assert_eq!(scan.request.encoding, RangeEncoding::TwoChar);
+            assert_eq!(scan.ranges_mm, vec![1234, 4095]);
+            assert_eq!(scan.timestamp_ms, 0);
+        }
+    }
+
+    #[test]
+    fn a_scan_with_one_bad_line_sum_is_an_error_not_data() {
+        let mut bytes = gd_bytes(9);
+        // The data block is the fourth line; corrupt its sum character.
+        let line_starts: Vec<usize> = std::iter::once(0)
+            .chain(
+                bytes
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, b)| **b == b'\n')
+                    .map(|(i, _)| i + 1),
+            )
+            .collect();
+        let sum_at = line_starts[4] - 2;
+        bytes[sum_at] = if bytes[sum_at] == b'0' { b'1' } else { b'0' };
+        let mut d = ReplyDecoder::new();
+        d.expect(&gd());
+        d.expect(&gd());
+        d.push(&bytes);
+        d.push(&gd_bytes(10));
+        let replies = drain(&mut d);
+        assert!(
+            matches!(replies[0], Err(ScipError::BadChecksum { line: 3, .. })),
+            "{replies:?}"
+        );
+        let Ok(Reply::Scan(scan)) = &replies[1] else {
+            panic!("{replies:?}")
+        };
+        assert_eq!(scan.timestamp_ms, 10);
+        assert_eq!(replies.len(), 2);
+    }
+
+    #[test]
+    fn lost_terminator_loses_only_the_damaged_reply() {
+        let mut bytes = gd_bytes(1);
+        bytes.pop(); // the empty line's LF
+        bytes.extend(gd_bytes(2));
+        let mut d = ReplyDecoder::new();
+        d.expect(&gd());
+        d.expect(&gd());
+        d.push(&bytes);
+        let replies = drain(&mut d);
+        assert_eq!(replies.len(), 2, "{replies:?}");
+        assert!(replies[0].is_err());
+        let Ok(Reply::Scan(scan)) = &replies[1] else {
+            panic!("{replies:?}")
+        };
+        assert_eq!(scan.timestamp_ms, 2);
+    }
+
+    #[test]
+    fn garbage_and_overlong_lines_are_errors_then_decoding_resumes() {
+        let mut d = ReplyDecoder::unchecked();
+        d.push(&[0xAA; 1000]);
+        d.push(b"\n");
+        d.push(b"noise\nmore noise\n");
+        d.push(&status_reply(b"BM", Status::OK));
+        let replies = drain(&mut d);
+        assert_eq!(replies[0], Err(ScipError::LineTooLong));
+        assert_eq!(
+            replies.last(),
+            Some(&Ok(Reply::Status {
+                request: Request::new(Command::LaserOn),
+                status: Status::OK
+            }))
+        );
+    }
+
+    #[test]
+    fn endless_lines_without_terminator_slide_the_window() {
+        let mut d = ReplyDecoder::unchecked();
+        for _ in 0..1000 {
+            d.push(b"xyz\n");
+        }
+        d.push(&status_reply(b"QT", Status::OK));
+        let replies = drain(&mut d);
+        assert_eq!(
+            replies[0],
+            Err(ScipError::ReplyTooLong {
+                max: MAX_REPLY_LINES
+            })
+        );
+        assert_eq!(replies.len(), 2);
+        assert!(replies[1].is_ok());
+        assert!(d.lines.is_empty());
+    }
+
+    #[test]
+    fn error_status_replies_are_values() {
+        let mut d = ReplyDecoder::new();
+        let md = Request::parse(b"MD0000000401000").unwrap();
+        d.expect(&md);
+        // "0A" sums to 0x71 -> 0x31 + 0x30 = 'a'.
+        d.push(b"MD0000000401000\n0Aa\n\n");
+        assert_eq!(
+            drain(&mut d),
+            vec![Ok(Reply::Status {
+                request: md,
+                status: Status(*b"0A")
+            })]
+        );
+    }
+
+    #[test]
+    fn md_frames_need_a_matching_stream_and_a_falling_count() {
+        let md = Request::parse(b"MD0000000401003").unwrap();
+        let frame = |remaining| {
+            continuous_scan_frame(b"MD0000000401003", remaining, 5, &[1, 2, 3, 4, 5]).unwrap()
+        };
+        let mut d = ReplyDecoder::new();
+        d.push(&frame(2));
+        assert_eq!(drain(&mut d), vec![Err(ScipError::UnexpectedEcho)]);
+        d.expect(&md);
+        // The acknowledgement was lost: the first frame still starts the stream.
+        d.push(&frame(2));
+        d.push(&frame(2)); // repeated count: impossible, rejected
+        d.push(&frame(0));
+        d.push(&frame(0)); // after the last frame the stream is over
+        let replies = drain(&mut d);
+        assert!(matches!(&replies[0], Ok(Reply::Scan(s)) if s.remaining_scans() == Some(2)));
+        assert_eq!(replies[1], Err(ScipError::UnexpectedEcho));
+        assert!(matches!(&replies[2], Ok(Reply::Scan(s)) if s.remaining_scans() == Some(0)));
+        assert_eq!(replies[3], Err(ScipError::UnexpectedEcho));
+    }
+
+    #[test]
+    fn laser_off_ends_streams() {
+        let md = Request::parse(b"MD0000000401000").unwrap();
+        let qt = Request::new(Command::LaserOff);
+        let frame = continuous_scan_frame(b"MD0000000401000", 0, 5, &[1, 2, 3, 4, 5]).unwrap();
+        let mut d = ReplyDecoder::new();
+        d.expect(&md);
+        d.push(&status_reply(b"MD0000000401000", Status::OK));
+        d.push(&frame);
+        d.expect(&qt);
+        d.push(&status_reply(b"QT", Status::OK));
+        d.push(&frame);
+        let replies = drain(&mut d);
+        assert_eq!(replies.len(), 4);
+        assert!(replies[..3].iter().all(Result::is_ok));
+        assert_eq!(replies[3], Err(ScipError::UnexpectedEcho));
+    }
+
+    #[test]
+    fn structural_checks_catch_what_the_six_bit_sum_cannot() {
+        let good = gd_bytes(3);
+        let data_line = good.split(|&b| b == b'\n').nth(3).unwrap().to_vec();
+        // Inserting '@' (0x40, a multiple of 64) keeps the sum; the length check catches it.
+        let mut with_at = data_line.clone();
+        with_at.insert(1, b'@');
+        // Flipping bit 6 keeps the sum; the character range check catches it.
+        let mut flipped = data_line.clone();
+        flipped[0] ^= 0x40;
+        for bad_line in [with_at, flipped] {
+            let bytes = [
+                b"GD0000000401\n00P\n".as_slice(),
+                &good[17..23],
+                &bad_line,
+                b"\n\n",
+            ]
+            .concat();
+            let mut d = ReplyDecoder::unchecked();
+            d.push(&bytes);
+            let replies = drain(&mut d);
+            assert_eq!(replies.len(), 1);
+            assert!(replies[0].is_err(), "{replies:?}");
+        }
+    }
+
+    #[test]
+    fn tm1_and_status_only_replies() {
+        let mut d = ReplyDecoder::new();
+        let tm0 = Request::new(Command::Time(TimeMode::Enter));
+        d.expect(&tm0);
+        d.push(b"TM0\n00P\n\n");
+        assert_eq!(
+            drain(&mut d),
+            vec![Ok(Reply::Status {
+                request: tm0,
+                status: Status::OK
+            })]
+        );
+        let mut d = ReplyDecoder::unchecked();
+        d.push(b"TM1\n00P\n\n");
+        assert_eq!(
+            drain(&mut d),
+            vec![Err(ScipError::MissingLine("timestamp"))]
+        );
+        d.push(b"BM\n00P\nextra\n\n");
+        assert_eq!(drain(&mut d), vec![Err(ScipError::TrailingLines(1))]);
+    }
+
+    #[test]
+    fn parameter_lines_with_bad_sums_are_rejected() {
+        let mut d = ReplyDecoder::unchecked();
+        d.push(b"PP\n00P\nMODL:X;0\nDMIN:20;5\n\n");
+        let replies = drain(&mut d);
+        assert!(
+            matches!(replies[0], Err(ScipError::BadChecksum { .. })),
+            "{replies:?}"
+        );
+    }
+}
