@@ -52,6 +52,7 @@
 #![forbid(unsafe_code)]
 
 mod config;
+pub mod devices;
 mod error;
 mod laser;
 mod sim;
@@ -59,6 +60,7 @@ pub mod vision;
 mod world;
 
 pub use config::{BaseConfig, CameraConfig, LidarConfig, OdometryConfig};
+pub use devices::{BaseDevice, LaserDevice, WheelCommand};
 pub use error::{WorldError, WorldErrorKind};
 pub use laser::Laser;
 pub use sim::{Collision, OdometryReading, Sim, SimConfig, StepOutcome, Systematic};

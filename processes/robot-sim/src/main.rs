@@ -1,0 +1,26 @@
+//! `robot-sim`: see `robot-sim --help` and the crate documentation.
+#![forbid(unsafe_code)]
+
+use clap::Parser;
+use robot_sim::{Args, Outcome, check, exit_code, run};
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    runtime::logging::init(args.common.log_format);
+    let outcome = check(&args).and_then(|()| {
+        let shutdown = runtime::Shutdown::install()?;
+        run(&args, shutdown)
+    });
+    match &outcome {
+        Ok(Outcome::Collision { t_s, pose }) => eprintln!(
+            "robot-sim: collision at t = {t_s:.2} s, pose x = {:.3} m, y = {:.3} m, theta = {:.1} deg",
+            pose.x,
+            pose.y,
+            pose.theta.to_degrees()
+        ),
+        Err(e) => eprintln!("robot-sim: {e:#}"),
+        Ok(_) => {}
+    }
+    ExitCode::from(exit_code(&outcome))
+}
