@@ -139,6 +139,16 @@ pub struct IntegrationConfig {
     /// Scans whose representative points are integrated, the current one included (default 10,
     /// one second at 10 Hz, as in the paper).
     pub scans: usize,
+    /// A return whose two neighbouring beams both miss it by more than this (or are no-returns)
+    /// is an isolated spurious return and is not a sector's representative point (default
+    /// 0.15 m; 0 keeps every return). Without it, one speckle near the robot is the nearest
+    /// point of its sector for ten scans and pushes the navigator off its path.
+    #[serde(default = "default_isolated_return_m")]
+    pub isolated_return_m: f64,
+}
+
+fn default_isolated_return_m() -> f64 {
+    0.15
 }
 
 impl Default for IntegrationConfig {
@@ -146,6 +156,7 @@ impl Default for IntegrationConfig {
         IntegrationConfig {
             sectors: 72,
             scans: 10,
+            isolated_return_m: default_isolated_return_m(),
         }
     }
 }
@@ -161,6 +172,11 @@ impl IntegrationConfig {
             (1..=100).contains(&self.scans),
             "integration.scans",
             "must be in 1..=100",
+        )?;
+        require(
+            self.isolated_return_m.is_finite() && self.isolated_return_m >= 0.0,
+            "integration.isolated_return_m",
+            "must be finite and >= 0",
         )?;
         Ok(())
     }

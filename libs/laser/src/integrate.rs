@@ -36,6 +36,7 @@ pub struct ScanIntegrator {
     history: VecDeque<Stored>,
     current: SectorScan,
     out: SectorScan,
+    isolated_return_m: f64,
 }
 
 impl ScanIntegrator {
@@ -53,6 +54,7 @@ impl ScanIntegrator {
             history: VecDeque::with_capacity(cfg.scans),
             current: SectorScan::new(layout),
             out: SectorScan::new(layout),
+            isolated_return_m: cfg.isolated_return_m,
         }
     }
 
@@ -75,7 +77,16 @@ impl ScanIntegrator {
         let laser_now = odom_pose.compose(&self.mount);
 
         self.current.clear();
-        for b in scan.beams.iter().filter(|b| b.is_return()) {
+        let beams = &scan.beams;
+        let gap = self.isolated_return_m;
+        for (i, b) in beams.iter().enumerate().filter(|(_, b)| b.is_return()) {
+            let near = |j: Option<usize>| {
+                j.and_then(|j| beams.get(j))
+                    .is_some_and(|n| n.is_return() && (n.rho_m - b.rho_m).abs() <= gap)
+            };
+            if gap > 0.0 && !near(i.checked_sub(1)) && !near(i.checked_add(1)) {
+                continue;
+            }
             self.current.insert_polar(b.rho_m, b.theta_rad, b.point());
         }
         let mut stored = if self.history.len() >= self.scans {
@@ -152,10 +163,42 @@ mod tests {
         let mut c = LaserConfig::default();
         c.integration.scans = scans;
         c.integration.sectors = sectors;
+        // These scans are a few hand-placed points: no neighbours to tell speckle from objects.
+        c.integration.isolated_return_m = 0.0;
         c.mount.x_m = mount.x;
         c.mount.y_m = mount.y;
         c.mount.theta_rad = mount.theta;
         c
+    }
+
+    /// A lone short return among wall returns is speckle, not the sector's nearest point; two
+    /// adjacent returns at the same range are an object and stay.
+    #[test]
+    fn isolated_returns_are_not_representative_points() {
+        let mut c = cfg(1, 8, Pose2::IDENTITY);
+        c.integration.isolated_return_m = 0.15;
+        let mut integ = ScanIntegrator::new(&c).unwrap();
+        // A wall 3 m ahead seen by 21 beams over +-10 deg; beam 5 reads 0.4 m (speckle).
+        let mut pts: Vec<(f64, f64)> = (-10..=10)
+            .map(|d| {
+                let a = f64::from(d).to_radians();
+                (3.0 * a.cos(), 3.0 * a.sin())
+            })
+            .collect();
+        let a = f64::from(-5).to_radians();
+        pts[5] = (0.4 * a.cos(), 0.4 * a.sin());
+        let out = integ.step(&Pose2::IDENTITY, &scan_of(&pts)).unwrap();
+        let nearest = out.points().map(|p| p.norm()).fold(f64::INFINITY, f64::min);
+        assert!(nearest > 2.9, "speckle kept: nearest {nearest}");
+        // Two adjacent beams at 0.4 m: an object.
+        let b = f64::from(-4).to_radians();
+        pts[6] = (0.42 * b.cos(), 0.42 * b.sin());
+        let out = integ.step(&Pose2::IDENTITY, &scan_of(&pts)).unwrap();
+        let nearest = out.points().map(|p| p.norm()).fold(f64::INFINITY, f64::min);
+        assert!(
+            (nearest - 0.4).abs() < 1e-9,
+            "object dropped: nearest {nearest}"
+        );
     }
 
     /// Hand-computed: a point 2 m ahead at odom (0,0,0), after the robot moved to (1,0,pi/2),

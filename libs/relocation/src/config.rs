@@ -66,9 +66,14 @@ fn positive(field: &'static str, value: f64) -> Result<f64, ConfigError> {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OdometryNoise {
-    /// rad^2 per rad^2 of rotation (alpha1; default 0.05^2: 5 % of the rotation, one sigma).
+    /// rad^2 per rad^2 of rotation (alpha1; default 0.08^2: 8 % of the rotation, one sigma).
+    /// Larger than the white slip alone, to cover the systematic wheelbase error (UMBmark Eb,
+    /// 2 % one sigma on the simulated base) that turning in place accumulates linearly.
     pub rot_per_rot: f64,
-    /// rad^2 per m^2 of translation (alpha2; default 0.02^2: 0.02 rad per metre).
+    /// rad^2 per m^2 of translation (alpha2; default 0.015, about 0.12 rad per metre of one
+    /// increment). Fitted to the simulated base's default wheel slip (2e-5 m^2 per metre per
+    /// wheel, wheelbase 0.33 m) at 10 Hz and 0.25 m/s: the heading random walk of a drive is
+    /// the largest odometry error there is. Refit on the real base.
     pub rot_per_trans: f64,
     /// m^2 per m^2 of translation (alpha3; default 0.03^2: 3 % of the distance).
     pub trans_per_trans: f64,
@@ -79,8 +84,8 @@ pub struct OdometryNoise {
 impl Default for OdometryNoise {
     fn default() -> Self {
         OdometryNoise {
-            rot_per_rot: 0.05 * 0.05,
-            rot_per_trans: 0.02 * 0.02,
+            rot_per_rot: 0.08 * 0.08,
+            rot_per_trans: 0.015,
             trans_per_trans: 0.03 * 0.03,
             trans_per_rot: 0.01 * 0.01,
         }

@@ -1,0 +1,176 @@
+//! The process config: serde structs with `deny_unknown_fields` and documented defaults, then
+//! [`Config::validate`] without I/O (STYLE.md, "Errors and config").
+
+use laser::{HoleConfig, LaserConfig, LaserMount};
+use relocation::RelocationConfig;
+use serde::{Deserialize, Serialize};
+use std::time::Duration;
+
+/// A config value that cannot be used, naming the field.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    #[error("laser: {0}")]
+    Laser(#[from] laser::ConfigError),
+    #[error("relocation: {0}")]
+    Relocation(#[from] relocation::ConfigError),
+    #[error("{field}: {reason}")]
+    OutOfRange {
+        field: &'static str,
+        reason: &'static str,
+    },
+}
+
+fn require(ok: bool, field: &'static str, reason: &'static str) -> Result<(), ConfigError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(ConfigError::OutOfRange { field, reason })
+    }
+}
+
+/// `deploy/config/door-relocation.toml`. Every key is optional; the defaults are documented on
+/// each field.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// Predict with odometry but never correct with laser holes (the paper's baseline; also the
+    /// `--no-relocation` flag). Default false.
+    pub no_relocation: bool,
+    /// An `odometry` sample must arrive within this, or the missed deadline is counted and the
+    /// heartbeat says degraded (default 300 ms: three odometry periods).
+    pub odometry_deadline_ms: u64,
+    /// The tracker state is saved after every planar scan and at least this often while it is
+    /// only predicted (default 1000 ms). 0 saves on every odometry sample.
+    pub save_period_ms: u64,
+    /// A saved state older than this at start is not resumed: the odometry it refers to is
+    /// gone (default 30000 ms). A state from before a reboot is never resumed.
+    pub max_restore_age_ms: u64,
+    /// A door observation taken longer than this before the newest odometry is ignored
+    /// (default 5000 ms).
+    pub max_observation_age_ms: u64,
+    /// A planar scan whose time is farther than this from the newest odometry is skipped
+    /// (default 1000 ms).
+    pub max_planar_age_ms: u64,
+    /// The tracker is re-anchored instead of predicted when the odometry pose moves farther than
+    /// this plus 1 m per second between two samples: the odometry was reset (default 1.0 m).
+    pub max_odometry_jump_m: f64,
+    /// Odometry samples kept to place a door observation at its own time (default 64: 6.4 s at
+    /// 10 Hz).
+    pub odometry_history: usize,
+    /// The laser mount `x_RL` (default 0.15 m forward); must be the one scan-correction uses.
+    pub mount: LaserMount,
+    /// The hole detector (default: 0.3 m margin beyond the door line, median of 3, holes of
+    /// 0.7 to 1.1 m).
+    pub holes: HoleConfig,
+    /// The door EKF: odometry and laser noise, chi-square gate, goal distance, status rules.
+    pub relocation: RelocationConfig,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            no_relocation: false,
+            odometry_deadline_ms: 300,
+            save_period_ms: 1000,
+            max_restore_age_ms: 30_000,
+            max_observation_age_ms: 5000,
+            max_planar_age_ms: 1000,
+            max_odometry_jump_m: 1.0,
+            odometry_history: 64,
+            mount: LaserMount::default(),
+            holes: HoleConfig::default(),
+            relocation: RelocationConfig::default(),
+        }
+    }
+}
+
+impl Config {
+    pub fn validate(self) -> Result<Self, ConfigError> {
+        self.laser().validate()?;
+        self.relocation.validate()?;
+        require(
+            (10..=10_000).contains(&self.odometry_deadline_ms),
+            "odometry_deadline_ms",
+            "must be 10 to 10000",
+        )?;
+        require(
+            self.save_period_ms <= 60_000,
+            "save_period_ms",
+            "must be at most 60000",
+        )?;
+        require(
+            self.max_observation_age_ms > 0,
+            "max_observation_age_ms",
+            "must be > 0",
+        )?;
+        require(
+            self.max_planar_age_ms > 0,
+            "max_planar_age_ms",
+            "must be > 0",
+        )?;
+        require(
+            self.max_odometry_jump_m.is_finite() && self.max_odometry_jump_m > 0.0,
+            "max_odometry_jump_m",
+            "must be > 0",
+        )?;
+        require(
+            (2..=10_000).contains(&self.odometry_history),
+            "odometry_history",
+            "must be 2 to 10000",
+        )?;
+        Ok(self)
+    }
+
+    /// The laser crate's config (its integration part is unused here).
+    pub fn laser(&self) -> LaserConfig {
+        LaserConfig {
+            mount: self.mount,
+            holes: self.holes,
+            ..LaserConfig::default()
+        }
+    }
+
+    pub fn odometry_deadline(&self) -> Duration {
+        Duration::from_millis(self.odometry_deadline_ms)
+    }
+
+    /// The validated config as TOML, for `--check-config`.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_else(|e| format!("# cannot print the config: {e}\n"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_round_trip() {
+        let c = Config::default().validate().unwrap();
+        let back: Config = toml::from_str(&c.to_toml()).unwrap();
+        assert_eq!(back, c);
+    }
+
+    #[test]
+    fn bad_values_are_named() {
+        let e = |c: Config| c.validate().unwrap_err().to_string();
+        let mut c = Config::default();
+        c.relocation.gate_probability = 0.5;
+        assert!(e(c).contains("gate_probability"));
+        c = Config::default();
+        c.holes.median_window = 2;
+        assert!(e(c).contains("holes.median_window"));
+        c = Config {
+            odometry_deadline_ms: 0,
+            ..Config::default()
+        };
+        assert!(e(c).contains("odometry_deadline_ms"));
+        assert!(toml::from_str::<Config>("no_relocaton = true").is_err());
+        let partial: Config =
+            toml::from_str("no_relocation = true\n[relocation]\ngoal_distance_m = 2.0\n").unwrap();
+        assert!(partial.no_relocation);
+        assert_eq!(partial.relocation.goal_distance_m, 2.0);
+        assert_eq!(partial.relocation.gate_probability, 0.99);
+    }
+}

@@ -1,0 +1,254 @@
+//! `door-relocation`: the door EKF as a process (DESIGN.md section 5, "Door EKF" and "Hole
+//! detector"; the paper's relocation section).
+//!
+//! Reads:
+//! - `door/vision` ([`DoorObservation`], per camera frame): the first observation with a door
+//!   (source vision or model) starts the tracker with `x0 = door_in_robot`, `P0 = covariance`,
+//!   placed at the odometry pose of the observation's stamp and predicted to the newest
+//!   odometry at once. Later observations are ignored while tracking; a lost tracker is started
+//!   again from the next one.
+//! - `odometry` ([`Odometry`], 10 Hz): waited for with a deadline (`odometry_deadline_ms`,
+//!   default 300 ms). Every sample predicts the tracker, `predict_odometry(prev, new)` with the
+//!   poses of consecutive samples, and publishes an estimate.
+//! - `scan/planar` ([`PlanarScan`], 1 Hz): the hole detector runs on it with the predicted door
+//!   (for its distance filter); each hole becomes a `DoorMeasurement` from its flanks, measured
+//!   at the scan's robot pose and re-expressed in the robot frame of the latest odometry (the
+//!   frame the EKF state is in) through the odometry between the two; the chi-square-gated
+//!   update follows. With `--no-relocation` the scans are counted (and their holes) but never
+//!   update the tracker.
+//!
+//! Writes `door/estimate` ([`DoorEstimate`], one per odometry sample, 10 Hz): the door in the
+//! robot frame, covariance, goal beyond the door, status (tracker unknown -> `Predicted`, open,
+//! closed, lost; `Unknown` with no pose while there is no tracker yet), the width (vision's
+//! until the first relocation, then the accepted hole's), `last_mahalanobis_d2` (of the last
+//! accepted hole, `f64::MAX` before one), and the planar scans, holes and relocations counted
+//! since the first start (they survive restarts). It carries the odometry sample's trace plus
+//! this stage's `received` / `published` stamps, and `header.stamp_ns` is the odometry
+//! sample's.
+//!
+//! Restart: the tracker state with the odometry pose it refers to is saved atomically
+//! (`runtime::state::StateStore`, JSON) after every planar scan and every `save_period_ms` of
+//! predictions, and at shutdown. On start a saved state of this namespace, younger than
+//! `max_restore_age_ms`, is resumed: the first odometry sample predicts from the saved pose to
+//! its own, so the first estimate after a SIGKILL continues the last one. This assumes the
+//! odometry frame survived (motor-command kept running); a state from before a reboot is never
+//! resumed.
+//!
+//! Missed deadline (no odometry for `odometry_deadline_ms`): counted (`missed_deadlines`),
+//! heartbeat degraded, and nothing is published, so the navigator's deadline on
+//! `door/estimate` stops the robot. Invalid samples are dropped by the subscribers, logged and
+//! counted as `bad_input`.
+#![forbid(unsafe_code)]
+
+pub mod config;
+pub mod relocator;
+
+pub use config::{Config, ConfigError};
+pub use relocator::{Observation, ObservationOutcome, PlanarOutcome, Relocator, Saved};
+
+use anyhow::anyhow;
+use ipc_types::{
+    DoorEstimate, DoorObservation, Odometry, PlanarScan, ProcessState, Stage, Topic, TraceEvent,
+};
+use runtime::state::StateStore;
+use runtime::{Context, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once};
+use std::time::Instant;
+
+/// The process name: the node, the heartbeat, the state folder.
+pub const PROCESS: &str = "door-relocation";
+
+/// The key of the saved tracker state in the process's [`StateStore`].
+pub const STATE_KEY: &str = "tracker.json";
+
+/// Saves the tracker state and measures what it costs.
+#[derive(Debug)]
+struct Persistence {
+    store: StateStore,
+    period_ns: u64,
+    last_save_ns: u64,
+    saves: u64,
+    errors: u64,
+    total_us: u64,
+    max_us: u64,
+}
+
+impl Persistence {
+    /// Serialises and writes the state (about 400 bytes of JSON; one small allocation, at most
+    /// 1 Hz plus one per planar scan).
+    fn save(&mut self, saved: &Saved, now_ns: u64) {
+        let t = Instant::now();
+        let written = serde_json::to_string(saved)
+            .map_err(|e| e.to_string())
+            .and_then(|json| self.store.save(STATE_KEY, &json).map_err(|e| e.to_string()));
+        self.last_save_ns = now_ns;
+        match written {
+            Ok(()) => {
+                let us = t.elapsed().as_micros() as u64;
+                self.saves += 1;
+                self.total_us += us;
+                self.max_us = self.max_us.max(us);
+            }
+            Err(e) => {
+                self.errors += 1;
+                if self.errors.is_power_of_two() {
+                    tracing::warn!(dir = %self.store.dir().display(), error = %e, total = self.errors,
+                        "cannot save the tracker state: a restart would lose it");
+                }
+            }
+        }
+    }
+
+    fn due(&self, now_ns: u64) -> bool {
+        now_ns.saturating_sub(self.last_save_ns) >= self.period_ns
+    }
+}
+
+/// Runs the process until SIGTERM/SIGINT (see the crate documentation).
+pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Result<()> {
+    let ctx = Context::new(namespace, PROCESS, Some(Stage::DoorRelocation), shutdown)?;
+    let odometry = Subscriber::<Odometry>::new(&ctx)?;
+    let planar = Subscriber::<PlanarScan>::new(&ctx)?;
+    let vision = Subscriber::<DoorObservation>::new(&ctx)?;
+    let mut estimates = Publisher::<DoorEstimate>::new(&ctx)?;
+    let mut health = Health::new(&ctx)?;
+    let waitset = ctx.waitset()?;
+    let attach_err = |service: &str, e| anyhow!("attaching {service} to the WaitSet: {e:?}");
+    let odometry_guard = waitset
+        .attach_deadline(odometry.listener(), cfg.odometry_deadline())
+        .map_err(|e| attach_err(odometry.service(), e))?;
+    let _planar_guard = waitset
+        .attach_notification(planar.listener())
+        .map_err(|e| attach_err(planar.service(), e))?;
+    let _vision_guard = waitset
+        .attach_notification(vision.listener())
+        .map_err(|e| attach_err(vision.service(), e))?;
+
+    let mut relocator = Relocator::new(&cfg)?;
+    let mut persistence = Persistence {
+        store: StateStore::new(ctx.namespace(), PROCESS),
+        period_ns: cfg.save_period_ms * 1_000_000,
+        last_save_ns: 0,
+        saves: 0,
+        errors: 0,
+        total_us: 0,
+        max_us: 0,
+    };
+    if let Some(json) = persistence.store.load(STATE_KEY) {
+        match relocator.restore(&json, clock::now_ns()) {
+            Ok(()) => tracing::info!(
+                dir = %persistence.store.dir().display(),
+                door = ?relocator.tracker().map(|t| t.door()),
+                "resumed the saved tracker state"
+            ),
+            Err(e) => tracing::warn!(dir = %persistence.store.dir().display(), reason = %e,
+                "saved tracker state not resumed: waiting for a door observation"),
+        }
+    }
+    health.ready()?;
+    tracing::info!(
+        namespace = %ctx.namespace(),
+        relocation = !cfg.no_relocation,
+        deadline_ms = cfg.odometry_deadline_ms,
+        "door-relocation running"
+    );
+
+    while !ctx.shutdown().requested() {
+        let mut missed = false;
+        wait_once(&waitset, Health::PERIOD, |id| {
+            missed |= id.has_missed_deadline(&odometry_guard);
+        })?;
+
+        while let Some(o) = vision.receive()? {
+            let Some(obs) = Observation::from_sample(o.payload()) else {
+                continue;
+            };
+            match relocator.on_observation(&obs) {
+                Ok(ObservationOutcome::Ignored(why)) => {
+                    health.count("ignored_observations", 1);
+                    tracing::debug!(reason = why, "door observation ignored");
+                }
+                Ok(outcome) => {
+                    tracing::info!(?outcome, door = ?obs.door_in_robot, "door observation used");
+                    if let Some(s) = relocator.saved() {
+                        persistence.save(&s, clock::now_ns());
+                    }
+                }
+                Err(e) => {
+                    health.count("rejected", 1);
+                    tracing::warn!(error = %e, "door observation rejected by the EKF");
+                }
+            }
+        }
+
+        // A state change is saved before the next estimate shows it, so an estimate is never
+        // published from a state a crash could lose; predictions are saved only now and then
+        // (the mean is recomputed exactly from the saved odometry pose).
+        while let Some(scan) = planar.receive()? {
+            let out = relocator.on_planar(scan.payload());
+            if let Some(why) = out.skipped {
+                health.count("skipped_planar", 1);
+                tracing::debug!(reason = why, "planar scan skipped");
+                continue;
+            }
+            tracing::debug!(holes = out.holes, relocated = out.relocated, d2 = ?out.d2_min, "planar scan");
+            if let Some(s) = relocator.saved() {
+                persistence.save(&s, clock::now_ns());
+            }
+        }
+
+        let mut got_odometry = false;
+        while let Some(o) = odometry.receive()? {
+            got_odometry = true;
+            let received_ns = clock::now_ns();
+            let o = o.payload();
+            match relocator.on_odometry(o.header.stamp_ns, &o.pose_odom) {
+                Ok(None) => {}
+                Ok(Some(anomaly)) => {
+                    health.count("odometry_resets", 1);
+                    tracing::warn!(reason = anomaly, "odometry not continuous");
+                }
+                Err(e) => {
+                    health.count("rejected", 1);
+                    tracing::warn!(error = %e, "odometry sample rejected by the EKF");
+                    continue;
+                }
+            }
+            estimates.send(|e| {
+                e.header.continue_trace(&o.header);
+                e.header
+                    .stamp(Stage::DoorRelocation, TraceEvent::Received, received_ns);
+                e.header.stamp_ns = o.header.stamp_ns;
+                relocator.fill(e);
+            })?;
+            health.set_state(ProcessState::Running, "");
+            if persistence.due(received_ns)
+                && let Some(s) = relocator.saved()
+            {
+                persistence.save(&s, received_ns);
+            }
+        }
+
+        if missed && !got_odometry {
+            health.missed_deadline(Odometry::SERVICE);
+            health.set_state(ProcessState::Degraded, "no odometry within the deadline");
+        }
+        health.set_counter(
+            "bad_input",
+            odometry.invalid() + planar.invalid() + vision.invalid(),
+        );
+        health.set_counter("state_saves", persistence.saves);
+        health.set_counter("state_save_errors", persistence.errors);
+        health.tick()?;
+    }
+    if let Some(s) = relocator.saved() {
+        persistence.save(&s, clock::now_ns());
+    }
+    health.stopping("SIGTERM or SIGINT")?;
+    tracing::info!(
+        saves = persistence.saves,
+        mean_save_us = persistence.total_us / persistence.saves.max(1),
+        max_save_us = persistence.max_us,
+        "door-relocation stopped"
+    );
+    Ok(())
+}

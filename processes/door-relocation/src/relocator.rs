@@ -1,0 +1,636 @@
+//! The process's algorithm without IPC, step-shaped: `on_odometry`, `on_observation`,
+//! `on_planar`, then `fill` an estimate. Every time comes from the samples; no clock is read.
+
+use crate::config::Config;
+use geometry::{Matrix3, Pose2};
+use ipc_types::{DoorEstimate, DoorObservation, DoorSource, PlanarScan, Pose};
+use laser::{Beam, HoleDetector};
+use relocation::{DoorMeasurement, DoorTracker, EkfError, Flank, TrackerState};
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+
+/// What is saved to resume after a restart (JSON through `runtime::state::StateStore`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Saved {
+    /// The tracker: door in the robot frame at `robot_in_odom`, its covariance, status.
+    pub tracker: TrackerState,
+    /// The odometry pose (x, y, theta) the tracker state refers to.
+    pub robot_in_odom: [f64; 3],
+    /// The stamp of that odometry sample (CLOCK_MONOTONIC ns).
+    pub odom_stamp_ns: u64,
+    pub width_m: f64,
+    /// `None` before the first relocation.
+    pub last_mahalanobis_d2: Option<f64>,
+    pub planar_scans: u32,
+    pub holes_seen: u32,
+    pub relocations: u32,
+}
+
+/// Why a saved state was not resumed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RestoreError {
+    #[error("saved state unreadable: {0}")]
+    Parse(String),
+    #[error("saved state is from before a reboot (its stamp is in the future)")]
+    FromTheFuture,
+    #[error("saved state is {age_s:.1} s old (limit {limit_s:.1} s)")]
+    TooOld { age_s: f64, limit_s: f64 },
+    #[error("saved state rejected: {0}")]
+    Invalid(#[from] EkfError),
+}
+
+/// What a door observation did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ObservationOutcome {
+    /// The tracker starts from it.
+    Initialised,
+    /// The tracker was lost; it starts again from it.
+    Reinitialised,
+    /// No odometry yet: kept until the first sample, then used.
+    Pending,
+    /// Not used, with the reason.
+    Ignored(&'static str),
+}
+
+/// What a planar scan did.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PlanarOutcome {
+    /// The scan was not used, with the reason.
+    pub skipped: Option<&'static str>,
+    /// Holes of door width found.
+    pub holes: usize,
+    /// A hole passed the gate and relocated the door.
+    pub relocated: bool,
+    /// Smallest `D^2` among the holes.
+    pub d2_min: Option<f64>,
+}
+
+/// A door seen by vision: `door_in_robot` at `stamp_ns`, with its covariance `P0`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observation {
+    pub stamp_ns: u64,
+    pub door_in_robot: Pose2,
+    pub covariance: Matrix3<f64>,
+    pub width_m: f64,
+}
+
+impl Observation {
+    /// The observation of a (validated) `door/vision` sample; `None` when it saw no door.
+    pub fn from_sample(o: &DoorObservation) -> Option<Self> {
+        matches!(o.source(), Some(DoorSource::Vision | DoorSource::Model)).then(|| Observation {
+            stamp_ns: o.header.stamp_ns,
+            door_in_robot: pose2(&o.door_in_robot),
+            covariance: Matrix3::from_row_slice(&o.covariance),
+            width_m: o.width_m,
+        })
+    }
+}
+
+/// The door tracker of one process with everything around it: the odometry it refers to, the
+/// hole detector, the counters that go into `door/estimate`.
+#[derive(Debug)]
+pub struct Relocator {
+    cfg: Config,
+    detector: HoleDetector,
+    beams: Vec<Beam>,
+    measurements: Vec<DoorMeasurement>,
+    widths: Vec<f64>,
+    /// (stamp, pose) of the last odometry samples, oldest first.
+    odometry: VecDeque<(u64, Pose2)>,
+    tracker: Option<DoorTracker>,
+    /// The odometry pose the tracker state refers to, and its stamp.
+    tracker_pose: Pose2,
+    tracker_stamp_ns: u64,
+    pending: Option<Observation>,
+    width_m: f64,
+    last_d2: Option<f64>,
+    planar_scans: u32,
+    holes_seen: u32,
+    relocations: u32,
+}
+
+/// The base's top speed (DESIGN.md section 5: 1 m/s), bounding how far the odometry can move
+/// between two samples.
+pub const MAX_SPEED_MPS: f64 = 1.0;
+
+fn pose2(p: &Pose) -> Pose2 {
+    Pose2::new(p.x_m, p.y_m, p.theta_rad)
+}
+
+fn pose(p: &Pose2) -> Pose {
+    Pose::new(p.x, p.y, p.theta)
+}
+
+/// `m` measured in a frame `t` (expressed in the current robot frame), in the current frame:
+/// `z' = t (+) z`, `R' = J R J^T` with `J = J2+(t)`. The uncertainty of `t` itself (odometry over
+/// a fraction of a second) is neglected.
+fn re_express(
+    m: &DoorMeasurement,
+    t: &Pose2,
+) -> Result<DoorMeasurement, relocation::MeasurementError> {
+    let j = t.j2_compose();
+    DoorMeasurement::new(t.compose(&m.z), j * m.r * j.transpose())
+}
+
+impl Relocator {
+    pub fn new(cfg: &Config) -> Result<Self, crate::ConfigError> {
+        Ok(Relocator {
+            cfg: cfg.clone(),
+            detector: HoleDetector::new(&cfg.laser())?,
+            beams: Vec::with_capacity(ipc_types::MAX_BEAMS),
+            measurements: Vec::with_capacity(16),
+            widths: Vec::with_capacity(16),
+            odometry: VecDeque::with_capacity(cfg.odometry_history),
+            tracker: None,
+            tracker_pose: Pose2::IDENTITY,
+            tracker_stamp_ns: 0,
+            pending: None,
+            width_m: 0.0,
+            last_d2: None,
+            planar_scans: 0,
+            holes_seen: 0,
+            relocations: 0,
+        })
+    }
+
+    pub fn tracker(&self) -> Option<&DoorTracker> {
+        self.tracker.as_ref()
+    }
+
+    /// The newest odometry sample (stamp, pose).
+    pub fn newest_odometry(&self) -> Option<(u64, Pose2)> {
+        self.odometry.back().copied()
+    }
+
+    /// The state to save, once there is a tracker.
+    pub fn saved(&self) -> Option<Saved> {
+        self.tracker.as_ref().map(|t| Saved {
+            tracker: t.state(),
+            robot_in_odom: [
+                self.tracker_pose.x,
+                self.tracker_pose.y,
+                self.tracker_pose.theta,
+            ],
+            odom_stamp_ns: self.tracker_stamp_ns,
+            width_m: self.width_m,
+            last_mahalanobis_d2: self.last_d2,
+            planar_scans: self.planar_scans,
+            holes_seen: self.holes_seen,
+            relocations: self.relocations,
+        })
+    }
+
+    /// Resumes from a saved state (JSON) at `now_ns`. The next odometry sample predicts from the
+    /// saved odometry pose to its own, so the estimate continues where it was.
+    pub fn restore(&mut self, json: &str, now_ns: u64) -> Result<(), RestoreError> {
+        let s: Saved =
+            serde_json::from_str(json).map_err(|e| RestoreError::Parse(e.to_string()))?;
+        if s.odom_stamp_ns > now_ns {
+            return Err(RestoreError::FromTheFuture);
+        }
+        let age_s = (now_ns - s.odom_stamp_ns) as f64 * 1e-9;
+        let limit_s = self.cfg.max_restore_age_ms as f64 * 1e-3;
+        if age_s > limit_s {
+            return Err(RestoreError::TooOld { age_s, limit_s });
+        }
+        let [x, y, theta] = s.robot_in_odom;
+        let p = Pose2::new(x, y, theta);
+        if !p.is_finite() || !s.width_m.is_finite() {
+            return Err(RestoreError::Invalid(EkfError::NotFinite(
+                "saved odometry pose",
+            )));
+        }
+        self.tracker = Some(DoorTracker::restore(&s.tracker, &self.cfg.relocation)?);
+        self.tracker_pose = p;
+        self.tracker_stamp_ns = s.odom_stamp_ns;
+        self.width_m = s.width_m;
+        self.last_d2 = s.last_mahalanobis_d2.filter(|d| d.is_finite() && *d >= 0.0);
+        self.planar_scans = s.planar_scans;
+        self.holes_seen = s.holes_seen;
+        self.relocations = s.relocations.min(s.planar_scans);
+        Ok(())
+    }
+
+    /// The robot pose at `t_ns`, from the odometry history: interpolated between samples,
+    /// clamped to the oldest and newest (the caller checks the age).
+    fn pose_at(&self, t_ns: u64) -> Option<Pose2> {
+        let after = self.odometry.iter().position(|(s, _)| *s > t_ns);
+        match after {
+            None => self.odometry.back().map(|(_, p)| *p),
+            Some(0) => self.odometry.front().map(|(_, p)| *p),
+            Some(k) => {
+                let (ta, a) = self.odometry[k - 1];
+                let (tb, b) = self.odometry[k];
+                let f = (t_ns - ta) as f64 / (tb - ta).max(1) as f64;
+                let d = a.relative(&b);
+                Some(a.compose(&Pose2::new(f * d.x, f * d.y, f * d.theta)))
+            }
+        }
+    }
+
+    /// One odometry sample: predicts the tracker from the pose its state refers to.
+    ///
+    /// Returns a reason when the odometry was not continuous: it went back in time (the history
+    /// is dropped), or the pose jumped farther than the base can drive in the time between
+    /// (`max_odometry_jump_m` plus [`MAX_SPEED_MPS`] per second: an odometry reset). After a
+    /// jump the tracker is re-anchored at the new pose without a prediction, i.e. the robot is
+    /// taken not to have moved; the next planar scans correct what that assumption gets wrong.
+    pub fn on_odometry(
+        &mut self,
+        stamp_ns: u64,
+        p: &Pose,
+    ) -> Result<Option<&'static str>, EkfError> {
+        let new = pose2(p);
+        let mut anomaly = None;
+        if self.odometry.back().is_some_and(|(s, _)| stamp_ns < *s) {
+            self.odometry.clear();
+            anomaly = Some("odometry went back in time");
+        }
+        if self.odometry.len() >= self.cfg.odometry_history {
+            self.odometry.pop_front();
+        }
+        self.odometry.push_back((stamp_ns, new));
+        if let Some(pending) = self.pending.take() {
+            // Observed before any odometry: taken as seen from this first pose.
+            if stamp_ns.saturating_sub(pending.stamp_ns)
+                <= self.cfg.max_observation_age_ms * 1_000_000
+            {
+                self.start(&pending, new, stamp_ns)?;
+            }
+            return Ok(anomaly);
+        }
+        if let Some(t) = &mut self.tracker {
+            let dt_s = stamp_ns.saturating_sub(self.tracker_stamp_ns) as f64 * 1e-9;
+            let jump = (new.position() - self.tracker_pose.position()).norm();
+            if jump > self.cfg.max_odometry_jump_m + MAX_SPEED_MPS * dt_s {
+                anomaly = Some("odometry jumped (reset?): tracker re-anchored without prediction");
+            } else {
+                t.predict_odometry(&self.tracker_pose, &new)?;
+            }
+            self.tracker_pose = new;
+            self.tracker_stamp_ns = stamp_ns;
+        }
+        Ok(anomaly)
+    }
+
+    fn start(&mut self, o: &Observation, at: Pose2, stamp_ns: u64) -> Result<(), EkfError> {
+        let (x0, p0) = (o.door_in_robot, o.covariance);
+        match &mut self.tracker {
+            Some(t) => t.reinitialize(x0, p0)?,
+            None => self.tracker = Some(DoorTracker::new(x0, p0, &self.cfg.relocation)?),
+        }
+        self.tracker_pose = at;
+        self.tracker_stamp_ns = stamp_ns;
+        self.width_m = o.width_m;
+        self.last_d2 = None;
+        Ok(())
+    }
+
+    /// A door observation from vision. Used when there is no tracker yet, or when it is lost;
+    /// ignored while tracking (the laser relocates a tracked door better than a new fix would,
+    /// and a fix of another door would throw the track away).
+    ///
+    /// The observation describes the door at its own stamp; the robot has moved since. The
+    /// tracker starts at the odometry pose of that stamp (interpolated in the history) and is
+    /// predicted to the newest odometry pose at once.
+    pub fn on_observation(&mut self, o: &Observation) -> Result<ObservationOutcome, EkfError> {
+        let lost = self
+            .tracker
+            .as_ref()
+            .map(|t| t.status() == relocation::DoorStatus::Lost);
+        if lost == Some(false) {
+            return Ok(ObservationOutcome::Ignored("already tracking"));
+        }
+        let Some((newest_ns, newest)) = self.newest_odometry() else {
+            self.pending = Some(*o);
+            return Ok(ObservationOutcome::Pending);
+        };
+        if newest_ns.saturating_sub(o.stamp_ns) > self.cfg.max_observation_age_ms * 1_000_000 {
+            return Ok(ObservationOutcome::Ignored(
+                "older than max_observation_age_ms",
+            ));
+        }
+        let at = self.pose_at(o.stamp_ns).unwrap_or(newest);
+        self.start(o, at, o.stamp_ns)?;
+        if let Some(t) = &mut self.tracker {
+            t.predict_odometry(&at, &newest)?;
+        }
+        self.tracker_pose = newest;
+        self.tracker_stamp_ns = newest_ns;
+        Ok(if lost.is_some() {
+            ObservationOutcome::Reinitialised
+        } else {
+            ObservationOutcome::Initialised
+        })
+    }
+
+    /// One planar scan: holes at the scan pose, re-expressed in the robot frame the tracker state
+    /// refers to (the latest odometry pose) through the odometry between the two, then the
+    /// gated update (unless relocation is off).
+    pub fn on_planar(&mut self, scan: &PlanarScan) -> PlanarOutcome {
+        self.on_scan(
+            scan.header.stamp_ns,
+            pose2(&scan.robot_in_odom),
+            f64::from(scan.first_angle_rad),
+            f64::from(scan.angle_step_rad),
+            scan.ranges(),
+        )
+    }
+
+    /// [`Self::on_planar`] on the scan's fields: ranges on the grid `first + i * step` (laser
+    /// frame, 0 = no return), taken at `stamp_ns` from `robot_in_odom`.
+    pub fn on_scan(
+        &mut self,
+        stamp_ns: u64,
+        robot_in_odom: Pose2,
+        first: f64,
+        step: f64,
+        ranges: &[f32],
+    ) -> PlanarOutcome {
+        let mut out = PlanarOutcome::default();
+        let Some(tracker) = &mut self.tracker else {
+            out.skipped = Some("no door to relocate yet");
+            return out;
+        };
+        let max_age = self.cfg.max_planar_age_ms * 1_000_000;
+        if stamp_ns.abs_diff(self.tracker_stamp_ns) > max_age {
+            out.skipped = Some("too far in time from the odometry");
+            return out;
+        }
+        self.planar_scans = self.planar_scans.saturating_add(1);
+        // the scan's robot pose in the tracker's robot frame
+        let scan_in_robot = self.tracker_pose.relative(&robot_in_odom);
+        let predicted_at_scan = scan_in_robot.inverse().compose(&tracker.door());
+        self.beams.clear();
+        self.beams
+            .extend(ranges.iter().enumerate().map(|(i, &r)| Beam {
+                rho_m: f64::from(r),
+                theta_rad: first + i as f64 * step,
+            }));
+        let holes = self.detector.detect(&self.beams, Some(&predicted_at_scan));
+        out.holes = holes.len();
+        self.holes_seen = self.holes_seen.saturating_add(holes.len() as u32);
+        if self.cfg.no_relocation {
+            return out;
+        }
+        self.measurements.clear();
+        self.widths.clear();
+        let mount = self.cfg.mount.pose();
+        for h in holes {
+            let m = DoorMeasurement::from_flanks(
+                Flank::new(h.start.rho_m, h.start.theta_rad),
+                Flank::new(h.end.rho_m, h.end.theta_rad),
+                &mount,
+                &self.cfg.relocation.laser,
+            )
+            .and_then(|m| re_express(&m, &scan_in_robot));
+            if let Ok(m) = m {
+                self.measurements.push(m);
+                self.widths.push(h.width_m);
+            }
+        }
+        let outcome = tracker.update(&self.measurements);
+        out.d2_min = outcome.update.d2_min;
+        if let Some(i) = outcome.update.matched {
+            out.relocated = true;
+            self.relocations = self.relocations.saturating_add(1);
+            self.last_d2 = outcome.update.d2_min;
+            if let Some(w) = self.widths.get(i) {
+                self.width_m = *w;
+            }
+        }
+        out
+    }
+
+    /// Writes the estimate (everything but the header's trace) into a `door/estimate` sample.
+    pub fn fill(&self, e: &mut DoorEstimate) {
+        if let Some((_, p)) = self.newest_odometry() {
+            e.robot_in_odom = pose(&p);
+        }
+        let Some(t) = &self.tracker else {
+            e.status = ipc_types::DoorStatus::Unknown as u8;
+            return;
+        };
+        e.robot_in_odom = pose(&self.tracker_pose);
+        e.door_in_robot = pose(&t.door());
+        let c = t.covariance();
+        for (k, v) in e.covariance.iter_mut().enumerate() {
+            *v = c[(k / 3, k % 3)];
+        }
+        e.goal_in_robot = pose(&t.goal());
+        e.width_m = self.width_m;
+        e.last_mahalanobis_d2 = self.last_d2.unwrap_or(f64::MAX);
+        e.planar_scans = self.planar_scans;
+        e.holes_seen = self.holes_seen;
+        e.relocations = self.relocations.min(self.planar_scans);
+        e.status = status(t.status()) as u8;
+    }
+}
+
+/// The tracker's status on the topic: "unknown" there means no door at all, so the tracker's
+/// "no laser evidence yet" is `Predicted`.
+pub fn status(s: relocation::DoorStatus) -> ipc_types::DoorStatus {
+    match s {
+        relocation::DoorStatus::Unknown => ipc_types::DoorStatus::Predicted,
+        relocation::DoorStatus::Open => ipc_types::DoorStatus::Open,
+        relocation::DoorStatus::Closed => ipc_types::DoorStatus::Closed,
+        relocation::DoorStatus::Lost => ipc_types::DoorStatus::Lost,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use geometry::Vector3;
+
+    const MS: u64 = 1_000_000;
+
+    fn relocator() -> Relocator {
+        Relocator::new(&Config::default()).unwrap()
+    }
+
+    fn observation(stamp_ms: u64, door: Pose2) -> Observation {
+        Observation {
+            stamp_ns: stamp_ms * MS,
+            door_in_robot: door,
+            covariance: Matrix3::from_diagonal(&Vector3::new(0.01, 0.004, 0.003)),
+            width_m: 0.9,
+        }
+    }
+
+    /// Driving straight at 1 m/s: odometry pose at t is (t, 0, 0).
+    fn drive(r: &mut Relocator, from_ms: u64, to_ms: u64) {
+        for t in (from_ms..=to_ms).step_by(100) {
+            r.on_odometry(t * MS, &Pose::new(t as f64 * 1e-3, 0.0, 0.0))
+                .unwrap();
+        }
+    }
+
+    #[test]
+    fn status_mapping() {
+        use ipc_types::DoorStatus as D;
+        use relocation::DoorStatus as T;
+        assert_eq!(status(T::Unknown), D::Predicted);
+        assert_eq!(status(T::Open), D::Open);
+        assert_eq!(status(T::Closed), D::Closed);
+        assert_eq!(status(T::Lost), D::Lost);
+    }
+
+    /// An observation 3 m ahead taken at t = 0.45 s, used at t = 1.0 s: the robot has driven
+    /// 0.55 m since, so the door is 2.45 m ahead.
+    #[test]
+    fn observation_is_predicted_from_its_own_time() {
+        let mut r = relocator();
+        drive(&mut r, 0, 1000);
+        let out = r
+            .on_observation(&observation(450, Pose2::new(3.0, 0.2, 0.0)))
+            .unwrap();
+        assert_eq!(out, ObservationOutcome::Initialised);
+        let d = r.tracker().unwrap().door();
+        assert!(
+            d.difference(&Pose2::new(2.45, 0.2, 0.0)).amax() < 1e-9,
+            "{d:?}"
+        );
+        // while tracking, a new fix is ignored
+        let again = r
+            .on_observation(&observation(1000, Pose2::new(1.0, 0.0, 0.0)))
+            .unwrap();
+        assert!(matches!(again, ObservationOutcome::Ignored(_)));
+        // and one older than the limit too, for a fresh relocator
+        let mut late = relocator();
+        drive(&mut late, 0, 9000);
+        let old = late
+            .on_observation(&observation(1000, Pose2::new(1.0, 0.0, 0.0)))
+            .unwrap();
+        assert!(matches!(old, ObservationOutcome::Ignored(_)));
+        assert!(late.tracker().is_none());
+    }
+
+    #[test]
+    fn observation_before_any_odometry_waits_for_it() {
+        let mut r = relocator();
+        let out = r
+            .on_observation(&observation(0, Pose2::new(3.0, 0.0, 0.0)))
+            .unwrap();
+        assert_eq!(out, ObservationOutcome::Pending);
+        assert!(r.tracker().is_none());
+        drive(&mut r, 0, 500);
+        // started at the first sample (t = 0, x = 0), predicted to x = 0.5
+        let d = r.tracker().unwrap().door();
+        assert!((d.x - 2.5).abs() < 1e-9);
+    }
+
+    /// Saved at some point, restored by a new relocator that then sees only the newest
+    /// odometry: the mean is exactly the one the first relocator predicted step by step.
+    #[test]
+    fn restored_state_continues_the_estimate() {
+        let mut a = relocator();
+        drive(&mut a, 0, 500);
+        a.on_observation(&observation(500, Pose2::new(4.0, -0.3, 0.1)))
+            .unwrap();
+        drive(&mut a, 600, 1500);
+        let json = serde_json::to_string(&a.saved().unwrap()).unwrap();
+        drive(&mut a, 1600, 2300);
+
+        let mut b = relocator();
+        b.restore(&json, 2300 * MS).unwrap();
+        b.on_odometry(2300 * MS, &Pose::new(2.3, 0.0, 0.0)).unwrap();
+        let (da, db) = (a.tracker().unwrap().door(), b.tracker().unwrap().door());
+        assert!(da.difference(&db).amax() < 1e-9, "{da:?} vs {db:?}");
+        // One long increment instead of seven short ones: the alpha model's variance grows with
+        // the square of an increment, so the restored covariance is larger (conservative), and
+        // of the same order of magnitude.
+        let (pa, pb) = (
+            a.tracker().unwrap().covariance(),
+            b.tracker().unwrap().covariance(),
+        );
+        for i in 0..3 {
+            assert!(pb[(i, i)] >= pa[(i, i)] * 0.99, "{pa} vs {pb}");
+            assert!(pb[(i, i)] <= pa[(i, i)] * 10.0, "{pa} vs {pb}");
+        }
+
+        // too old, from the future, or corrupt: refused
+        let mut c = relocator();
+        assert!(matches!(
+            c.restore(&json, 60_000 * MS),
+            Err(RestoreError::TooOld { .. })
+        ));
+        assert_eq!(c.restore(&json, MS), Err(RestoreError::FromTheFuture));
+        assert!(matches!(
+            c.restore("{", 2000 * MS),
+            Err(RestoreError::Parse(_))
+        ));
+        let mut bad: Saved = serde_json::from_str(&json).unwrap();
+        bad.tracker.covariance[0][1] = 3.0;
+        let bad = serde_json::to_string(&bad).unwrap();
+        assert!(matches!(
+            c.restore(&bad, 2000 * MS),
+            Err(RestoreError::Invalid(_))
+        ));
+        assert!(c.tracker().is_none());
+    }
+
+    /// A lost tracker takes the next vision fix; a tracked one does not.
+    #[test]
+    fn lost_tracker_is_reinitialised_by_the_next_observation() {
+        let mut cfg = Config::default();
+        cfg.relocation.odometry.trans_per_trans = 4.0; // 2 m per metre: lost within a few metres
+        let mut r = Relocator::new(&cfg).unwrap();
+        drive(&mut r, 0, 100);
+        r.on_observation(&observation(100, Pose2::new(8.0, 0.0, 0.0)))
+            .unwrap();
+        drive(&mut r, 200, 3000);
+        assert_eq!(r.tracker().unwrap().status(), relocation::DoorStatus::Lost);
+        let out = r
+            .on_observation(&observation(3000, Pose2::new(5.0, 0.1, 0.0)))
+            .unwrap();
+        assert_eq!(out, ObservationOutcome::Reinitialised);
+        assert_ne!(r.tracker().unwrap().status(), relocation::DoorStatus::Lost);
+        assert!((r.tracker().unwrap().door().x - 5.0).abs() < 1e-12);
+    }
+
+    /// A reset of the odometry to the origin mid-run is not taken as a 5 m drive backwards.
+    #[test]
+    fn odometry_jump_re_anchors_instead_of_predicting() {
+        let mut r = relocator();
+        drive(&mut r, 0, 5000);
+        r.on_observation(&observation(5000, Pose2::new(3.0, 0.0, 0.0)))
+            .unwrap();
+        let out = r.on_odometry(5100 * MS, &Pose::new(0.0, 0.0, 0.0)).unwrap();
+        assert!(out.is_some());
+        assert!((r.tracker().unwrap().door().x - 3.0).abs() < 1e-12);
+        // and continues from the new origin
+        assert_eq!(
+            r.on_odometry(5200 * MS, &Pose::new(0.1, 0.0, 0.0)).unwrap(),
+            None
+        );
+        assert!((r.tracker().unwrap().door().x - 2.9).abs() < 1e-9);
+        // a long gap (a restart) allows a longer move
+        assert_eq!(
+            r.on_odometry(9200 * MS, &Pose::new(3.0, 0.0, 0.0)).unwrap(),
+            None
+        );
+        assert!(r.tracker().unwrap().door().x.abs() < 1e-9);
+    }
+
+    /// A hole measured from an older robot pose lands, re-expressed, where the door is in the
+    /// current frame.
+    #[test]
+    fn measurements_are_re_expressed_in_the_current_frame() {
+        let door_at_scan = Pose2::new(3.0, 0.5, 0.1);
+        let m = DoorMeasurement::new(
+            door_at_scan,
+            Matrix3::from_diagonal(&Vector3::new(0.01, 0.0001, 0.001)),
+        )
+        .unwrap();
+        // the scan was taken 0.2 m behind and 0.1 rad to the right of the current pose
+        let scan_in_robot = Pose2::new(-0.2, 0.0, -0.1);
+        let now = re_express(&m, &scan_in_robot).unwrap();
+        let truth = scan_in_robot.compose(&door_at_scan);
+        assert!(now.z.difference(&truth).amax() < 1e-12);
+        // the depth variance rotates with the frame
+        assert!(now.r[(0, 1)].abs() > 1e-5 && (now.r.trace() - m.r.trace()).abs() < 1e-12);
+    }
+}
