@@ -1,0 +1,115 @@
+//! The navigator's config: serde structs with `deny_unknown_fields` and documented defaults,
+//! then [`Config::validate`] without I/O.
+
+use laser::LaserMount;
+use navigation::NavConfig;
+use serde::{Deserialize, Serialize};
+use std::time::Duration;
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    #[error("nav: {0}")]
+    Nav(#[from] navigation::ConfigError),
+    #[error("mount: {0}")]
+    Mount(#[from] laser::ConfigError),
+    #[error("{field}: {reason}")]
+    OutOfRange {
+        field: &'static str,
+        reason: &'static str,
+    },
+}
+
+/// `deploy/config/navigator.toml`. Every key is optional.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// A `scan/sectors` must arrive within this, or the navigator commands a stop (default
+    /// 150 ms: one and a half scan periods).
+    pub deadline_ms: u64,
+    /// Each command is valid this long (`valid_until_ns`); motor-command stops the base when it
+    /// expires (default 300 ms: three cycles).
+    pub command_validity_ms: u64,
+    /// A door estimate older than this (relative to the scan) is stale: stop (default 500 ms).
+    pub max_estimate_age_ms: u64,
+    /// The laser frame in the robot frame (`x_RL`), to bring the sector points to the robot
+    /// frame: the same as scan-correction's (default 0.15 m forward).
+    pub mount: LaserMount,
+    /// The potential field, wall following and door passing (see `navigation::NavConfig`).
+    pub nav: NavConfig,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            deadline_ms: 150,
+            command_validity_ms: 300,
+            max_estimate_age_ms: 500,
+            mount: LaserMount::default(),
+            nav: NavConfig::default(),
+        }
+    }
+}
+
+fn require(ok: bool, field: &'static str, reason: &'static str) -> Result<(), ConfigError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(ConfigError::OutOfRange { field, reason })
+    }
+}
+
+impl Config {
+    pub fn validate(mut self) -> Result<Self, ConfigError> {
+        require(
+            (10..=10_000).contains(&self.deadline_ms),
+            "deadline_ms",
+            "must be 10 to 10000",
+        )?;
+        require(
+            (10..=10_000).contains(&self.command_validity_ms),
+            "command_validity_ms",
+            "must be 10 to 10000",
+        )?;
+        require(
+            (10..=60_000).contains(&self.max_estimate_age_ms),
+            "max_estimate_age_ms",
+            "must be 10 to 60000",
+        )?;
+        self.mount.validate()?;
+        self.nav = self.nav.validate()?;
+        Ok(self)
+    }
+
+    pub fn deadline(&self) -> Duration {
+        Duration::from_millis(self.deadline_ms)
+    }
+
+    /// The validated config as TOML, for `--check-config`.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_else(|e| format!("# cannot print the config: {e}\n"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate_and_bad_values_are_named() {
+        assert!(Config::default().validate().is_ok());
+        let c = Config {
+            command_validity_ms: 0,
+            ..Config::default()
+        };
+        assert!(
+            c.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("command_validity_ms")
+        );
+        let e = toml::from_str::<Config>("deadline = 3")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("unknown field"), "{e}");
+    }
+}

@@ -1,0 +1,348 @@
+//! `navigator`: reactive potential-field navigation through the door (DESIGN.md section 5,
+//! "Navigation"; the paper's reactive navigation with wall following and door passing).
+//!
+//! Triggered by `scan/sectors` ([`SectorScan`], 10 Hz) with a deadline (`deadline_ms`, default
+//! 150 ms). Each cycle it reads the newest `door/estimate` ([`DoorEstimate`], 10 Hz) and
+//! `odometry` ([`Odometry`], 10 Hz), runs [`navigation::Navigator`] on the sector points (in the
+//! robot frame) toward the door, and publishes `motor/command` ([`MotorCommand`]) with
+//! `valid_until_ns` `command_validity_ms` ahead and the scan's trace carried on.
+//!
+//! The door estimate refers to the robot at its own odometry pose; the sector points to the
+//! robot at the scan's. The door is re-expressed at the scan's pose through the two odometry
+//! poses, so the command is computed in one consistent frame.
+//!
+//! Stop (zero velocities) and say why, in the log (rate limited) and the heartbeat, when: the
+//! deadline is missed (no scan), there is no door estimate, it is stale, the door is unknown,
+//! closed or lost, or an input is invalid (dropped by the subscriber and counted as
+//! `bad_input`). motor-command's deadman stops the base anyway once a command expires, so a dead
+//! navigator never leaves the robot driving.
+#![forbid(unsafe_code)]
+
+pub mod config;
+
+pub use config::{Config, ConfigError};
+
+use anyhow::anyhow;
+use geometry::Pose2;
+use ipc_types::{
+    DoorEstimate, DoorStatus, MotorCommand, Odometry, ProcessState, SectorScan, Stage, Topic,
+    TraceEvent, topics::Pose,
+};
+use nalgebra::Vector2;
+use navigation::{NavInputs, Navigator, Target};
+use runtime::{Context, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once};
+
+pub const PROCESS: &str = "navigator";
+
+fn pose2(p: &Pose) -> Pose2 {
+    Pose2::new(p.x_m, p.y_m, p.theta_rad)
+}
+
+/// Why the navigator commands a stop this cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    MissedDeadline,
+    NoEstimate,
+    StaleEstimate,
+    DoorUnknown,
+    DoorClosed,
+    DoorLost,
+}
+
+impl StopReason {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            StopReason::MissedDeadline => "stopped: no scan/sectors within the deadline",
+            StopReason::NoEstimate => "stopped: no door estimate",
+            StopReason::StaleEstimate => "stopped: door estimate stale",
+            StopReason::DoorUnknown => "stopped: no door found yet",
+            StopReason::DoorClosed => "stopped: the door is closed",
+            StopReason::DoorLost => "stopped: door estimate lost",
+        }
+    }
+
+    pub fn counter(self) -> &'static str {
+        match self {
+            StopReason::MissedDeadline => "missed_deadlines",
+            _ => "stops_no_goal",
+        }
+    }
+}
+
+/// The command of one cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decision {
+    pub v: f64,
+    pub w: f64,
+    /// `Ok(mode)` when driving, the stop reason otherwise.
+    pub outcome: Result<navigation::Mode, StopReason>,
+}
+
+impl Decision {
+    pub fn stop(reason: StopReason) -> Self {
+        Decision {
+            v: 0.0,
+            w: 0.0,
+            outcome: Err(reason),
+        }
+    }
+}
+
+/// The per-cycle logic, without IPC: sector points and the door estimate in, a command out.
+#[derive(Debug)]
+pub struct Pilot {
+    cfg: Config,
+    nav: Navigator,
+    points: Vec<Vector2<f64>>,
+}
+
+impl Pilot {
+    pub fn new(cfg: &Config) -> Self {
+        Pilot {
+            cfg: cfg.clone(),
+            nav: Navigator::new(&cfg.nav),
+            points: Vec::with_capacity(ipc_types::MAX_SECTOR_POINTS),
+        }
+    }
+
+    pub fn step(
+        &mut self,
+        sectors: &SectorScan,
+        estimate: Option<&DoorEstimate>,
+        odometry: Option<&Odometry>,
+    ) -> Decision {
+        let Some(est) = estimate else {
+            return Decision::stop(StopReason::NoEstimate);
+        };
+        let age_ns = sectors.header.stamp_ns.abs_diff(est.header.stamp_ns);
+        if age_ns > self.cfg.max_estimate_age_ms * 1_000_000 {
+            return Decision::stop(StopReason::StaleEstimate);
+        }
+        match est.status() {
+            Some(DoorStatus::Predicted | DoorStatus::Open) => {}
+            Some(DoorStatus::Closed) => return Decision::stop(StopReason::DoorClosed),
+            Some(DoorStatus::Lost) => return Decision::stop(StopReason::DoorLost),
+            Some(DoorStatus::Unknown) | None => return Decision::stop(StopReason::DoorUnknown),
+        }
+        // The door, re-expressed from the estimate's robot pose to the scan's.
+        let robot_at_scan = pose2(&sectors.robot_in_odom);
+        let robot_at_estimate = pose2(&est.robot_in_odom);
+        let door = robot_at_scan
+            .relative(&robot_at_estimate)
+            .compose(&pose2(&est.door_in_robot));
+        let mount = self.cfg.mount.pose();
+        self.points.clear();
+        self.points.extend(
+            sectors
+                .points()
+                .iter()
+                .map(|p| mount.transform_point(Vector2::new(f64::from(p.x_m), f64::from(p.y_m)))),
+        );
+        let (measured_v, measured_w) = odometry.map_or((0.0, 0.0), |o| (o.v_mps, o.w_radps));
+        let out = self.nav.step(
+            sectors.header.stamp_ns as f64 * 1e-9,
+            &NavInputs {
+                obstacles: &self.points,
+                target: Target::Door(door),
+                measured_v,
+                measured_w,
+            },
+        );
+        Decision {
+            v: out.v,
+            w: out.w,
+            outcome: Ok(out.mode),
+        }
+    }
+}
+
+pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Result<()> {
+    let ctx = Context::new(namespace, PROCESS, Some(Stage::Navigator), shutdown)?;
+    let sectors = Subscriber::<SectorScan>::new(&ctx)?;
+    let estimates = Subscriber::<DoorEstimate>::new(&ctx)?;
+    let odometry = Subscriber::<Odometry>::new(&ctx)?;
+    let mut commands = Publisher::<MotorCommand>::new(&ctx)?;
+    let mut health = Health::new(&ctx)?;
+    let waitset = ctx.waitset()?;
+    let attach_err = |s: &str, e| anyhow!("attaching {s} to the WaitSet: {e:?}");
+    let scan_guard = waitset
+        .attach_deadline(sectors.listener(), cfg.deadline())
+        .map_err(|e| attach_err(sectors.service(), e))?;
+    let _estimate_guard = waitset
+        .attach_notification(estimates.listener())
+        .map_err(|e| attach_err(estimates.service(), e))?;
+    let _odometry_guard = waitset
+        .attach_notification(odometry.listener())
+        .map_err(|e| attach_err(odometry.service(), e))?;
+    let mut pilot = Pilot::new(&cfg);
+    let validity_ns = cfg.command_validity_ms * 1_000_000;
+    let mut last_estimate: Option<DoorEstimate> = None;
+    let mut last_odometry: Option<Odometry> = None;
+    let mut last_reason: Option<StopReason> = None;
+    health.ready()?;
+    tracing::info!(namespace = %ctx.namespace(), deadline_ms = cfg.deadline_ms, "navigator running");
+
+    while !ctx.shutdown().requested() {
+        let mut missed = false;
+        wait_once(&waitset, runtime::Health::PERIOD, |id| {
+            missed |= id.has_missed_deadline(&scan_guard);
+        })?;
+        if let Some(e) = estimates.latest()? {
+            last_estimate = Some(*e.payload());
+        }
+        if let Some(o) = odometry.latest()? {
+            last_odometry = Some(*o.payload());
+        }
+        let mut decided = false;
+        if let Some(scan) = sectors.latest()? {
+            let received = clock::now_ns();
+            let scan = scan.payload();
+            let d = pilot.step(scan, last_estimate.as_ref(), last_odometry.as_ref());
+            commands.send(|c| {
+                c.header.continue_trace(&scan.header);
+                c.header
+                    .stamp(Stage::Navigator, TraceEvent::Received, received);
+                c.header.stamp_ns = scan.header.stamp_ns;
+                c.v_mps = d.v;
+                c.w_radps = d.w;
+                c.valid_until_ns = clock::now_ns() + validity_ns;
+            })?;
+            report(&mut health, d.outcome, &mut last_reason);
+            decided = true;
+        }
+        if missed && !decided {
+            // No scan: stop now rather than let the last command run out.
+            commands.send(|c| {
+                c.header.stamp_ns = clock::now_ns();
+                c.valid_until_ns = clock::now_ns() + validity_ns;
+            })?;
+            health.missed_deadline(SectorScan::SERVICE);
+            report(
+                &mut health,
+                Err(StopReason::MissedDeadline),
+                &mut last_reason,
+            );
+        }
+        health.set_counter(
+            "bad_input",
+            sectors.invalid() + estimates.invalid() + odometry.invalid(),
+        );
+        health.tick()?;
+    }
+    // A last stop on the way out; motor-command's deadman would stop the base anyway.
+    commands.send(|c| {
+        c.header.stamp_ns = clock::now_ns();
+        c.valid_until_ns = clock::now_ns() + validity_ns;
+    })?;
+    health.stopping("SIGTERM or SIGINT")?;
+    Ok(())
+}
+
+/// Heartbeat state and reason of a cycle; a stop reason is logged when it first appears.
+fn report(
+    health: &mut Health,
+    outcome: Result<navigation::Mode, StopReason>,
+    last: &mut Option<StopReason>,
+) {
+    match outcome {
+        Ok(mode) => {
+            health.count("commands", 1);
+            health.set_state(ProcessState::Running, mode.as_str());
+            *last = None;
+        }
+        Err(reason) => {
+            if reason != StopReason::MissedDeadline {
+                health.count(reason.counter(), 1);
+            }
+            if *last != Some(reason) {
+                tracing::warn!(reason = reason.as_str(), "commanding a stop");
+            }
+            health.set_state(ProcessState::Degraded, reason.as_str());
+            *last = Some(reason);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn zeroed_sectors() -> Box<SectorScan> {
+        // A SectorScan is 15 KB: build it on the heap from its JSON-free all-zero value.
+        let mut s: Box<SectorScan> = Box::new(SectorScan {
+            header: Default::default(),
+            robot_in_odom: Pose::default(),
+            sectors: 72,
+            scans: 1,
+            count: 0,
+            _reserved: 0,
+            point: [Default::default(); ipc_types::MAX_SECTOR_POINTS],
+        });
+        s.header.stamp_ns = 1_000_000_000;
+        s
+    }
+
+    fn estimate(status: DoorStatus, stamp_ns: u64, door: Pose, robot: Pose) -> DoorEstimate {
+        DoorEstimate {
+            header: ipc_types::Header {
+                stamp_ns,
+                ..Default::default()
+            },
+            door_in_robot: door,
+            covariance: [0.01, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.001],
+            goal_in_robot: Pose::default(),
+            robot_in_odom: robot,
+            width_m: 0.9,
+            last_mahalanobis_d2: f64::MAX,
+            planar_scans: 0,
+            holes_seen: 0,
+            relocations: 0,
+            status: status as u8,
+            _reserved: [0; 3],
+        }
+    }
+
+    #[test]
+    fn stops_without_a_usable_door() {
+        let cfg = Config::default().validate().unwrap();
+        let mut p = Pilot::new(&cfg);
+        let s = zeroed_sectors();
+        assert_eq!(
+            p.step(&s, None, None),
+            Decision::stop(StopReason::NoEstimate)
+        );
+        let door = Pose::new(3.0, 0.0, 0.0);
+        for (status, reason) in [
+            (DoorStatus::Unknown, StopReason::DoorUnknown),
+            (DoorStatus::Closed, StopReason::DoorClosed),
+            (DoorStatus::Lost, StopReason::DoorLost),
+        ] {
+            let e = estimate(status, s.header.stamp_ns, door, Pose::default());
+            assert_eq!(p.step(&s, Some(&e), None), Decision::stop(reason));
+        }
+        let old = estimate(DoorStatus::Open, 0, door, Pose::default());
+        assert_eq!(
+            p.step(&s, Some(&old), None),
+            Decision::stop(StopReason::StaleEstimate)
+        );
+    }
+
+    /// The door straight ahead of the estimate's pose is to the left of a robot that has since
+    /// turned right: the navigator turns left toward it.
+    #[test]
+    fn the_door_is_re_expressed_at_the_scan_pose() {
+        let cfg = Config::default().validate().unwrap();
+        let mut p = Pilot::new(&cfg);
+        let mut s = zeroed_sectors();
+        s.robot_in_odom = Pose::new(0.0, 0.0, -0.5);
+        let e = estimate(
+            DoorStatus::Open,
+            s.header.stamp_ns,
+            Pose::new(4.0, 0.0, 0.0),
+            Pose::new(0.0, 0.0, 0.0),
+        );
+        let d = p.step(&s, Some(&e), None);
+        assert!(d.outcome.is_ok(), "{d:?}");
+        assert!(d.w > 0.0, "turns left toward the door: {d:?}");
+    }
+}

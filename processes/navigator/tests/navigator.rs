@@ -1,0 +1,208 @@
+//! The navigator process on real ports, in a namespace of its own: it drives toward a door it
+//! is given, carries the scan's trace into the command, and commands a stop (saying why in its
+//! heartbeat) when the scans stop, or when there is no usable door.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use ipc_types::*;
+use runtime::{Context, Namespace, Publisher, Shutdown, Subscriber, clock};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const WATCHDOG: Duration = Duration::from_secs(30);
+
+fn context(tag: &str) -> Context {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .subsec_nanos();
+    let ns = Namespace::new(&format!("t-{tag}-{}-{nanos}", std::process::id())).unwrap();
+    Context::new(ns, "test", None, Shutdown::manual()).unwrap()
+}
+
+fn spawn(ctx: &Context) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_navigator"))
+        .args(["--namespace", ctx.namespace().as_str()])
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+fn send_scan(p: &mut Publisher<SectorScan>) {
+    p.send(|s| {
+        s.header.stamp_ns = clock::now_ns();
+        s.header.stamp(
+            Stage::LidarStream,
+            TraceEvent::Acquired,
+            s.header.stamp_ns - 1000,
+        );
+        s.header.stamp(
+            Stage::ScanCorrection,
+            TraceEvent::Published,
+            s.header.stamp_ns,
+        );
+        s.sectors = 72;
+        s.scans = 1;
+    })
+    .unwrap();
+}
+
+fn send_door(p: &mut Publisher<DoorEstimate>) {
+    p.send(|e| {
+        e.header.stamp_ns = clock::now_ns();
+        e.door_in_robot = topics::Pose::new(3.0, 0.0, 0.0);
+        e.covariance = [0.01, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.001];
+        e.width_m = 0.9;
+        e.status = DoorStatus::Open as u8;
+    })
+    .unwrap();
+}
+
+fn heartbeat_of(beats: &Subscriber<Heartbeat>) -> Option<Heartbeat> {
+    let mut last = None;
+    while let Some(b) = beats.receive().unwrap() {
+        if b.payload().process_name() == "navigator" {
+            last = Some(*b.payload());
+        }
+    }
+    last
+}
+
+/// Free space and a door 3 m ahead: forward commands valid ~0.3 s ahead, with the scan's trace
+/// and the navigator's own stamps. Then no more scans: a stop, and the heartbeat says why.
+#[test]
+fn drives_to_the_door_then_stops_on_a_missed_deadline() {
+    let ctx = context("nav");
+    let mut scans = Publisher::<SectorScan>::new(&ctx).unwrap();
+    let mut doors = Publisher::<DoorEstimate>::new(&ctx).unwrap();
+    let commands = Subscriber::<MotorCommand>::new(&ctx).unwrap();
+    let beats = Subscriber::<Heartbeat>::new(&ctx).unwrap();
+    let mut child = spawn(&ctx);
+    let t = Instant::now();
+    while heartbeat_of(&beats).is_none() {
+        assert!(t.elapsed() < WATCHDOG, "navigator never started");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+
+    let mut forward = None;
+    while forward.is_none() {
+        assert!(t.elapsed() < WATCHDOG, "never drove forward");
+        send_door(&mut doors);
+        send_scan(&mut scans);
+        std::thread::sleep(Duration::from_millis(100));
+        while let Some(c) = commands.receive().unwrap() {
+            if c.payload().v_mps > 0.05 {
+                forward = Some(*c.payload());
+            }
+        }
+    }
+    let c = forward.unwrap();
+    assert!(c.w_radps.abs() < 0.2, "the door is straight ahead: {c:?}");
+    let valid_for = c.valid_until_ns as i128
+        - c.header
+            .find(Stage::Navigator, TraceEvent::Published)
+            .unwrap() as i128;
+    assert!(
+        (250_000_000..=350_000_000).contains(&valid_for),
+        "valid for {valid_for} ns"
+    );
+    let stages: Vec<(u8, u8)> = c
+        .header
+        .stamps()
+        .iter()
+        .map(|s| (s.stage, s.event))
+        .collect();
+    assert_eq!(
+        stages,
+        vec![
+            (Stage::LidarStream as u8, TraceEvent::Acquired as u8),
+            (Stage::ScanCorrection as u8, TraceEvent::Published as u8),
+            (Stage::Navigator as u8, TraceEvent::Received as u8),
+            (Stage::Navigator as u8, TraceEvent::Published as u8),
+        ]
+    );
+
+    // The scans stop: within the deadline a stop command, and the reason in the heartbeat.
+    let mut stopped = false;
+    while !stopped {
+        assert!(t.elapsed() < WATCHDOG, "never stopped");
+        std::thread::sleep(Duration::from_millis(50));
+        while let Some(c) = commands.receive().unwrap() {
+            stopped |= c.payload().v_mps == 0.0 && c.payload().w_radps == 0.0;
+        }
+    }
+    let mut hb = None;
+    while hb
+        .as_ref()
+        .is_none_or(|h: &Heartbeat| !h.reason_text().contains("deadline"))
+    {
+        assert!(t.elapsed() < WATCHDOG, "heartbeat never said why: {hb:?}");
+        std::thread::sleep(Duration::from_millis(50));
+        hb = heartbeat_of(&beats).or(hb);
+    }
+    let hb = hb.unwrap();
+    assert_eq!(hb.state(), Some(ProcessState::Degraded));
+    assert!(
+        hb.counters()
+            .any(|(k, v)| k == "missed_deadlines" && v >= 1)
+    );
+
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(child.id() as i32),
+        nix::sys::signal::Signal::SIGTERM,
+    )
+    .unwrap();
+    assert!(child.wait().unwrap().success(), "SIGTERM must exit 0");
+}
+
+/// Scans but no door estimate: every command is a stop.
+#[test]
+fn no_door_no_motion() {
+    let ctx = context("nodoor");
+    let mut scans = Publisher::<SectorScan>::new(&ctx).unwrap();
+    let commands = Subscriber::<MotorCommand>::new(&ctx).unwrap();
+    let mut child = spawn(&ctx);
+    let t = Instant::now();
+    let mut seen = 0;
+    while seen < 5 {
+        assert!(t.elapsed() < WATCHDOG, "no commands");
+        send_scan(&mut scans);
+        std::thread::sleep(Duration::from_millis(100));
+        while let Some(c) = commands.receive().unwrap() {
+            assert_eq!((c.payload().v_mps, c.payload().w_radps), (0.0, 0.0));
+            seen += 1;
+        }
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+}
+
+/// The deployed config passes `--check-config`; a broken one fails with one line.
+#[test]
+fn check_config() {
+    let dir = env!("CARGO_MANIFEST_DIR");
+    let ok = Command::new(env!("CARGO_BIN_EXE_navigator"))
+        .args([
+            "--check-config",
+            "--config",
+            &format!("{dir}/../../deploy/config/navigator.toml"),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    let tmp = std::env::temp_dir().join(format!("nav-bad-{}.toml", std::process::id()));
+    std::fs::write(&tmp, "[nav]\nv_max_mps = -1.0\n").unwrap();
+    let bad = Command::new(env!("CARGO_BIN_EXE_navigator"))
+        .args(["--check-config", "--config", tmp.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let _ = std::fs::remove_file(&tmp);
+    assert_eq!(bad.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("v_max_mps"), "{err}");
+}
