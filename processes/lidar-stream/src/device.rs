@@ -1,0 +1,368 @@
+//! The serial side: opening the port, the start-up sequence, and one connection's stream.
+
+use crate::clock::DeviceClock;
+use crate::config::Config;
+use crate::stream::{DecodedScan, Frame, FrameError, ScanGeometry, ScanStream};
+use protocols::scip::{Command, Reply, ReplyDecoder, Request, ScipError, Status};
+use runtime::{Health, Shutdown, clock};
+use serialport::{SerialPort, TTYPort};
+use std::io::{ErrorKind, Read, Write};
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// How long one blocking read waits: bounds the reaction to SIGTERM and the heartbeat period.
+pub const READ_POLL: Duration = Duration::from_millis(50);
+
+/// Why a connection ended.
+#[derive(Debug, thiserror::Error)]
+pub enum LinkError {
+    #[error("opening {port}: {source}")]
+    Open {
+        port: String,
+        #[source]
+        source: serialport::Error,
+    },
+    #[error("port {port}: {source}")]
+    Io {
+        port: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("port {port} closed by the device")]
+    Closed { port: String },
+    #[error("no reply to {command} from {port} after {attempts} attempts")]
+    NoReply {
+        port: String,
+        command: &'static str,
+        attempts: u32,
+    },
+    #[error("{command} on {port} failed with status {status}")]
+    Refused {
+        port: String,
+        command: &'static str,
+        status: Status,
+    },
+    #[error("{port}: unusable sensor parameters: {reason}")]
+    Parameters { port: String, reason: String },
+    #[error("no scan from {port} for {ms} ms")]
+    Timeout { port: String, ms: u64 },
+    #[error("{count} bad frames in a row from {port}: garbage stream")]
+    Garbage { port: String, count: u32 },
+    #[error("{0}")]
+    Publish(#[from] runtime::Error),
+    #[error("encoding {command}: {source}")]
+    Encode {
+        command: &'static str,
+        #[source]
+        source: ScipError,
+    },
+    #[error("shutdown requested")]
+    Shutdown,
+}
+
+/// An open port with its name, for errors.
+#[derive(Debug)]
+pub struct Port {
+    port: TTYPort,
+    name: String,
+}
+
+impl Port {
+    pub fn open(path: &Path, baud_rate: u32) -> Result<Port, LinkError> {
+        let name = path.display().to_string();
+        let port = serialport::new(name.clone(), baud_rate)
+            .timeout(READ_POLL)
+            .open_native()
+            .map_err(|source| LinkError::Open {
+                port: name.clone(),
+                source,
+            })?;
+        Ok(Port { port, name })
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn io(&self, source: std::io::Error) -> LinkError {
+        LinkError::Io {
+            port: self.name.clone(),
+            source,
+        }
+    }
+
+    pub fn write_all(&mut self, bytes: &[u8]) -> Result<(), LinkError> {
+        self.port.write_all(bytes).map_err(|e| self.io(e))
+    }
+
+    /// One read: `Ok(0)` when nothing came within [`READ_POLL`] (or a signal arrived).
+    pub fn read(&mut self, buf: &mut [u8]) -> Result<usize, LinkError> {
+        match self.port.read(buf) {
+            Ok(0) => Err(LinkError::Closed {
+                port: self.name.clone(),
+            }),
+            Ok(n) => Ok(n),
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    ErrorKind::TimedOut | ErrorKind::Interrupted | ErrorKind::WouldBlock
+                ) =>
+            {
+                Ok(0)
+            }
+            Err(e) => Err(self.io(e)),
+        }
+    }
+
+    /// Discards what the device sent and nobody read yet.
+    pub fn discard_input(&mut self) {
+        let _ = self.port.clear(serialport::ClearBuffer::Input);
+    }
+}
+
+/// What start-up learnt: the stream ready to decode, with its decoder expecting `MD`.
+#[derive(Debug)]
+pub struct Started {
+    pub stream: ScanStream,
+}
+
+/// The start-up sequence of a real driver: `QT` (stop any stream, drain), `SCIP2.0`, `VV`,
+/// `PP`, `BM`, then `MD` over `AMIN..AMAX`.
+pub fn start(
+    port: &mut Port,
+    cfg: &Config,
+    health: &mut Health,
+    shutdown: &Shutdown,
+) -> Result<Started, LinkError> {
+    let mut link = Transactor {
+        port,
+        cfg,
+        health,
+        shutdown,
+        decoder: ReplyDecoder::new(),
+        buf: vec![0; 8192],
+        // A stream left running by a previous session may still be pouring in: its frames
+        // are not this connection's bad input.
+        count_bad: false,
+    };
+    // Stop that stream, then drop whatever was already in flight.
+    match link.transact(Command::LaserOff, 1) {
+        Ok(_) | Err(LinkError::NoReply { .. }) => {}
+        Err(e) => return Err(e),
+    }
+    link.drain(Duration::from_millis(30))?;
+    link.port.discard_input();
+    link.decoder = ReplyDecoder::new();
+    link.count_bad = true;
+
+    let reply = link.transact(Command::Scip20, link.cfg.startup_attempts)?;
+    // 0E: already in SCIP 2.0 mode.
+    link.require(&reply, "SCIP2.0", &[Status::OK, Status::ALREADY_SCIP2])?;
+    match link.transact(Command::Version, link.cfg.startup_attempts)? {
+        Reply::Version { info, .. } => tracing::info!(
+            port = link.port.name(), vendor = %info.vendor, product = %info.product,
+            firmware = %info.firmware, protocol = %info.protocol, serial = %info.serial, "laser identified"
+        ),
+        other => link.require(&other, "VV", &[Status::OK])?,
+    }
+    let params = match link.transact(Command::Parameters, link.cfg.startup_attempts)? {
+        Reply::Parameters { params, .. } => params,
+        other => {
+            link.require(&other, "PP", &[])?;
+            return Err(LinkError::Parameters {
+                port: link.port.name.clone(),
+                reason: "no parameters".into(),
+            });
+        }
+    };
+    let geometry = ScanGeometry::from_parameters(&params).map_err(|e| LinkError::Parameters {
+        port: link.port.name.clone(),
+        reason: e.to_string(),
+    })?;
+    tracing::info!(
+        port = link.port.name(), model = %params.model, dmin_mm = params.min_range_mm, dmax_mm = params.max_range_mm,
+        ares = params.steps_per_revolution, amin = params.first_step, amax = params.last_step,
+        afrt = params.front_step, rpm = params.scan_rpm, beams = geometry.beams(), "laser parameters"
+    );
+    let reply = link.transact(Command::LaserOn, link.cfg.startup_attempts)?;
+    link.require(&reply, "BM", &[Status::OK, Status::ALREADY_ON])?;
+
+    let md = geometry.request();
+    let reply = link.transact(md.command, link.cfg.startup_attempts)?;
+    match &reply {
+        // The acknowledgement was lost but data flows: as good.
+        Reply::Scan(_) => {}
+        other => link.require(other, "MD", &[Status::OK])?,
+    }
+    let mut decoder = std::mem::take(&mut link.decoder);
+    // The stream's frames must match this request.
+    decoder.expect(&md);
+    let clock = DeviceClock::new(cfg.clock_window(), cfg.clock_tolerance());
+    Ok(Started {
+        stream: ScanStream::new(decoder, geometry, clock),
+    })
+}
+
+struct Transactor<'a> {
+    port: &'a mut Port,
+    cfg: &'a Config,
+    health: &'a mut Health,
+    shutdown: &'a Shutdown,
+    decoder: ReplyDecoder,
+    buf: Vec<u8>,
+    /// Whether dropped frames count as `bad_frames` (not while the old stream drains).
+    count_bad: bool,
+}
+
+impl Transactor<'_> {
+    /// Sends `command` up to `attempts` times until its verified reply arrives.
+    fn transact(&mut self, command: Command, attempts: u32) -> Result<Reply, LinkError> {
+        let request = Request::new(command);
+        let bytes = request.encode().map_err(|source| LinkError::Encode {
+            command: command.name(),
+            source,
+        })?;
+        for attempt in 1..=attempts {
+            self.decoder.expect(&request);
+            self.port.write_all(&bytes)?;
+            let deadline = Instant::now() + self.cfg.reply_timeout();
+            while Instant::now() < deadline {
+                if self.shutdown.requested() {
+                    return Err(LinkError::Shutdown);
+                }
+                let n = self.port.read(&mut self.buf)?;
+                self.decoder.push(&self.buf[..n]);
+                while let Some(reply) = self.decoder.next_reply() {
+                    match reply {
+                        Ok(r) if r.request().command.name() == command.name() => return Ok(r),
+                        // Tail of an old stream, a late reply to an earlier attempt.
+                        Ok(r) => tracing::debug!(
+                            echo = r.request().command.name(),
+                            "reply ignored during start-up"
+                        ),
+                        Err(e) if self.count_bad => {
+                            self.health.count("bad_frames", 1);
+                            tracing::warn!(command = command.name(), error = %e, "bad frame dropped during start-up");
+                        }
+                        Err(e) => tracing::debug!(error = %e, "old stream's frame dropped"),
+                    }
+                }
+                let _ = self.health.tick();
+            }
+            tracing::debug!(command = command.name(), attempt, "no reply yet");
+        }
+        Err(LinkError::NoReply {
+            port: self.port.name.clone(),
+            command: command.name(),
+            attempts,
+        })
+    }
+
+    fn require(
+        &self,
+        reply: &Reply,
+        command: &'static str,
+        ok: &[Status],
+    ) -> Result<(), LinkError> {
+        let status = reply.status();
+        if ok.contains(&status) {
+            Ok(())
+        } else {
+            Err(LinkError::Refused {
+                port: self.port.name.clone(),
+                command,
+                status,
+            })
+        }
+    }
+
+    /// Reads and drops input until the line has been quiet for `quiet`.
+    fn drain(&mut self, quiet: Duration) -> Result<(), LinkError> {
+        let start = Instant::now();
+        let mut last = Instant::now();
+        // Bounded: a device that never stops talking is dealt with by the stream's checks.
+        while last.elapsed() < quiet && start.elapsed() < Duration::from_millis(500) {
+            if self.port.read(&mut self.buf)? > 0 {
+                last = Instant::now();
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What the stream loop reports per verified scan.
+pub trait ScanSink {
+    fn scan(&mut self, stream: &ScanStream, scan: &DecodedScan) -> Result<(), LinkError>;
+    fn bad_frame(&mut self, why: &FrameError);
+    /// Once per loop turn: the heartbeat.
+    fn tick(&mut self) -> Result<(), LinkError>;
+}
+
+/// Reads the stream until the link fails or shutdown is requested. Returns why it ended; a
+/// shutdown ends it with `Err(LinkError::Shutdown)`.
+pub fn stream(
+    port: &mut Port,
+    started: Started,
+    cfg: &Config,
+    shutdown: &Shutdown,
+    sink: &mut impl ScanSink,
+) -> LinkError {
+    let Started { mut stream } = started;
+    let mut buf = vec![0u8; 16 * 1024];
+    let mut last_scan = Instant::now();
+    let mut bad_in_row = 0u32;
+    loop {
+        if shutdown.requested() {
+            return LinkError::Shutdown;
+        }
+        let n = match port.read(&mut buf) {
+            Ok(n) => n,
+            Err(e) => return e,
+        };
+        if n > 0 {
+            let rx_ns = clock::now_ns();
+            stream.push(&buf[..n], rx_ns);
+            while let Some(frame) = stream.next_frame() {
+                match frame {
+                    Frame::Scan(scan) => {
+                        if let Err(e) = sink.scan(&stream, &scan) {
+                            return e;
+                        }
+                        bad_in_row = 0;
+                        last_scan = Instant::now();
+                    }
+                    Frame::Bad(why) => {
+                        sink.bad_frame(&why);
+                        bad_in_row += 1;
+                        if bad_in_row >= cfg.max_bad_frames_in_row {
+                            return LinkError::Garbage {
+                                port: port.name.clone(),
+                                count: bad_in_row,
+                            };
+                        }
+                    }
+                    Frame::Other(reply) => tracing::debug!(
+                        echo = reply.request().command.name(),
+                        "reply ignored in the stream"
+                    ),
+                }
+            }
+        }
+        if last_scan.elapsed() > cfg.scan_timeout() {
+            return LinkError::Timeout {
+                port: port.name.clone(),
+                ms: cfg.scan_timeout_ms,
+            };
+        }
+        if let Err(e) = sink.tick() {
+            return e;
+        }
+    }
+}
+
+/// Best effort on the way out: stop the stream and the laser.
+pub fn stop(port: &mut Port) {
+    if let Ok(bytes) = Request::new(Command::LaserOff).encode() {
+        let _ = port.write_all(&bytes);
+    }
+}

@@ -1,0 +1,374 @@
+//! From the sensor's bytes to [`LidarScan`] samples, without a port: the code path the driver,
+//! the replay tests and the bench share.
+//!
+//! [`ScanGeometry`] turns the `PP` parameters into the `MD` request (the full range `AMIN..AMAX`,
+//! no clustering) and the sample's angles, times and range limits. [`ScanStream`] takes the
+//! bytes of the stream with the host time of each read, verifies every line through the checked
+//! [`ReplyDecoder`], maps the sensor's timestamp with the [`DeviceClock`], and hands out one
+//! [`Frame`] per reply: a verified scan, or the reason a frame was dropped.
+
+use crate::clock::{ClockError, DeviceClock};
+use ipc_types::{LidarScan, MAX_BEAMS, Stage, TraceEvent};
+use protocols::scip::{
+    Command, RangeEncoding, Reply, ReplyDecoder, Request, Scan, ScanMode, ScanRequest, ScipError,
+    SensorParameters, Status,
+};
+use std::f64::consts::TAU;
+
+/// Parameters a driver cannot work with.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum GeometryError {
+    #[error("sensor parameter {key} = {value}: {reason}")]
+    Parameter {
+        key: &'static str,
+        value: u32,
+        reason: &'static str,
+    },
+}
+
+/// What one scan of the sensor looks like: from its `PP` parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScanGeometry {
+    pub params: SensorParameters,
+    /// Steps `first_step..=last_step` are requested: `AMIN..=AMAX`, capped to [`MAX_BEAMS`].
+    pub first_step: u16,
+    pub last_step: u16,
+    /// `60 s / SCAN / ARES`.
+    pub beam_dt_ns: u32,
+    /// `60 s / SCAN`.
+    pub scan_period_ns: u32,
+    /// `(AMIN - AFRT) * 2 pi / ARES`.
+    pub first_angle_rad: f32,
+    pub angle_step_rad: f32,
+}
+
+impl ScanGeometry {
+    pub fn from_parameters(params: &SensorParameters) -> Result<ScanGeometry, GeometryError> {
+        let bad = |key, value, reason| Err(GeometryError::Parameter { key, value, reason });
+        let p = params;
+        if p.steps_per_revolution == 0 || p.steps_per_revolution > 100_000 {
+            return bad("ARES", p.steps_per_revolution, "must be 1 to 100000");
+        }
+        if p.scan_rpm == 0 || p.scan_rpm > 100_000 {
+            return bad("SCAN", p.scan_rpm, "must be 1 to 100000 rpm");
+        }
+        if p.last_step > 9999 {
+            return bad("AMAX", p.last_step, "beyond the 4-digit step field of MD");
+        }
+        if p.first_step > p.last_step {
+            return bad("AMIN", p.first_step, "after AMAX");
+        }
+        if p.max_range_mm == 0 || p.min_range_mm >= p.max_range_mm {
+            return bad("DMIN", p.min_range_mm, "must be below DMAX");
+        }
+        let first_step = p.first_step;
+        let last_step = p.last_step.min(first_step + MAX_BEAMS as u32 - 1);
+        if last_step < p.last_step {
+            tracing::warn!(
+                amax = p.last_step,
+                used = last_step,
+                "sensor has more steps than a LidarScan holds"
+            );
+        }
+        let period_ns = 60_000_000_000u64 / u64::from(p.scan_rpm);
+        let step_rad = TAU / f64::from(p.steps_per_revolution);
+        Ok(ScanGeometry {
+            params: p.clone(),
+            // Both at most 9999, checked above.
+            first_step: first_step as u16,
+            last_step: last_step as u16,
+            beam_dt_ns: (period_ns / u64::from(p.steps_per_revolution)).min(u64::from(u32::MAX))
+                as u32,
+            scan_period_ns: period_ns.min(u64::from(u32::MAX)) as u32,
+            first_angle_rad: ((f64::from(first_step) - f64::from(p.front_step)) * step_rad) as f32,
+            angle_step_rad: step_rad as f32,
+        })
+    }
+
+    pub fn beams(&self) -> usize {
+        usize::from(self.last_step - self.first_step) + 1
+    }
+
+    /// The continuous, unlimited `MD` request over the range.
+    pub fn scan_request(&self) -> ScanRequest {
+        ScanRequest {
+            encoding: RangeEncoding::ThreeChar,
+            start_step: self.first_step,
+            end_step: self.last_step,
+            cluster: 1,
+            mode: ScanMode::Continuous {
+                scan_interval: 0,
+                scans: 0,
+            },
+        }
+    }
+
+    pub fn request(&self) -> Request {
+        Request::new(Command::Scan(self.scan_request()))
+    }
+
+    /// Time from a scan's first beam to its last.
+    pub fn measured_for_ns(&self) -> u64 {
+        (self.beams() as u64 - 1) * u64::from(self.beam_dt_ns)
+    }
+}
+
+/// Why a frame of the stream was dropped.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum FrameError {
+    #[error(transparent)]
+    Protocol(#[from] ScipError),
+    #[error(transparent)]
+    Clock(#[from] ClockError),
+    #[error("sensor reports status {0} in the scan stream")]
+    Status(Status),
+    #[error("scan has {actual} ranges, {expected} requested")]
+    Count { expected: usize, actual: usize },
+}
+
+/// One verified scan, with its host times.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DecodedScan {
+    pub scan: Scan,
+    /// Host time of the first beam (the mapped device timestamp).
+    pub stamp_ns: u64,
+    /// Host time of the read that completed the frame.
+    pub acquired_ns: u64,
+}
+
+/// One reply of the stream.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Frame {
+    Scan(DecodedScan),
+    /// A dropped frame: counted as a bad frame by the driver, never published.
+    Bad(FrameError),
+    /// Anything else that verified (the `MD` acknowledgement, a late start-up reply).
+    Other(Reply),
+}
+
+/// The `MD` stream of one connection. Make a new one per connection, so nothing received
+/// before a reconnect can leak into a scan.
+#[derive(Debug)]
+pub struct ScanStream {
+    decoder: ReplyDecoder,
+    geometry: ScanGeometry,
+    clock: DeviceClock,
+    rx_ns: u64,
+}
+
+impl ScanStream {
+    /// `decoder` must expect the geometry's request (the driver's start-up decoder does).
+    pub fn new(decoder: ReplyDecoder, geometry: ScanGeometry, clock: DeviceClock) -> ScanStream {
+        ScanStream {
+            decoder,
+            geometry,
+            clock,
+            rx_ns: 0,
+        }
+    }
+
+    /// A stream on a fresh checked decoder that expects the geometry's request.
+    pub fn expecting(geometry: ScanGeometry, clock: DeviceClock) -> ScanStream {
+        let mut decoder = ReplyDecoder::new();
+        decoder.expect(&geometry.request());
+        ScanStream::new(decoder, geometry, clock)
+    }
+
+    pub fn geometry(&self) -> &ScanGeometry {
+        &self.geometry
+    }
+
+    pub fn clock(&self) -> &DeviceClock {
+        &self.clock
+    }
+
+    /// Bytes of one read, completed at host time `rx_ns`. Pull the frames it completed with
+    /// [`ScanStream::next_frame`] before the next push: they are stamped with this read's time.
+    pub fn push(&mut self, bytes: &[u8], rx_ns: u64) {
+        self.rx_ns = rx_ns;
+        self.decoder.push(bytes);
+    }
+
+    pub fn next_frame(&mut self) -> Option<Frame> {
+        let reply = self.decoder.next_reply()?;
+        Some(match reply {
+            Err(e) => Frame::Bad(e.into()),
+            Ok(Reply::Scan(scan)) if scan.status == Status::SCAN_DATA => self.scan(scan),
+            Ok(Reply::Status { status, request })
+                if matches!(request.command, Command::Scan(_)) && !status.is_ok() =>
+            {
+                Frame::Bad(FrameError::Status(status))
+            }
+            Ok(other) => Frame::Other(other),
+        })
+    }
+
+    fn scan(&mut self, scan: Scan) -> Frame {
+        let expected = self.geometry.beams();
+        if scan.ranges_mm.len() != expected {
+            return Frame::Bad(FrameError::Count {
+                expected,
+                actual: scan.ranges_mm.len(),
+            });
+        }
+        match self.clock.observe(
+            scan.timestamp_ms,
+            self.geometry.measured_for_ns(),
+            self.rx_ns,
+        ) {
+            Ok(stamp_ns) => Frame::Scan(DecodedScan {
+                scan,
+                stamp_ns,
+                acquired_ns: self.rx_ns,
+            }),
+            Err(e) => Frame::Bad(e.into()),
+        }
+    }
+}
+
+impl DecodedScan {
+    /// Writes the sample in place (the loaned, zeroed shared-memory sample): the header's stamp
+    /// and `acquired` trace stamp, the geometry, and the ranges in metres. Codes below `DMIN`
+    /// (the sensor's error codes) and above `DMAX` become 0, "no return".
+    pub fn fill(&self, geometry: &ScanGeometry, out: &mut LidarScan) {
+        out.header.stamp_ns = self.stamp_ns;
+        out.header
+            .stamp(Stage::LidarStream, TraceEvent::Acquired, self.acquired_ns);
+        out.device_stamp_ms = self.scan.timestamp_ms;
+        let n = self.scan.ranges_mm.len().min(MAX_BEAMS);
+        out.count = n as u32;
+        out.beam_dt_ns = geometry.beam_dt_ns;
+        out.scan_period_ns = geometry.scan_period_ns;
+        out.first_angle_rad = geometry.first_angle_rad;
+        out.angle_step_rad = geometry.angle_step_rad;
+        let (min_mm, max_mm) = (geometry.params.min_range_mm, geometry.params.max_range_mm);
+        out.min_range_m = min_mm as f32 / 1000.0;
+        out.max_range_m = max_mm as f32 / 1000.0;
+        for (r, &code) in out.range_m[..n].iter_mut().zip(&self.scan.ranges_mm) {
+            *r = if code < min_mm || code > max_mm {
+                0.0
+            } else {
+                code as f32 / 1000.0
+            };
+        }
+    }
+}
+
+/// An all-zero sample, as the publisher's loan hands it out (for replay tests and tools).
+pub fn blank_scan() -> Box<LidarScan> {
+    Box::new(LidarScan {
+        header: ipc_types::Header::default(),
+        device_stamp_ms: 0,
+        count: 0,
+        beam_dt_ns: 0,
+        scan_period_ns: 0,
+        first_angle_rad: 0.0,
+        angle_step_rad: 0.0,
+        min_range_m: 0.0,
+        max_range_m: 0.0,
+        range_m: [0.0; MAX_BEAMS],
+        _reserved: 0,
+    })
+}
+
+/// The parameters of the simulated UTM-30LX (robot-sim's `PP` reply), for tests and the bench.
+pub fn utm30lx_parameters() -> SensorParameters {
+    SensorParameters {
+        model: "UTM-30LX(sim)".into(),
+        min_range_mm: 20,
+        max_range_mm: 6500,
+        steps_per_revolution: 1440,
+        first_step: 0,
+        last_step: 1080,
+        front_step: 540,
+        scan_rpm: 600,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::panic)]
+    use super::*;
+    use ipc_types::Topic;
+    use protocols::scip::device::{continuous_scan_frame, status_reply};
+    use std::time::Duration;
+
+    fn stream() -> ScanStream {
+        let g = ScanGeometry::from_parameters(&utm30lx_parameters()).unwrap();
+        ScanStream::expecting(
+            g,
+            DeviceClock::new(Duration::from_secs(10), Duration::from_millis(5)),
+        )
+    }
+
+    #[test]
+    fn geometry_of_the_utm30lx() {
+        let g = ScanGeometry::from_parameters(&utm30lx_parameters()).unwrap();
+        assert_eq!(g.beams(), 1081);
+        // 60 s / 600 rpm / 1440 steps = 69444.4 ns; 60 s / 600 = 100 ms.
+        assert_eq!(g.beam_dt_ns, 69_444);
+        assert_eq!(g.scan_period_ns, 100_000_000);
+        // (0 - 540) * 2 pi / 1440 = -3 pi / 4.
+        assert!((f64::from(g.first_angle_rad) + 0.75 * std::f64::consts::PI).abs() < 1e-6);
+        assert!((f64::from(g.angle_step_rad) - 0.25f64.to_radians()).abs() < 1e-7);
+        assert_eq!(g.request().line().unwrap(), b"MD0000108001000");
+        let mut p = utm30lx_parameters();
+        p.min_range_mm = 7000;
+        assert!(ScanGeometry::from_parameters(&p).is_err());
+        let mut p = utm30lx_parameters();
+        p.last_step = 4000;
+        let g = ScanGeometry::from_parameters(&p).unwrap();
+        assert_eq!(g.beams(), MAX_BEAMS);
+    }
+
+    #[test]
+    fn hand_built_frames_give_exact_samples() {
+        let mut s = stream();
+        let echo = s.geometry().request().line().unwrap();
+        let mut codes: Vec<u32> = (0..1081).map(|i| 1000 + i).collect();
+        codes[0] = 0; // no echo
+        codes[1] = 19; // below DMIN: an error code
+        codes[2] = 20; // exactly DMIN: a range
+        codes[3] = 6501; // above DMAX
+        s.push(&status_reply(&echo, Status::OK), 1);
+        let frame = continuous_scan_frame(&echo, 0, 1000, &codes).unwrap();
+        let rx = 10_000_000_000;
+        s.push(&frame, rx);
+        assert!(matches!(s.next_frame(), Some(Frame::Other(_))));
+        let Some(Frame::Scan(d)) = s.next_frame() else {
+            panic!("no scan")
+        };
+        assert_eq!(s.next_frame(), None);
+        let mut out = blank_scan();
+        d.fill(s.geometry(), &mut out);
+        assert!(out.validate().is_ok());
+        assert_eq!(out.count, 1081);
+        assert_eq!(out.device_stamp_ms, 1000);
+        // First observation: the first beam is 1080 beam periods before the read.
+        assert_eq!(out.header.stamp_ns, rx - 1080 * 69_444);
+        assert_eq!(
+            out.header.find(Stage::LidarStream, TraceEvent::Acquired),
+            Some(rx)
+        );
+        assert_eq!(&out.range_m[..5], &[0.0, 0.0, 0.02, 0.0, 1.004]);
+        assert_eq!(out.range_m[1080], 2.08);
+    }
+
+    #[test]
+    fn a_bad_line_drops_the_scan_and_the_next_one_still_decodes() {
+        let mut s = stream();
+        let echo = s.geometry().request().line().unwrap();
+        let codes = vec![1500u32; 1081];
+        let mut bad = continuous_scan_frame(&echo, 0, 1000, &codes).unwrap();
+        bad[200] ^= 0x01;
+        s.push(&bad, 1_000_000_000);
+        s.push(
+            &continuous_scan_frame(&echo, 0, 1100, &codes).unwrap(),
+            1_100_000_000,
+        );
+        let frames: Vec<Frame> = std::iter::from_fn(|| s.next_frame()).collect();
+        assert_eq!(frames.len(), 2, "{frames:?}");
+        assert!(matches!(frames[0], Frame::Bad(FrameError::Protocol(_))));
+        assert!(matches!(&frames[1], Frame::Scan(d) if d.scan.timestamp_ms == 1100));
+    }
+}

@@ -1,0 +1,443 @@
+//! `motor-command`: the driver of the P2OS base (Pioneer class), DESIGN.md sections 1, 3, 4
+//! and 6.
+//!
+//! Reads `motor/command` ([`MotorCommand`], 10 Hz from the navigator). Writes `odometry`
+//! ([`Odometry`], one per status packet: 10 Hz) and `health` (10 Hz).
+//!
+//! Start-up on every (re)connection: `CLOSE` (a server left open ignores SYNC0), the
+//! SYNC0/SYNC1/SYNC2 handshake with retries (the robot's name, class and subclass are logged),
+//! `OPEN`, `ENABLE 1`.
+//!
+//! The loop blocks in a WaitSet on three things: the `motor/command` notification, the serial
+//! port's descriptor (status packets) and an interval of `cycle_ms` (default 50 ms). Each turn
+//! it
+//! - takes the newest command (validated by the subscriber; expired ones are ignored and
+//!   counted, `expired_commands`; speeds clamped to `max_v_mps` / `max_w_radps`,
+//!   `clamped_commands`; invalid samples counted as `bad_commands`; none is obeyed longer
+//!   than `max_command_validity_ms`, default 1 s, after it arrived);
+//! - sends `VEL` (mm/s) and `RVEL` (deg/s) at least every cycle, at once on a new command, and
+//!   `PULSE` at least every `pulse_ms` (default 500 ms; the base's watchdog is 2 s);
+//! - turns every SIP into an [`Odometry`] sample ([`odometry::OdometryTracker`]: pose unwrapped
+//!   from the wrapping counters, `v` and `w` from the wheel speeds and `wheelbase_m`, flags,
+//!   battery), stamped with the host time of the read that completed it (`header.stamp_ns`
+//!   and the `acquired` trace stamp, then `published`).
+//!
+//! Missed deadline, the deadman ([`deadman::Deadman`]): when the newest command's
+//! `valid_until_ns` has passed, or no command came at all, zero velocity is commanded at once
+//! (the WaitSet timeout is cut to the command's expiry, so the stop does not wait for the next
+//! cycle), and `deadman_stops` counts each such transition. Received commands are counted
+//! (`commands`); their trace ends here, no stamp is added to them.
+//!
+//! Faults: no SIP for `sip_timeout_ms` (default 500 ms), a port that vanishes or fails, or
+//! `max_bad_packets_in_row` bad packets in a row end the connection: logged, counted
+//! (`reconnects`, every reopening attempt; bad packets in `bad_frames`), the heartbeat
+//! degraded with the reason, the command in force dropped (a new connection starts stopped),
+//! and the port reopened with a back-off (100 ms doubling to 1 s) and the handshake redone.
+//! While nobody talks to it, the base stops on its own watchdog (about 2 s). Every connection has a new
+//! packet decoder, so no byte from before a reconnect reaches a sample. The odometry pose
+//! continues from the last one published (see [`odometry`]).
+//!
+//! SIGTERM/SIGINT: zero velocity, `ENABLE 0`, `CLOSE`, exit 0 (well within 1 s).
+#![forbid(unsafe_code)]
+
+pub mod config;
+pub mod deadman;
+pub mod device;
+pub mod odometry;
+
+pub use config::{Config, ConfigError};
+
+use anyhow::Context as _;
+use deadman::{Accepted, Deadman};
+use device::{LinkError, Port};
+use ipc_types::topics::Pose;
+use ipc_types::{MotorCommand, Odometry, ProcessState, Stage, TraceEvent};
+use odometry::OdometryTracker;
+use protocols::p2os::{Command, HostDecoder, ServerPacket};
+use runtime::{Context, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// The process name: the node, the heartbeat, the state folder.
+pub const PROCESS: &str = "motor-command";
+
+/// Bad command-line arguments: `--help` and `--version` print as usual; any other error is
+/// one line on stderr and exit code 2.
+pub fn usage_error(process: &str, e: clap::Error) -> std::process::ExitCode {
+    use clap::error::ErrorKind;
+    if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) {
+        e.exit();
+    }
+    let text = e.to_string();
+    let line: Vec<&str> = text
+        .lines()
+        .take_while(|l| !l.starts_with("Usage:"))
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect();
+    eprintln!(
+        "{process}: {}",
+        line.join(" ").trim_start_matches("error: ")
+    );
+    std::process::ExitCode::from(2)
+}
+
+/// Reopening delays: `initial`, doubling, capped at `max`; back to `initial` after a
+/// connection that delivered data.
+#[derive(Debug, Clone)]
+pub struct Backoff {
+    initial: Duration,
+    max: Duration,
+    next: Duration,
+}
+
+impl Backoff {
+    pub fn new(initial: Duration, max: Duration) -> Backoff {
+        Backoff {
+            initial,
+            max,
+            next: initial,
+        }
+    }
+
+    pub fn next_delay(&mut self) -> Duration {
+        let d = self.next;
+        self.next = (self.next * 2).min(self.max);
+        d
+    }
+
+    pub fn reset(&mut self) {
+        self.next = self.initial;
+    }
+}
+
+/// What outlives a connection.
+struct Driver<'a> {
+    ctx: &'a Context,
+    cfg: &'a Config,
+    commands: Subscriber<MotorCommand>,
+    odometry: Publisher<Odometry>,
+    health: Health,
+    deadman: Deadman,
+    last_pose: Option<Pose>,
+}
+
+/// Runs the driver on `port` until SIGTERM/SIGINT (see the crate documentation).
+pub fn run(
+    cfg: Config,
+    port: PathBuf,
+    namespace: Namespace,
+    shutdown: Shutdown,
+) -> anyhow::Result<()> {
+    let ctx = Context::new(namespace, PROCESS, Some(Stage::MotorCommand), shutdown)?;
+    let mut driver = Driver {
+        ctx: &ctx,
+        cfg: &cfg,
+        commands: Subscriber::new(&ctx).context("motor/command subscriber")?,
+        odometry: Publisher::new(&ctx).context("odometry publisher")?,
+        health: Health::new(&ctx)?,
+        deadman: Deadman::new(
+            cfg.max_v_mps,
+            cfg.max_w_radps,
+            cfg.max_command_validity_ms * 1_000_000,
+        ),
+        last_pose: None,
+    };
+    for counter in [
+        "commands",
+        "sips",
+        "bad_frames",
+        "reconnects",
+        "deadman_stops",
+    ] {
+        driver.health.set_counter(counter, 0);
+    }
+    driver.health.ready()?;
+    driver.health.set_state(
+        ProcessState::Degraded,
+        &format!("connecting to {}", port.display()),
+    );
+    tracing::info!(namespace = %ctx.namespace(), port = %port.display(), "motor-command running");
+
+    let mut backoff = Backoff::new(
+        Duration::from_millis(cfg.retry_initial_ms),
+        Duration::from_millis(cfg.retry_max_ms),
+    );
+    let shutdown = ctx.shutdown().clone();
+    while !shutdown.requested() {
+        let (why, delivered) = driver.session(&port);
+        match why {
+            LinkError::Shutdown => break,
+            LinkError::Runtime(e) => return Err(e).context("motor-command ports"),
+            LinkError::Wait(e) => anyhow::bail!("waiting on the WaitSet: {e}"),
+            why => {
+                if delivered {
+                    backoff.reset();
+                }
+                let delay = backoff.next_delay();
+                driver.deadman.clear();
+                driver.health.count("reconnects", 1);
+                tracing::warn!(reason = %why, retry_in_ms = delay.as_millis() as u64,
+                    reconnects = driver.health.counter("reconnects"), "base link lost; reopening");
+                driver
+                    .health
+                    .set_state(ProcessState::Degraded, &why.to_string());
+                driver.pause(delay)?;
+            }
+        }
+    }
+    driver.health.stopping("SIGTERM or SIGINT")?;
+    tracing::info!(
+        sips = driver.health.counter("sips"),
+        commands = driver.health.counter("commands"),
+        deadman_stops = driver.health.counter("deadman_stops"),
+        reconnects = driver.health.counter("reconnects"),
+        "motor-command stopped"
+    );
+    Ok(())
+}
+
+impl Driver<'_> {
+    /// One connection: open, handshake, run the loop. Returns why it ended and whether status
+    /// packets flowed.
+    fn session(&mut self, path: &Path) -> (LinkError, bool) {
+        let mut port = match Port::open(path, self.cfg.baud_rate) {
+            Ok(p) => p,
+            Err(e) => return (e, false),
+        };
+        let shutdown = self.ctx.shutdown().clone();
+        let identity = match device::handshake(
+            &mut port,
+            self.cfg.sync_timeout(),
+            self.cfg.sync_attempts,
+            &mut self.health,
+            &shutdown,
+        ) {
+            Ok(id) => id,
+            Err(e) => return (e, false),
+        };
+        tracing::info!(port = port.name(), name = %identity.name, class = %identity.class,
+            subclass = %identity.subclass, "base connected");
+        let mut sips = 0;
+        let why = match port
+            .send(&Command::Open)
+            .and_then(|()| port.send(&Command::Enable(true)))
+        {
+            Ok(()) => self.drive(&mut port, &mut sips),
+            Err(e) => e,
+        };
+        // Whatever ended the connection, the base must not keep the last command.
+        let _ = port.stop_base();
+        if matches!(why, LinkError::Shutdown) {
+            tracing::info!(
+                port = port.name(),
+                "base stopped, motors disabled, connection closed"
+            );
+        }
+        (why, sips > 0)
+    }
+
+    /// The loop of one connection (see the crate documentation).
+    fn drive(&mut self, port: &mut Port, sips: &mut u64) -> LinkError {
+        let cfg = self.cfg;
+        let waitset = match self.ctx.waitset() {
+            Ok(w) => w,
+            Err(e) => return e.into(),
+        };
+        let Some(readiness) = port.readiness() else {
+            return LinkError::Closed {
+                port: port.name().to_owned(),
+            };
+        };
+        let attach = |what: &str, e: &dyn std::fmt::Debug| {
+            LinkError::Wait(format!("attaching {what}: {e:?}"))
+        };
+        let _command_guard = match waitset.attach_notification(self.commands.listener()) {
+            Ok(g) => g,
+            Err(e) => return attach(self.commands.service(), &e),
+        };
+        let port_guard = match waitset.attach_notification(&readiness) {
+            Ok(g) => g,
+            Err(e) => return attach(port.name(), &e),
+        };
+        let _cycle_guard = match waitset.attach_interval(cfg.cycle()) {
+            Ok(g) => g,
+            Err(e) => return attach("the cycle interval", &e),
+        };
+        let mut decoder = HostDecoder::new();
+        let mut tracker = OdometryTracker::new(cfg.wheelbase_m, self.last_pose);
+        let mut buf = vec![0u8; 4096];
+        let mut last_sip = Instant::now();
+        let mut last_send: Option<Instant> = None;
+        let mut last_pulse = Instant::now();
+        let mut bad_in_row = 0u32;
+        let shutdown = self.ctx.shutdown().clone();
+        loop {
+            let now_ns = clock::now_ns();
+            // Wake exactly when the command in force expires.
+            let timeout = self
+                .deadman
+                .expires_in_ns(now_ns)
+                .map_or(cfg.cycle(), |ns| Duration::from_nanos(ns).min(cfg.cycle()))
+                .max(Duration::from_micros(200));
+            let mut readable = false;
+            if let Err(e) = wait_once(&waitset, timeout, |id| {
+                readable |= id.has_event_from(&port_guard)
+            }) {
+                return e.into();
+            }
+            if shutdown.requested() {
+                return LinkError::Shutdown;
+            }
+
+            // Status packets.
+            if readable {
+                let n = match port.read(&mut buf) {
+                    Ok(n) => n,
+                    Err(e) => return e,
+                };
+                let rx_ns = clock::now_ns();
+                decoder.push(&buf[..n]);
+                while let Some(packet) = decoder.next_packet() {
+                    match packet {
+                        Ok(ServerPacket::Sip(sip)) => {
+                            let o = tracker.update(&sip);
+                            if let Err(e) = self.odometry.send(|s| {
+                                s.header.stamp_ns = rx_ns;
+                                s.header
+                                    .stamp(Stage::MotorCommand, TraceEvent::Acquired, rx_ns);
+                                s.pose_odom = o.pose_odom;
+                                s.v_mps = o.v_mps;
+                                s.w_radps = o.w_radps;
+                                s.battery_v = o.battery_v;
+                                s.flags = o.flags;
+                            }) {
+                                return e.into();
+                            }
+                            self.last_pose = Some(o.pose_odom);
+                            *sips += 1;
+                            if *sips == 1 {
+                                self.health.set_state(ProcessState::Running, "");
+                                tracing::info!("status packets flowing");
+                            }
+                            self.health.count("sips", 1);
+                            bad_in_row = 0;
+                            last_sip = Instant::now();
+                        }
+                        Ok(other) => tracing::debug!(?other, "packet ignored"),
+                        Err(e) => {
+                            self.health.count("bad_frames", 1);
+                            let total = self.health.counter("bad_frames");
+                            if total.is_power_of_two() {
+                                tracing::warn!(reason = %e, total, "bad packet dropped");
+                            }
+                            bad_in_row += 1;
+                            if bad_in_row >= cfg.max_bad_packets_in_row {
+                                return LinkError::Garbage {
+                                    port: port.name().to_owned(),
+                                    count: bad_in_row,
+                                };
+                            }
+                        }
+                    }
+                }
+            }
+
+            // Commands, drained on every wake (that also consumes their notification).
+            let fresh = match take_commands(&self.commands, &mut self.deadman, &mut self.health) {
+                Ok(fresh) => fresh,
+                Err(e) => return e.into(),
+            };
+            self.health
+                .set_counter("bad_commands", self.commands.invalid());
+
+            // The velocities: every cycle, at once on news.
+            let out = self.deadman.output(clock::now_ns());
+            if out.stopped_now {
+                self.health.count("deadman_stops", 1);
+                tracing::warn!(
+                    total = self.health.counter("deadman_stops"),
+                    "command expired: deadman stop"
+                );
+            }
+            let cycle_due = last_send.is_none_or(|t| t.elapsed() >= cfg.cycle());
+            if fresh || out.stopped_now || cycle_due {
+                if let Err(e) = send_velocity(port, out.v_mps, out.w_radps) {
+                    return e;
+                }
+                last_send = Some(Instant::now());
+            }
+            if last_pulse.elapsed() >= cfg.pulse() {
+                if let Err(e) = port.send(&Command::Pulse) {
+                    return e;
+                }
+                last_pulse = Instant::now();
+            }
+
+            if last_sip.elapsed() > cfg.sip_timeout() {
+                return LinkError::Timeout {
+                    port: port.name().to_owned(),
+                    ms: cfg.sip_timeout_ms,
+                };
+            }
+            if let Err(e) = self.health.tick() {
+                return e.into();
+            }
+        }
+    }
+
+    /// Sleeps `delay` in heartbeat-sized steps, so the process stays visibly alive and
+    /// stoppable; commands that arrive meanwhile are drained and never obeyed later.
+    fn pause(&mut self, delay: Duration) -> anyhow::Result<()> {
+        let end = Instant::now() + delay;
+        let shutdown = self.ctx.shutdown().clone();
+        while !shutdown.requested() {
+            let left = end.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                break;
+            }
+            std::thread::sleep(left.min(Duration::from_millis(20)));
+            while self.commands.receive()?.is_some() {
+                self.health.count("commands", 1);
+            }
+            self.health.tick()?;
+        }
+        Ok(())
+    }
+}
+
+/// Hands every received command to the deadman; the newest counts. True when one will be
+/// obeyed (send it at once).
+fn take_commands(
+    commands: &Subscriber<MotorCommand>,
+    deadman: &mut Deadman,
+    health: &mut Health,
+) -> Result<bool, runtime::Error> {
+    let mut fresh = false;
+    while let Some(c) = commands.receive()? {
+        let c = c.payload();
+        health.count("commands", 1);
+        match deadman.command(c.v_mps, c.w_radps, c.valid_until_ns, clock::now_ns()) {
+            Accepted::Yes => fresh = true,
+            Accepted::Clamped => {
+                fresh = true;
+                health.count("clamped_commands", 1);
+            }
+            Accepted::Expired => health.count("expired_commands", 1),
+        }
+    }
+    Ok(fresh)
+}
+
+/// `VEL` in mm/s and `RVEL` in deg/s, rounded to the wire's integers.
+fn send_velocity(port: &mut Port, v_mps: f64, w_radps: f64) -> Result<(), LinkError> {
+    let vel = (v_mps * 1000.0)
+        .round()
+        .clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16;
+    let rvel = w_radps
+        .to_degrees()
+        .round()
+        .clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16;
+    port.send(&Command::Vel(vel))?;
+    port.send(&Command::RotVel(rvel))
+}
