@@ -5,7 +5,6 @@
 //! - `robotctl list` shows the namespace's topics with their publisher and subscriber counts.
 //! - `robotctl experiment --world FILE [--seeds N] [--no-relocation] [--json FILE] [--plot F.svg]`
 //!   runs the paper's experiment in this process on simulated time (see [`experiment`]).
-//! - `robotctl status [--json]` and `robotctl restart NAME` talk to the supervisor (see [`status`]).
 //!
 //! It reads topics only; it never publishes on a pipeline topic.
 #![forbid(unsafe_code)]
@@ -14,7 +13,6 @@ mod echo;
 pub mod experiment;
 pub mod json;
 mod list;
-pub mod status;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -39,10 +37,6 @@ pub enum Command {
     Echo(echo::EchoArgs),
     /// List the topics of the namespace with their publisher and subscriber counts.
     List,
-    /// Show the processes of the namespace's supervisor: state, pid, uptime, restarts, health.
-    Status(status::StatusArgs),
-    /// Restart one process of the supervisor while the others keep running.
-    Restart(status::RestartArgs),
     /// Run the closed loop in this process on simulated time, over many seeds (Monte Carlo).
     Experiment(experiment::ExperimentArgs),
 }
@@ -58,8 +52,6 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Echo(args) => echo::run(&ctx, &args),
         Command::List => list::run(&ctx),
-        Command::Status(args) => status::status(&ctx, &args),
-        Command::Restart(args) => status::restart(&ctx, &args),
         Command::Experiment(_) => Ok(()),
     }
 }
