@@ -38,17 +38,23 @@ mod motor_command;
 mod odometry;
 mod planar_scan;
 mod sector_scan;
+mod supervisor_control;
 mod trinocular_frame;
 
 pub use door_estimate::{DoorEstimate, DoorStatus};
 pub use door_observation::{DoorObservation, DoorSource, DoorState};
 pub use ground_truth::GroundTruth;
+pub use heartbeat::Counter;
 pub use heartbeat::{Heartbeat, MAX_COUNTERS, MAX_NAME, MAX_REASON, ProcessState};
 pub use lidar_scan::{LidarScan, MAX_BEAMS};
 pub use motor_command::MotorCommand;
 pub use odometry::{Odometry, base_flags};
 pub use planar_scan::PlanarScan;
 pub use sector_scan::{MAX_SCANS_INTEGRATED, MAX_SECTOR_POINTS, MAX_SECTORS, SectorScan};
+pub use supervisor_control::{
+    ControlQos, MAX_PROCESSES, ProcessEntry, RequestKind, ResponseStatus, SupervisedState,
+    SupervisorRequest, SupervisorResponse,
+};
 pub use trinocular_frame::{CAMERAS, IMAGE_HEIGHT, IMAGE_PIXELS, IMAGE_WIDTH, TrinocularFrame};
 
 use crate::validate::{Invalid, check_finite};

@@ -104,6 +104,10 @@ pub struct NavConfig {
     /// The goal counts as reached within this distance (0.15 m); the navigator then stops and
     /// stays in `Reached` until [`crate::Navigator::reset`].
     pub goal_tolerance_m: f64,
+    /// Turn rate (counter-clockwise) while the door estimate is lost, so the cameras sweep the
+    /// room until vision finds the door again (0.3 rad/s; 0 just stops). Used by the callers
+    /// that see the door status: the navigator process and the experiment harness.
+    pub search_w_radps: f64,
 
     // --- stuck detector ----------------------------------------------------------------------
     /// Stuck when the best distance to the current target has not improved by
@@ -177,6 +181,7 @@ impl Default for NavConfig {
             pass_max_push: 0.5,
             pass_abort_lateral_m: 0.3,
             goal_tolerance_m: 0.15,
+            search_w_radps: 0.3,
 
             stuck_window_s: 5.0,
             stuck_progress_m: 0.15,
@@ -297,6 +302,9 @@ impl NavConfig {
         }
         if self.approach_tolerance_m >= self.approach_distance_m {
             return inconsistent("approach_tolerance_m must be smaller than approach_distance_m");
+        }
+        if !(self.search_w_radps.is_finite() && self.search_w_radps.abs() <= self.w_max_radps) {
+            return inconsistent("search_w_radps must be finite and within w_max_radps");
         }
         if self.goal_tolerance_m >= self.goal_distance_m {
             return inconsistent("goal_tolerance_m must be smaller than goal_distance_m");

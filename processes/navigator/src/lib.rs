@@ -12,9 +12,11 @@
 //! poses, so the command is computed in one consistent frame.
 //!
 //! Stop (zero velocities) and say why, in the log (rate limited) and the heartbeat, when: the
-//! deadline is missed (no scan), there is no door estimate, it is stale, the door is unknown,
-//! closed or lost, or an input is invalid (dropped by the subscriber and counted as
-//! `bad_input`). motor-command's deadman stops the base anyway once a command expires, so a dead
+//! deadline is missed (no scan), there is no door estimate, it is stale, the door is unknown or
+//! closed, or an input is invalid (dropped by the subscriber and counted as `bad_input`). A
+//! lost estimate (too uncertain to drive to) makes the robot turn in place at `nav.search_w_radps`
+//! so the cameras sweep the room until vision finds the door again and door-relocation restarts
+//! its tracker from the new fix. motor-command's deadman stops the base anyway once a command expires, so a dead
 //! navigator never leaves the robot driving.
 #![forbid(unsafe_code)]
 
@@ -57,7 +59,7 @@ impl StopReason {
             StopReason::StaleEstimate => "stopped: door estimate stale",
             StopReason::DoorUnknown => "stopped: no door found yet",
             StopReason::DoorClosed => "stopped: the door is closed",
-            StopReason::DoorLost => "stopped: door estimate lost",
+            StopReason::DoorLost => "searching: door estimate lost, turning to find it",
         }
     }
 
@@ -121,7 +123,13 @@ impl Pilot {
         match est.status() {
             Some(DoorStatus::Predicted | DoorStatus::Open) => {}
             Some(DoorStatus::Closed) => return Decision::stop(StopReason::DoorClosed),
-            Some(DoorStatus::Lost) => return Decision::stop(StopReason::DoorLost),
+            Some(DoorStatus::Lost) => {
+                // Turning in place is always safe for a round robot and lets vision look around.
+                return Decision {
+                    w: self.cfg.nav.search_w_radps,
+                    ..Decision::stop(StopReason::DoorLost)
+                };
+            }
             Some(DoorStatus::Unknown) | None => return Decision::stop(StopReason::DoorUnknown),
         }
         // The door, re-expressed from the estimate's robot pose to the scan's.
@@ -315,11 +323,14 @@ mod tests {
         for (status, reason) in [
             (DoorStatus::Unknown, StopReason::DoorUnknown),
             (DoorStatus::Closed, StopReason::DoorClosed),
-            (DoorStatus::Lost, StopReason::DoorLost),
         ] {
             let e = estimate(status, s.header.stamp_ns, door, Pose::default());
             assert_eq!(p.step(&s, Some(&e), None), Decision::stop(reason));
         }
+        // Lost: no forward motion, a slow turn in place to let vision find the door again.
+        let e = estimate(DoorStatus::Lost, s.header.stamp_ns, door, Pose::default());
+        let d = p.step(&s, Some(&e), None);
+        assert_eq!((d.v, d.w, d.outcome), (0.0, 0.3, Err(StopReason::DoorLost)));
         let old = estimate(DoorStatus::Open, 0, door, Pose::default());
         assert_eq!(
             p.step(&s, Some(&old), None),

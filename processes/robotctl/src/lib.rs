@@ -3,8 +3,11 @@
 //! - `robotctl echo SERVICE [--count N] [--json]` prints the samples of one topic, every field
 //!   included, one JSON object per line with `--json`.
 //! - `robotctl list` shows the namespace's topics with their publisher and subscriber counts.
+//! - `robotctl mission [--json FILE]` watches a simulated run until the robot has passed the
+//!   door, and prints the run's summary (see [`mission`]).
 //! - `robotctl experiment --world FILE [--seeds N] [--no-relocation] [--json FILE] [--plot F.svg]`
 //!   runs the paper's experiment in this process on simulated time (see [`experiment`]).
+//! - `robotctl status [--json]` and `robotctl restart NAME` talk to the supervisor (see [`status`]).
 //!
 //! It reads topics only; it never publishes on a pipeline topic.
 #![forbid(unsafe_code)]
@@ -13,6 +16,8 @@ mod echo;
 pub mod experiment;
 pub mod json;
 mod list;
+pub mod mission;
+pub mod status;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -37,6 +42,12 @@ pub enum Command {
     Echo(echo::EchoArgs),
     /// List the topics of the namespace with their publisher and subscriber counts.
     List,
+    /// Show the processes of the namespace's supervisor: state, pid, uptime, restarts, health.
+    Status(status::StatusArgs),
+    /// Restart one process of the supervisor while the others keep running.
+    Restart(status::RestartArgs),
+    /// Watch a running simulated pipeline until the robot passes the door; print the summary.
+    Mission(mission::MissionArgs),
     /// Run the closed loop in this process on simulated time, over many seeds (Monte Carlo).
     Experiment(experiment::ExperimentArgs),
 }
@@ -52,6 +63,9 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Echo(args) => echo::run(&ctx, &args),
         Command::List => list::run(&ctx),
+        Command::Mission(args) => mission::run(&ctx, &args),
+        Command::Status(args) => status::status(&ctx, &args),
+        Command::Restart(args) => status::restart(&ctx, &args),
         Command::Experiment(_) => Ok(()),
     }
 }

@@ -66,6 +66,10 @@ pub struct TrialRecord {
     pub odometry_error_m: f64,
     /// Time-averaged NEES of the door estimate (3 dof).
     pub nees_mean: f64,
+    /// The largest position standard deviation the door estimate reached.
+    pub max_position_sigma_m: f64,
+    /// Planar scans at which the estimate was lost (too uncertain to drive to).
+    pub lost_scans: u32,
     pub final_mode: String,
     #[serde(skip)]
     pub trajectory: Vec<[f64; 2]>,
@@ -133,6 +137,8 @@ pub fn run_trial(world: &World, seed: u64, cfg: &TrialConfig) -> Result<TrialRec
         door_error_m: f64::NAN,
         odometry_error_m: f64::NAN,
         nees_mean: 0.0,
+        max_position_sigma_m: 0.0,
+        lost_scans: 0,
         final_mode: String::new(),
         trajectory: Vec::new(),
         estimates: Vec::new(),
@@ -199,6 +205,11 @@ pub fn run_trial(world: &World, seed: u64, cfg: &TrialConfig) -> Result<TrialRec
                     record.relocations += 1;
                 }
             }
+            record.max_position_sigma_m =
+                record.max_position_sigma_m.max(tracker.position_sigma_m());
+            if tracker.status() == DoorStatus::Lost {
+                record.lost_scans += 1;
+            }
             let true_pose = sim.true_pose();
             let door_world = true_pose.compose(&tracker.door());
             let c =
@@ -227,6 +238,13 @@ pub fn run_trial(world: &World, seed: u64, cfg: &TrialConfig) -> Result<TrialRec
         if let Ok(sectors) = sectors {
             obstacles.extend(sectors.points().map(|p| mount.transform_point(p)));
         }
+        // Lost, as in the pipeline: turn in place so vision can find the door, and restart the
+        // tracker from the first new fix (door-relocation does the same with door/vision).
+        if tracker.status() == DoorStatus::Lost
+            && let Some(obs) = sim.observe_door()
+        {
+            tracker.reinitialize(obs.door_in_robot, obs.covariance)?;
+        }
         let target = match tracker.status() {
             DoorStatus::Lost => Target::None,
             _ => Target::Door(tracker.door()),
@@ -240,7 +258,10 @@ pub fn run_trial(world: &World, seed: u64, cfg: &TrialConfig) -> Result<TrialRec
                 measured_w: odom.w,
             },
         );
-        (v_cmd, w_cmd) = (out.v, out.w);
+        (v_cmd, w_cmd) = match target {
+            Target::None => (0.0, cfg.nav.search_w_radps),
+            _ => (out.v, out.w),
+        };
         record.final_mode = out.mode.as_str().to_owned();
         if out.mode == Mode::Reached {
             record.success = record.passed_door;

@@ -1,0 +1,251 @@
+//! `robotctl mission`: watches a running pipeline until the robot has passed the door (or
+//! failed), streaming a readable progress log, then prints and writes the summary of the run:
+//! passed or not, time, planar scans and relocations, the door estimate's error against the
+//! simulator's ground truth, and the control loop's latency and period jitter from the trace
+//! stamps. Exit 0 only on success.
+
+use anyhow::{Context as _, Result, bail};
+use geometry::Pose2;
+use hdrhistogram::Histogram;
+use ipc_types::{
+    DoorEstimate, GroundTruth, Heartbeat, MotorCommand, Stage, TraceEvent, topics::Pose,
+};
+use runtime::{Context, Subscriber, wait_once};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+#[derive(Debug, clap::Args)]
+pub struct MissionArgs {
+    /// Give up (failure) after this many seconds.
+    #[arg(long, default_value_t = 180.0, value_name = "SECONDS")]
+    pub timeout: f64,
+    /// Write the summary as JSON here.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    /// Seconds between two progress lines.
+    #[arg(long, default_value_t = 5.0, value_name = "SECONDS")]
+    pub progress: f64,
+}
+
+#[derive(Debug, Default, serde::Serialize)]
+pub struct Latency {
+    pub count: u64,
+    pub p50_us: u64,
+    pub p99_us: u64,
+    pub max_us: u64,
+}
+
+impl Latency {
+    fn of(h: &Histogram<u64>) -> Latency {
+        Latency {
+            count: h.len(),
+            p50_us: h.value_at_quantile(0.5),
+            p99_us: h.value_at_quantile(0.99),
+            max_us: h.max(),
+        }
+    }
+}
+
+#[derive(Debug, Default, serde::Serialize)]
+pub struct MissionSummary {
+    pub success: bool,
+    pub passed_door: bool,
+    pub collision: bool,
+    pub reason: String,
+    /// Simulated seconds from the first command to the door line, and to the end.
+    pub time_to_door_s: Option<f64>,
+    pub time_s: f64,
+    pub planar_scans: u32,
+    pub relocations: u32,
+    /// Estimated vs true door position when the robot crossed the door line.
+    pub door_error_m: Option<f64>,
+    /// Laser scan read (lidar-stream `acquired`) to motor command published (navigator).
+    pub latency_scan_to_command: Latency,
+    /// Deviation of command-to-command intervals from the 100 ms period.
+    pub period_jitter: Latency,
+}
+
+fn pose2(p: &Pose) -> Pose2 {
+    Pose2::new(p.x_m, p.y_m, p.theta_rad)
+}
+
+pub fn run(ctx: &Context, args: &MissionArgs) -> Result<()> {
+    if !(args.timeout.is_finite() && args.timeout > 0.0) {
+        bail!("--timeout must be a positive number of seconds");
+    }
+    let truth = Subscriber::<GroundTruth>::new(ctx)?;
+    let estimates = Subscriber::<DoorEstimate>::new(ctx)?;
+    let commands = Subscriber::<MotorCommand>::new(ctx)?;
+    let beats = Subscriber::<Heartbeat>::new(ctx)?;
+    let waitset = ctx.waitset()?;
+    let _tick = waitset
+        .attach_interval(Duration::from_millis(50))
+        .map_err(|e| anyhow::anyhow!("attaching an interval to the WaitSet: {e:?}"))?;
+
+    let new_hist = || Histogram::<u64>::new_with_bounds(1, 60_000_000, 3);
+    let mut latency = new_hist().context("histogram")?;
+    let mut jitter = new_hist().context("histogram")?;
+    let mut summary = MissionSummary::default();
+    let mut last_truth: Option<GroundTruth> = None;
+    let mut last_estimate: Option<DoorEstimate> = None;
+    let mut last_command_ns: Option<u64> = None;
+    let mut states: BTreeMap<String, String> = BTreeMap::new();
+    let mut still_since: Option<Instant> = None;
+    let start = Instant::now();
+    let mut next_progress = Duration::ZERO;
+    println!(
+        "mission: watching namespace {} (timeout {:.0} s)",
+        ctx.namespace(),
+        args.timeout
+    );
+
+    let reason = loop {
+        if ctx.shutdown().requested() {
+            break "interrupted".to_owned();
+        }
+        if start.elapsed().as_secs_f64() > args.timeout {
+            break format!("timeout after {:.0} s", args.timeout);
+        }
+        wait_once(&waitset, Duration::from_millis(100), |_| {})?;
+        while let Some(b) = beats.receive()? {
+            let b = b.payload();
+            let state = b.state().map_or("?", |s| s.name()).to_owned();
+            let line = if b.reason_text().is_empty() {
+                state
+            } else {
+                format!("{state} ({})", b.reason_text())
+            };
+            let name = b.process_name();
+            if states.get(&name) != Some(&line) {
+                println!("[{:6.1} s] {name}: {line}", start.elapsed().as_secs_f64());
+                states.insert(name, line);
+            }
+        }
+        if let Some(e) = estimates.latest()? {
+            last_estimate = Some(*e.payload());
+        }
+        while let Some(c) = commands.receive()? {
+            let h = &c.payload().header;
+            if let (Some(acq), Some(pubd)) = (
+                h.find(Stage::LidarStream, TraceEvent::Acquired),
+                h.find(Stage::Navigator, TraceEvent::Published),
+            ) {
+                let _ = latency.record(pubd.saturating_sub(acq) / 1000);
+            }
+            if let Some(pubd) = h.find(Stage::Navigator, TraceEvent::Published) {
+                if let Some(prev) = last_command_ns {
+                    let dev = (pubd.saturating_sub(prev) as i64 - 100_000_000).unsigned_abs();
+                    let _ = jitter.record(dev / 1000);
+                }
+                last_command_ns = Some(pubd);
+            }
+        }
+        while let Some(g) = truth.receive()? {
+            let g = *g.payload();
+            if g.flags & GroundTruth::COLLISION != 0 {
+                summary.collision = true;
+            }
+            if g.flags & GroundTruth::PASSED_DOOR != 0 && !summary.passed_door {
+                summary.passed_door = true;
+                summary.time_to_door_s = Some(g.sim_time_ns as f64 * 1e-9);
+                if let Some(e) = &last_estimate {
+                    let est = pose2(&g.robot_in_world).compose(&pose2(&e.door_in_robot));
+                    let door = pose2(&g.door_in_world);
+                    summary.door_error_m = Some((est.position() - door.position()).norm());
+                }
+                println!(
+                    "[{:6.1} s] the robot crossed the door line at t = {:.1} s (door estimate error {})",
+                    start.elapsed().as_secs_f64(),
+                    g.sim_time_ns as f64 * 1e-9,
+                    summary
+                        .door_error_m
+                        .map_or("unknown".into(), |e| format!("{e:.3} m"))
+                );
+            }
+            last_truth = Some(g);
+        }
+        if summary.collision {
+            break "collision".to_owned();
+        }
+        let Some(g) = &last_truth else { continue };
+        summary.time_s = g.sim_time_ns as f64 * 1e-9;
+        if start.elapsed() >= next_progress {
+            next_progress += Duration::from_secs_f64(args.progress.max(0.5));
+            let (status, reloc, planar) =
+                last_estimate.as_ref().map_or(("none".into(), 0, 0), |e| {
+                    (
+                        e.status()
+                            .map_or("?".into(), |s| format!("{s:?}").to_lowercase()),
+                        e.relocations,
+                        e.planar_scans,
+                    )
+                });
+            println!(
+                "[{:6.1} s] t = {:5.1} s  robot ({:5.2}, {:5.2}) m  v {:4.2} m/s  door {status}  relocations {reloc}/{planar}",
+                start.elapsed().as_secs_f64(),
+                summary.time_s,
+                g.robot_in_world.x_m,
+                g.robot_in_world.y_m,
+                g.v_mps
+            );
+        }
+        // Done once the robot has passed the door and stands still at its goal.
+        if summary.passed_door && g.v_mps.abs() < 0.01 && g.w_radps.abs() < 0.02 {
+            let since = *still_since.get_or_insert_with(Instant::now);
+            if since.elapsed() > Duration::from_secs(1) {
+                summary.success = true;
+                break "passed the door and reached the goal".to_owned();
+            }
+        } else {
+            still_since = None;
+        }
+    };
+    if let Some(e) = &last_estimate {
+        summary.planar_scans = e.planar_scans;
+        summary.relocations = e.relocations;
+    }
+    summary.reason = reason;
+    summary.latency_scan_to_command = Latency::of(&latency);
+    summary.period_jitter = Latency::of(&jitter);
+
+    let s = &summary;
+    println!("\n== mission summary ({})", ctx.namespace());
+    println!(
+        "result                  {}",
+        if s.success { "SUCCESS" } else { "FAILURE" }
+    );
+    println!("reason                  {}", s.reason);
+    println!("passed the door         {}", s.passed_door);
+    println!(
+        "time                    {:.1} s (door line at {})",
+        s.time_s,
+        s.time_to_door_s.map_or("-".into(), |t| format!("{t:.1} s"))
+    );
+    println!("planar scans            {}", s.planar_scans);
+    println!("relocations             {}", s.relocations);
+    println!(
+        "door estimate error     {}",
+        s.door_error_m.map_or("-".into(), |e| format!("{e:.3} m"))
+    );
+    let l = &s.latency_scan_to_command;
+    println!(
+        "scan read -> command    p50 {} us  p99 {} us  max {} us  ({} commands)",
+        l.p50_us, l.p99_us, l.max_us, l.count
+    );
+    let j = &s.period_jitter;
+    println!(
+        "period jitter (100 ms)  p50 {} us  p99 {} us  max {} us",
+        j.p50_us, j.p99_us, j.max_us
+    );
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&summary)? + "\n")
+            .with_context(|| format!("writing {}", path.display()))?;
+        println!("summary written to {}", path.display());
+    }
+    if summary.success {
+        Ok(())
+    } else {
+        bail!("mission failed: {}", summary.reason)
+    }
+}

@@ -1,0 +1,220 @@
+//! `robotctl status` and `robotctl restart NAME`: requests to the supervisor's control service
+//! `{ns}/supervisor/control` (see [`ipc_types::SupervisorRequest`]), with a timeout and a clear
+//! error when no supervisor runs in the namespace.
+
+use anyhow::{Result, anyhow, bail};
+use ipc_types::{
+    ProcessEntry, ProcessState, SupervisedState, SupervisorRequest, SupervisorResponse,
+};
+use runtime::{Context, Ipc};
+use serde_json::{Value, json};
+use std::time::{Duration, Instant};
+
+#[derive(Debug, clap::Args)]
+pub struct StatusArgs {
+    /// One JSON object: the supervisor and every process it supervises.
+    #[arg(long)]
+    pub json: bool,
+    /// Give up when the supervisor does not answer within this many seconds.
+    #[arg(long, value_name = "SECONDS", default_value_t = 2.0)]
+    pub timeout: f64,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct RestartArgs {
+    /// The process to restart, as `robotctl status` names it.
+    pub name: String,
+    /// Give up when the new instance is not running within this many seconds.
+    #[arg(long, value_name = "SECONDS", default_value_t = 10.0)]
+    pub timeout: f64,
+}
+
+fn seconds(s: f64) -> Result<Duration> {
+    if s.is_finite() && s > 0.0 {
+        Ok(Duration::from_secs_f64(s))
+    } else {
+        bail!("--timeout must be a positive number of seconds, not {s}")
+    }
+}
+
+/// Sends one request and waits for the answer.
+pub fn request(
+    ctx: &Context,
+    req: SupervisorRequest,
+    timeout: Duration,
+) -> Result<SupervisorResponse> {
+    use iceoryx2::prelude::MessagingPattern;
+    use iceoryx2::service::Service as _;
+    let full = ctx.namespace().service(SupervisorRequest::SERVICE);
+    let no_supervisor = || {
+        anyhow!(
+            "no supervisor runs in namespace {} (service {full} has no server); start one with `supervisor --manifest FILE --namespace {}`",
+            ctx.namespace(),
+            ctx.namespace()
+        )
+    };
+    let name: iceoryx2::prelude::ServiceName = full
+        .as_str()
+        .try_into()
+        .map_err(|e| anyhow!("service name {full}: {e:?}"))?;
+    let exists = Ipc::does_exist(
+        &name,
+        ctx.node().config(),
+        MessagingPattern::RequestResponse,
+    )
+    .map_err(|e| anyhow!("looking up {full}: {e:?}"))?;
+    if !exists {
+        return Err(no_supervisor());
+    }
+    let q = SupervisorRequest::QOS;
+    let service = ctx
+        .node()
+        .service_builder(&name)
+        .request_response::<SupervisorRequest, SupervisorResponse>()
+        .max_servers(q.max_servers)
+        .max_clients(q.max_clients)
+        .max_active_requests_per_client(q.max_active_requests_per_client)
+        .max_response_buffer_size(q.max_response_buffer_size)
+        .open()
+        .map_err(|e| anyhow!("opening {full}: {e:?}"))?;
+    let client = service
+        .client_builder()
+        .create()
+        .map_err(|e| anyhow!("creating a client of {full}: {e:?}"))?;
+    let pending = client
+        .send_copy(req)
+        .map_err(|e| anyhow!("sending to {full}: {e:?}"))?;
+    if pending.number_of_server_connections() == 0 {
+        return Err(no_supervisor());
+    }
+    let start = Instant::now();
+    loop {
+        if let Some(r) = pending
+            .receive()
+            .map_err(|e| anyhow!("receiving from {full}: {e:?}"))?
+        {
+            let resp = *r.payload();
+            resp.validate()
+                .map_err(|e| anyhow!("invalid response from {full}: {e}"))?;
+            return Ok(resp);
+        }
+        if start.elapsed() > timeout {
+            bail!(
+                "the supervisor of namespace {} did not answer on {full} within {:.1} s",
+                ctx.namespace(),
+                timeout.as_secs_f64()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+fn state_name(e: &ProcessEntry) -> &'static str {
+    e.state().map_or("?", SupervisedState::name)
+}
+
+pub fn entry_json(e: &ProcessEntry) -> Value {
+    let counters: serde_json::Map<String, Value> =
+        e.counters().map(|(k, v)| (k, Value::from(v))).collect();
+    json!({
+        "name": e.name_text(),
+        "pid": (e.pid != 0).then_some(e.pid),
+        "state": state_name(e),
+        "heartbeat_state": ProcessState::from_code(e.heartbeat_state).map(ProcessState::name),
+        "uptime_ms": e.uptime_ms,
+        "restarts": e.restarts,
+        "heartbeat_age_ms": (e.heartbeat_age_ms != ProcessEntry::NO_HEARTBEAT).then_some(e.heartbeat_age_ms),
+        "counters_total": e.counters_total,
+        "counters": counters,
+        "reason": e.reason_text(),
+    })
+}
+
+pub fn status(ctx: &Context, args: &StatusArgs) -> Result<()> {
+    let r = request(ctx, SupervisorRequest::status(), seconds(args.timeout)?)?;
+    if !r.is_ok() {
+        bail!("supervisor: {}", r.message_text());
+    }
+    if args.json {
+        let v = json!({
+            "namespace": ctx.namespace().as_str(),
+            "supervisor_pid": r.supervisor_pid,
+            "supervisor_uptime_ms": r.supervisor_uptime_ms,
+            "processes": r.processes().iter().map(entry_json).collect::<Vec<_>>(),
+        });
+        println!("{v}");
+        return Ok(());
+    }
+    println!(
+        "supervisor pid {} in namespace {}, up {:.1} s",
+        r.supervisor_pid,
+        ctx.namespace(),
+        r.supervisor_uptime_ms as f64 / 1000.0
+    );
+    println!(
+        "{:<18} {:>7} {:<9} {:<9} {:>9} {:>8} {:>8} {:>8}  REASON",
+        "PROCESS", "PID", "STATE", "HEALTH", "UPTIME_S", "RESTARTS", "HB_AGE", "COUNTERS"
+    );
+    for e in r.processes() {
+        let pid = if e.pid == 0 {
+            "-".into()
+        } else {
+            e.pid.to_string()
+        };
+        let age = if e.heartbeat_age_ms == ProcessEntry::NO_HEARTBEAT {
+            "-".into()
+        } else {
+            format!("{} ms", e.heartbeat_age_ms)
+        };
+        let health = ProcessState::from_code(e.heartbeat_state).map_or("-", ProcessState::name);
+        println!(
+            "{:<18} {:>7} {:<9} {:<9} {:>9.1} {:>8} {:>8} {:>8}  {}",
+            e.name_text(),
+            pid,
+            state_name(e),
+            health,
+            e.uptime_ms as f64 / 1000.0,
+            e.restarts,
+            age,
+            e.counters_total,
+            e.reason_text()
+        );
+    }
+    Ok(())
+}
+
+/// Asks for the restart, then waits until a new instance of the process is running.
+pub fn restart(ctx: &Context, args: &RestartArgs) -> Result<()> {
+    let timeout = seconds(args.timeout)?;
+    let ack = request(ctx, SupervisorRequest::restart(&args.name), timeout)?;
+    if !ack.is_ok() {
+        bail!("supervisor refused: {}", ack.message_text());
+    }
+    let find = |r: &SupervisorResponse| {
+        r.processes()
+            .iter()
+            .find(|e| e.name_text() == args.name)
+            .copied()
+    };
+    let old_pid = find(&ack).map_or(0, |e| e.pid);
+    let start = Instant::now();
+    loop {
+        let r = request(ctx, SupervisorRequest::status(), timeout)?;
+        if let Some(e) = find(&r)
+            && e.pid != 0
+            && e.pid != old_pid
+            && e.state() == Some(SupervisedState::Running)
+        {
+            println!("restarted {}: pid {old_pid} -> {}", args.name, e.pid);
+            return Ok(());
+        }
+        if start.elapsed() > timeout {
+            bail!(
+                "{} did not come back within {:.1} s (see `robotctl status`)",
+                args.name,
+                timeout.as_secs_f64()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}

@@ -1,0 +1,136 @@
+//! `supervisor`: starts the processes of a manifest in dependency order, restarts them by
+//! policy, and stops them all in order on SIGTERM/SIGINT (DESIGN.md sections 1, 6 and 8). On the
+//! robot systemd does the same job: `supervisor systemd` writes the units from the same manifest.
+//!
+//! - Manifest ([`manifest`]): top-level `bin_dir`, `install_dir`, `install_config_dir`,
+//!   `namespace`, and `[[process]]` entries with `name`, `binary`, `args`, `env` (placeholders
+//!   `{namespace}`, `{run_dir}`, `{manifest_dir}`), `after`, `ready` (`"heartbeat"`,
+//!   `"started"` or `{ path = "..." }`), `restart` (`"always"`, `"on-failure"`, `"never"`),
+//!   `backoff_ms`, `backoff_max_ms`, `restart_limit = { count, window_s }`,
+//!   `heartbeat_deadline_ms` (0: none), `start_timeout_ms`, `stop_timeout_ms`, `role`
+//!   (`"base"`, `"sim"`) and `stop_all_on_exit`; `--check` validates it, binaries included, and
+//!   prints the start order. A process starts once every process of its `after` is ready.
+//! - Supervision ([`supervise`]): one loop woken every 50 ms and by SIGCHLD. A process that exits
+//!   or is killed is restarted by policy after its back-off (100 ms, doubling up to
+//!   `backoff_max_ms`, reset after a run of 1 s); more than `restart_limit.count` restarts in
+//!   `restart_limit.window_s` and it is given up (`failed`). A process whose heartbeat is
+//!   missing for `heartbeat_deadline_ms` is hung: SIGKILL, then restart. Stale iceoryx2
+//!   resources of a dead node are cleaned before its restart.
+//! - Stop: `role = "base"` first (the base is brought to a stop before its command source
+//!   goes), then the rest in reverse start order, `role = "sim"` last; each SIGTERM, then SIGKILL
+//!   after `stop_timeout_ms`.
+//! - Topics: reads `health` (every process's [`ipc_types::Heartbeat`], by name and pid),
+//!   publishes its own heartbeat there (10 Hz, `degraded` while a process has failed), and
+//!   serves `{ns}/supervisor/control` ([`ipc_types::SupervisorRequest`]) for `robotctl status`
+//!   and `robotctl restart NAME`.
+//!
+//! # Test fixtures
+//!
+//! The `fixture-*` binaries of this crate are not part of the robot: they are tiny,
+//! deliberately broken programs that the integration tests supervise to prove each rule
+//! (`fixture-crash-at-once`, `fixture-hang-after-start`, `fixture-ignore-sigterm`,
+//! `fixture-stop-heartbeats`, and the well-behaved `fixture-heartbeat`). See [`fixture`].
+#![forbid(unsafe_code)]
+
+mod control;
+#[doc(hidden)]
+pub mod fixture;
+pub mod manifest;
+pub mod supervise;
+pub mod systemd;
+
+use anyhow::{Context as _, Result, bail};
+use clap::{Parser, Subcommand};
+use manifest::Manifest;
+use runtime::CommonArgs;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "supervisor",
+    version,
+    about = "Start, watch and restart the processes of a manifest"
+)]
+#[command(subcommand_negates_reqs = true, args_conflicts_with_subcommands = true)]
+pub struct Cli {
+    /// The manifest, e.g. deploy/sim.toml.
+    #[arg(long, value_name = "FILE", required = true)]
+    pub manifest: Option<PathBuf>,
+    /// `{run_dir}` of the manifest (robot-sim's device links); default: a fresh folder in /tmp.
+    #[arg(long, value_name = "DIR")]
+    pub run_dir: Option<PathBuf>,
+    /// Validate the manifest (binaries included), print the start order, and exit.
+    #[arg(long)]
+    pub check: bool,
+    #[command(flatten)]
+    pub common: CommonArgs,
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Write one systemd unit per process and robot.target, from the manifest.
+    Systemd(systemd::SystemdArgs),
+}
+
+/// The folder of the running executable: default home of the manifest's binaries.
+pub fn exe_dir() -> Result<PathBuf> {
+    let exe = std::env::current_exe().context("locating the supervisor executable")?;
+    Ok(exe.parent().unwrap_or(Path::new("/")).to_owned())
+}
+
+/// Runs the command; returns the process exit code.
+pub fn run(cli: Cli) -> Result<u8> {
+    if let Some(Command::Systemd(args)) = &cli.command {
+        return systemd::run(args).map(|()| 0);
+    }
+    let Some(path) = &cli.manifest else {
+        bail!("--manifest FILE is required");
+    };
+    let ns = cli.common.namespace.clone();
+    let run_dir = match &cli.run_dir {
+        Some(d) => std::path::absolute(d).unwrap_or_else(|_| d.clone()),
+        None => std::env::temp_dir().join(format!("robot-run-{ns}-{}", std::process::id())),
+    };
+    let manifest = Manifest::load(path, Some(ns.as_str()), &run_dir)?;
+    let exe_dir = exe_dir()?;
+    if cli.check {
+        let mut errors = Vec::new();
+        println!("{}: valid; start order:", manifest.path.display());
+        for (k, p) in manifest.processes.iter().enumerate() {
+            let bin = match manifest.resolve_binary(p, &exe_dir) {
+                Ok(b) => b.display().to_string(),
+                Err(e) => {
+                    errors.push(e.to_string());
+                    format!("{} (missing)", p.binary)
+                }
+            };
+            let after = if p.after.is_empty() {
+                String::new()
+            } else {
+                format!("  (after {})", p.after.join(", "))
+            };
+            println!(
+                "{:>2}. {:<18} {bin} {}{after}",
+                k + 1,
+                p.name,
+                p.args.join(" ")
+            );
+        }
+        if !errors.is_empty() {
+            bail!("{}", errors.join("\n"));
+        }
+        return Ok(0);
+    }
+    std::fs::create_dir_all(&run_dir)
+        .with_context(|| format!("creating the run dir {}", run_dir.display()))?;
+    let shutdown = runtime::Shutdown::install()?;
+    let ctx = runtime::Context::new(ns, "supervisor", None, shutdown)?;
+    let code = supervise::Supervisor::new(ctx, &manifest, &exe_dir, run_dir.clone())?.run();
+    if cli.run_dir.is_none() {
+        // The fresh folder was ours; an explicit --run-dir is the caller's to keep.
+        let _ = std::fs::remove_dir_all(&run_dir);
+    }
+    code
+}

@@ -1,0 +1,17 @@
+//! `supervisor`: see `supervisor --help` and the crate documentation.
+#![forbid(unsafe_code)]
+
+use clap::Parser;
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    let cli = supervisor::Cli::parse();
+    runtime::logging::init(cli.common.log_format);
+    match supervisor::run(cli) {
+        Ok(code) => ExitCode::from(code),
+        Err(e) => {
+            eprintln!("supervisor: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

@@ -1,0 +1,73 @@
+//! The command line: `--check` prints the start order of a valid manifest, and every invalid
+//! manifest is refused with a non-zero exit and one line naming the file, the entry and the
+//! reason.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::process::Command;
+
+fn check(manifest: &str) -> (bool, String, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.toml");
+    std::fs::write(&path, manifest).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_supervisor"))
+        .arg("--manifest")
+        .arg(&path)
+        .args(["--check", "--namespace", "cli-check"])
+        .output()
+        .unwrap();
+    (
+        o.status.success(),
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn check_prints_the_start_order() {
+    let (ok, out, err) = check(
+        "[[process]]\nname = \"late\"\nbinary = \"fixture-heartbeat\"\nafter = [\"early\"]\n\
+         [[process]]\nname = \"early\"\nbinary = \"fixture-heartbeat\"\nargs = [\"--name\", \"{namespace}\"]\n",
+    );
+    assert!(ok, "{err}");
+    let lines: Vec<&str> = out.lines().collect();
+    assert!(lines[0].ends_with("valid; start order:"), "{out}");
+    assert!(
+        lines[1].contains("1. early") && lines[1].contains("fixture-heartbeat --name cli-check"),
+        "{out}"
+    );
+    assert!(
+        lines[2].contains("2. late") && lines[2].contains("(after early)"),
+        "{out}"
+    );
+}
+
+#[test]
+fn invalid_manifests_name_file_entry_and_reason() {
+    for (manifest, want) in [
+        (
+            "[[process]]\nname = \"x\"\nbinary = \"no-such-binary\"\n",
+            "process \"x\": binary",
+        ),
+        (
+            "[[process]]\nname = \"x\"\nbinary = \"fixture-heartbeat\"\nafter = [\"y\"]\n",
+            "process \"x\": unknown dependency \"y\"",
+        ),
+        (
+            "[[process]]\nname = \"x\"\nbinary = \"fixture-heartbeat\"\nrestart_limit = { count = 5 }\n",
+            "missing field `window_s`",
+        ),
+        (
+            "[[process]]\nname = \"x\"\nbinary = \"fixture-heartbeat\"\nenv = { A = \"{home}\" }\n",
+            "unknown placeholder {home}",
+        ),
+    ] {
+        let (ok, _, err) = check(manifest);
+        assert!(!ok);
+        assert!(
+            err.starts_with("supervisor: ") && err.contains("m.toml: ") && err.contains(want),
+            "{err:?} lacks {want:?}"
+        );
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    }
+}

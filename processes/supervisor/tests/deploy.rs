@@ -1,0 +1,188 @@
+//! The deploy files: `deploy/sim.toml` and `deploy/robot.toml` are valid manifests whose
+//! configs exist, the committed units in `deploy/systemd/` are exactly what the generator
+//! writes now, and `systemd-analyze verify` accepts them without a single warning.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use supervisor::manifest::{Manifest, Role};
+
+fn deploy() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy")
+}
+
+fn generate(out: &Path, install_dir: Option<&Path>) {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_supervisor"));
+    cmd.arg("systemd")
+        .arg("--manifest")
+        .arg(deploy().join("robot.toml"))
+        .arg("--out")
+        .arg(out);
+    if let Some(d) = install_dir {
+        cmd.arg("--install-dir").arg(d);
+    }
+    let o = cmd.output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+fn files(dir: &Path) -> Vec<(String, String)> {
+    let mut v: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_file())
+        .map(|p| {
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                std::fs::read_to_string(&p).unwrap(),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn manifests_are_valid_and_their_configs_exist() {
+    let run = Path::new("/tmp/run");
+    let sim = Manifest::load(&deploy().join("sim.toml"), Some("t"), run).unwrap();
+    let names: Vec<_> = sim.processes.iter().map(|p| p.name.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "robot-sim",
+            "lidar-stream",
+            "motor-command",
+            "scan-correction",
+            "door-relocation",
+            "navigator"
+        ]
+    );
+    assert_eq!(sim.get("robot-sim").unwrap().role, Some(Role::Sim));
+    assert_eq!(sim.get("motor-command").unwrap().role, Some(Role::Base));
+    assert!(
+        sim.get("lidar-stream")
+            .unwrap()
+            .args
+            .contains(&"/tmp/run/lidar".to_owned())
+    );
+    let stop: Vec<_> = sim
+        .stop_order()
+        .into_iter()
+        .map(|i| sim.processes[i].name.as_str())
+        .collect();
+    assert_eq!(stop[0], "motor-command");
+    assert_eq!(stop[stop.len() - 1], "robot-sim");
+    let robot = Manifest::load(&deploy().join("robot.toml"), None, run).unwrap();
+    for m in [&sim, &robot] {
+        for p in &m.processes {
+            for pair in p.args.windows(2) {
+                if pair[0] == "--config" || pair[0] == "--world" {
+                    assert!(
+                        Path::new(&pair[1]).is_file(),
+                        "{}: {} {} missing",
+                        p.name,
+                        pair[0],
+                        pair[1]
+                    );
+                }
+            }
+        }
+    }
+    assert!(
+        robot
+            .get("lidar-stream")
+            .unwrap()
+            .args
+            .contains(&"/dev/ttyACM0".to_owned())
+    );
+    assert!(
+        robot
+            .get("motor-command")
+            .unwrap()
+            .args
+            .contains(&"/dev/ttyUSB0".to_owned())
+    );
+}
+
+#[test]
+fn committed_units_are_what_the_generator_writes() {
+    let tmp = tempfile::tempdir().unwrap();
+    generate(tmp.path(), None);
+    let committed = deploy().join("systemd");
+    assert_eq!(
+        files(&committed),
+        files(tmp.path()),
+        "deploy/systemd is stale: run `supervisor systemd --manifest deploy/robot.toml --out deploy/systemd`"
+    );
+    for (name, text) in files(tmp.path()) {
+        let directives: Vec<&str> = text.lines().filter(|l| !l.starts_with('#')).collect();
+        for forbidden in ["PrivateTmp", "DynamicUser", "RemoveIPC=yes"] {
+            assert!(
+                !directives.iter().any(|l| l.starts_with(forbidden)),
+                "{name}: {forbidden}"
+            );
+        }
+        if name.ends_with(".service") {
+            for required in [
+                "Type=notify",
+                "PartOf=robot.target",
+                "User=robot",
+                "SupplementaryGroups=dialout",
+                "LimitMEMLOCK=infinity",
+                "Environment=ROBOT_NAMESPACE=robot",
+                "Environment=ROBOT_STATE_DIR=/var/lib/robot",
+                "StateDirectory=robot",
+                "WatchdogSec=2000ms",
+                "Restart=always",
+                "RestartSec=100ms",
+                "StartLimitIntervalSec=60",
+                "StartLimitBurst=5",
+                "WantedBy=robot.target",
+            ] {
+                assert!(directives.contains(&required), "{name} lacks {required}");
+            }
+            let exec = directives
+                .iter()
+                .find(|l| l.starts_with("ExecStart=/usr/local/bin/"))
+                .unwrap();
+            assert!(exec.contains(&name.replace(".service", "")), "{exec}");
+        }
+    }
+}
+
+/// Runs `systemd-analyze verify` on units pointing at existing executables (stand-ins copied
+/// into a temp dir, as the real binaries are not installed here); any output is a failure.
+#[test]
+fn units_pass_systemd_analyze_verify() {
+    if Command::new("systemd-analyze")
+        .arg("--version")
+        .output()
+        .is_err()
+    {
+        eprintln!("SKIPPED: systemd-analyze is not installed");
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let bin = tmp.path().join("bin");
+    let units = tmp.path().join("units");
+    std::fs::create_dir_all(&bin).unwrap();
+    let robot =
+        Manifest::load(&deploy().join("robot.toml"), None, Path::new("/run/robot")).unwrap();
+    for p in &robot.processes {
+        std::fs::copy("/bin/true", bin.join(&p.binary)).unwrap();
+    }
+    generate(&units, Some(&bin));
+    let mut cmd = Command::new("systemd-analyze");
+    cmd.arg("verify");
+    for (name, _) in files(&units) {
+        cmd.arg(units.join(name));
+    }
+    let o = cmd.output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success() && stderr.trim().is_empty() && stdout.trim().is_empty(),
+        "systemd-analyze verify:\n{stdout}{stderr}"
+    );
+}

@@ -1,0 +1,113 @@
+#!/usr/bin/env bash
+# Installs the robot pipeline on the robot (Debian 12 with systemd), from a release build:
+#   cargo build --release && sudo scripts/install-robot.sh [--dry-run]
+#
+# - binaries of deploy/robot.toml (and supervisor, robotctl) from target/release into /usr/local/bin
+# - the units of deploy/systemd/ into /etc/systemd/system, then daemon-reload and enable robot.target
+# - deploy/config/*.toml into /etc/robot/config (existing files are kept: they may be tuned on the
+#   robot; the shipped version is written next to them as NAME.toml.dist)
+# - the system user `robot` (group robot, supplementary group dialout for the serial ports)
+#
+# Idempotent: running it again changes only what differs. --dry-run prints every action instead.
+# It does not start anything: `systemctl start robot.target` does.
+set -euo pipefail
+
+DRY_RUN=0
+for arg in "$@"; do
+    case "$arg" in
+        --dry-run) DRY_RUN=1 ;;
+        -h|--help) sed -n '2,13p' "$0"; exit 0 ;;
+        *) echo "install-robot.sh: unknown argument $arg (try --help)" >&2; exit 2 ;;
+    esac
+done
+
+ROOT="$(cd "$(dirname "$0")/.." && pwd)"
+RELEASE="${CARGO_TARGET_DIR:-$ROOT/target}/release"
+BIN_DIR=/usr/local/bin
+UNIT_DIR=/etc/systemd/system
+CONFIG_DIR=/etc/robot/config
+
+run() {
+    if [ "$DRY_RUN" = 1 ]; then
+        echo "would run: $*"
+    else
+        echo "+ $*"
+        "$@"
+    fi
+}
+
+# The process names of the manifest (`name = "..."` of its [[process]] entries).
+PROCESSES=$(sed -n 's/^name *= *"\([a-z0-9_-]*\)".*/\1/p' "$ROOT/deploy/robot.toml")
+BINARIES="$PROCESSES supervisor robotctl"
+
+if [ "$DRY_RUN" = 0 ] && [ "$(id -u)" != 0 ]; then
+    echo "install-robot.sh: run as root (or with --dry-run)" >&2
+    exit 1
+fi
+
+missing=0
+for b in $BINARIES; do
+    if [ ! -x "$RELEASE/$b" ]; then
+        echo "install-robot.sh: $RELEASE/$b is missing: run cargo build --release first" >&2
+        missing=1
+    fi
+done
+[ "$missing" = 0 ] || [ "$DRY_RUN" = 1 ] || exit 1
+
+# The user: one for every robot process, so they share iceoryx2's /tmp/iceoryx2 and /dev/shm.
+if getent passwd robot >/dev/null; then
+    echo "user robot exists"
+    if ! id -nG robot | tr ' ' '\n' | grep -qx dialout; then
+        run usermod -a -G dialout robot
+    fi
+else
+    run useradd --system --user-group --groups dialout --home-dir /var/lib/robot \
+        --no-create-home --shell /usr/sbin/nologin robot
+fi
+
+# Binaries: install only those that differ.
+for b in $BINARIES; do
+    if [ -e "$BIN_DIR/$b" ] && cmp -s "$RELEASE/$b" "$BIN_DIR/$b"; then
+        echo "$BIN_DIR/$b is up to date"
+    else
+        run install -m 0755 "$RELEASE/$b" "$BIN_DIR/$b"
+    fi
+done
+
+# Configs: never overwrite a file tuned on the robot.
+run install -d -m 0755 /etc/robot "$CONFIG_DIR"
+for c in "$ROOT"/deploy/config/*.toml; do
+    name=$(basename "$c")
+    if [ ! -e "$CONFIG_DIR/$name" ]; then
+        run install -m 0644 "$c" "$CONFIG_DIR/$name"
+    elif ! cmp -s "$c" "$CONFIG_DIR/$name"; then
+        echo "$CONFIG_DIR/$name differs from the shipped one: kept; shipped version in $name.dist"
+        run install -m 0644 "$c" "$CONFIG_DIR/$name.dist"
+    else
+        echo "$CONFIG_DIR/$name is up to date"
+    fi
+done
+
+# Units.
+changed=0
+for u in "$ROOT"/deploy/systemd/*.service "$ROOT"/deploy/systemd/robot.target; do
+    name=$(basename "$u")
+    if [ -e "$UNIT_DIR/$name" ] && cmp -s "$u" "$UNIT_DIR/$name"; then
+        echo "$UNIT_DIR/$name is up to date"
+    else
+        run install -m 0644 "$u" "$UNIT_DIR/$name"
+        changed=1
+    fi
+done
+if [ "$changed" = 1 ]; then
+    run systemctl daemon-reload
+fi
+for u in "$ROOT"/deploy/systemd/*.service; do
+    run systemctl enable "$(basename "$u")"
+done
+run systemctl enable robot.target
+if [ "$DRY_RUN" = 1 ]; then
+    echo "dry run: nothing was changed"
+else
+    echo "installed; start with: systemctl start robot.target"
+fi
