@@ -160,6 +160,11 @@ fn units_pass_systemd_analyze_verify() {
         .output()
         .is_err()
     {
+        // CI must verify the units: there, a missing systemd-analyze is a failure.
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "systemd-analyze is not installed, and CI must verify the units"
+        );
         eprintln!("SKIPPED: systemd-analyze is not installed");
         return;
     }
