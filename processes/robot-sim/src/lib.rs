@@ -208,6 +208,8 @@ pub fn run(args: &Args, shutdown: Shutdown) -> Result<Outcome> {
             sim.set_wheel_speeds(wheels.left_mps, wheels.right_mps);
             let step = sim.step(PHYSICS_DT_S);
             if let Some(c) = step.collision {
+                // The base reports the stall before the run ends.
+                base.sip(&sim.odometry(), true, BATTERY_V);
                 lines[Device::Base as usize].send(base.take_output());
                 publish_truth(&mut truth, &sim, true)?;
                 return Ok(Outcome::Collision {
