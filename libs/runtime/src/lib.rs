@@ -8,6 +8,8 @@
 //!   are counted and logged, never handed out).
 //! - [`wait_once`]: one wake-up of the WaitSet loop; [`Health`]: the heartbeat publisher with the
 //!   bad-input counters, missed-deadline reports and the systemd watchdog ping.
+//! - [`process`]: a binary's life in one place (one-line usage errors, config, `--check-config`,
+//!   exit codes) and the reconnect [`process::Backoff`] of the device drivers.
 //! - [`Shutdown`]: SIGINT/SIGTERM through signal-hook; [`logging`]: tracing-subscriber set-up;
 //!   [`systemd`]: `READY=1` and watchdog notification (no-ops without `NOTIFY_SOCKET`);
 //!   [`config`]: TOML config loading with errors that name the file; [`clock`]: `CLOCK_MONOTONIC`.
@@ -23,6 +25,7 @@ mod health;
 pub mod logging;
 mod namespace;
 mod ports;
+pub mod process;
 mod shutdown;
 pub mod state;
 pub mod systemd;

@@ -1,12 +1,11 @@
 //! `door-relocation`: see the library documentation and `door-relocation --help`.
 #![forbid(unsafe_code)]
 
-use clap::Parser;
 use runtime::args::{CommonArgs, ConfigArgs};
 use std::process::ExitCode;
 
 /// The door EKF: initialised by vision, predicted with odometry, relocated with laser holes.
-#[derive(Debug, Parser)]
+#[derive(Debug, clap::Parser)]
 #[command(name = "door-relocation", version, about)]
 struct Cli {
     #[command(flatten)]
@@ -19,33 +18,19 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
-    runtime::logging::init(cli.common.log_format);
-    let cfg = match runtime::config::load_validated(
-        cli.config.config.as_deref(),
-        door_relocation::Config::validate,
-    ) {
-        Ok(cfg) => door_relocation::Config {
+    let cli: Cli = runtime::process::parse_args("door-relocation");
+    // The flag overrides the file, for --check-config too.
+    let validate = |cfg: door_relocation::Config| {
+        cfg.validate().map(|cfg| door_relocation::Config {
             no_relocation: cfg.no_relocation || cli.no_relocation,
             ..cfg
-        },
-        Err(e) => {
-            eprintln!("door-relocation: {e}");
-            return ExitCode::from(2);
-        }
+        })
     };
-    if cli.config.check_config {
-        print!("{}", cfg.to_toml());
-        return ExitCode::SUCCESS;
-    }
-    let result = runtime::Shutdown::install()
-        .map_err(anyhow::Error::from)
-        .and_then(|shutdown| door_relocation::run(cfg, cli.common.namespace, shutdown));
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("door-relocation: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    runtime::process::run_with_config(
+        "door-relocation",
+        &cli.common,
+        &cli.config,
+        validate,
+        |cfg, shutdown| door_relocation::run(cfg, cli.common.namespace.clone(), shutdown),
+    )
 }

@@ -134,11 +134,6 @@ impl Config {
     pub fn clock_tolerance(&self) -> Duration {
         Duration::from_millis(self.clock_tolerance_ms)
     }
-
-    /// The validated config as TOML, for `--check-config`.
-    pub fn to_toml(&self) -> String {
-        toml::to_string(self).unwrap_or_else(|e| format!("# cannot print the config: {e}\n"))
-    }
 }
 
 #[cfg(test)]
@@ -149,7 +144,7 @@ mod tests {
     #[test]
     fn defaults_are_valid_and_round_trip() {
         let c = Config::default().validate().unwrap();
-        let back: Config = toml::from_str(&c.to_toml()).unwrap();
+        let back: Config = toml::from_str(&toml::to_string(&c).unwrap()).unwrap();
         assert_eq!(back, c);
     }
 

@@ -48,56 +48,6 @@ use stream::{DecodedScan, FrameError, ScanStream};
 /// The process name: the node, the heartbeat, the state folder.
 pub const PROCESS: &str = "lidar-stream";
 
-/// Bad command-line arguments: `--help` and `--version` print as usual; any other error is
-/// one line on stderr and exit code 2.
-pub fn usage_error(process: &str, e: clap::Error) -> std::process::ExitCode {
-    use clap::error::ErrorKind;
-    if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) {
-        e.exit();
-    }
-    let text = e.to_string();
-    let line: Vec<&str> = text
-        .lines()
-        .take_while(|l| !l.starts_with("Usage:"))
-        .map(str::trim)
-        .filter(|l| !l.is_empty())
-        .collect();
-    eprintln!(
-        "{process}: {}",
-        line.join(" ").trim_start_matches("error: ")
-    );
-    std::process::ExitCode::from(2)
-}
-
-/// Reopening delays: `initial`, doubling, capped at `max`; back to `initial` after a
-/// connection that delivered data.
-#[derive(Debug, Clone)]
-pub struct Backoff {
-    initial: Duration,
-    max: Duration,
-    next: Duration,
-}
-
-impl Backoff {
-    pub fn new(initial: Duration, max: Duration) -> Backoff {
-        Backoff {
-            initial,
-            max,
-            next: initial,
-        }
-    }
-
-    pub fn next_delay(&mut self) -> Duration {
-        let d = self.next;
-        self.next = (self.next * 2).min(self.max);
-        d
-    }
-
-    pub fn reset(&mut self) {
-        self.next = self.initial;
-    }
-}
-
 /// Publishes verified scans and counts bad frames.
 struct Sink<'a> {
     publisher: &'a mut Publisher<LidarScan>,
@@ -151,7 +101,7 @@ pub fn run(
     );
     tracing::info!(namespace = %ctx.namespace(), port = %port.display(), "lidar-stream running");
 
-    let mut backoff = Backoff::new(
+    let mut backoff = runtime::process::Backoff::new(
         Duration::from_millis(cfg.retry_initial_ms),
         Duration::from_millis(cfg.retry_max_ms),
     );

@@ -1,13 +1,12 @@
 //! `lidar-stream`: see the library documentation and `lidar-stream --help`.
 #![forbid(unsafe_code)]
 
-use clap::Parser;
 use runtime::args::{CommonArgs, ConfigArgs};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 /// Streams the SCIP 2.0 laser on PORT to lidar/scan, reconnecting when the link fails.
-#[derive(Debug, Parser)]
+#[derive(Debug, clap::Parser)]
 #[command(name = "lidar-stream", version, about)]
 struct Cli {
     /// Serial port of the laser, e.g. /dev/ttyACM0 or robot-sim's RUN_DIR/lidar.
@@ -20,34 +19,15 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
-    let cli = match Cli::try_parse() {
-        Ok(cli) => cli,
-        Err(e) => return lidar_stream::usage_error("lidar-stream", e),
-    };
-    runtime::logging::init(cli.common.log_format);
-    let cfg = match runtime::config::load_validated(
-        cli.config.config.as_deref(),
+    let cli: Cli = runtime::process::parse_args("lidar-stream");
+    let port = cli.port.clone().unwrap_or_default();
+    runtime::process::run_with_config(
+        "lidar-stream",
+        &cli.common,
+        &cli.config,
         lidar_stream::Config::validate,
-    ) {
-        Ok(cfg) => cfg,
-        Err(e) => {
-            eprintln!("lidar-stream: {e}");
-            return ExitCode::from(2);
-        }
-    };
-    if cli.config.check_config {
-        print!("{}", cfg.to_toml());
-        return ExitCode::SUCCESS;
-    }
-    let port = cli.port.unwrap_or_default();
-    let result = runtime::Shutdown::install()
-        .map_err(anyhow::Error::from)
-        .and_then(|shutdown| lidar_stream::run(cfg, port, cli.common.namespace, shutdown));
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("lidar-stream: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+        |cfg, shutdown| {
+            lidar_stream::run(cfg, port.clone(), cli.common.namespace.clone(), shutdown)
+        },
+    )
 }

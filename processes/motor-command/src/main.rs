@@ -1,13 +1,12 @@
 //! `motor-command`: see the library documentation and `motor-command --help`.
 #![forbid(unsafe_code)]
 
-use clap::Parser;
 use runtime::args::{CommonArgs, ConfigArgs};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 /// Drives the P2OS base on PORT from motor/command (with a deadman) and publishes odometry.
-#[derive(Debug, Parser)]
+#[derive(Debug, clap::Parser)]
 #[command(name = "motor-command", version, about)]
 struct Cli {
     /// Serial port of the base, e.g. /dev/ttyUSB0 or robot-sim's RUN_DIR/base.
@@ -20,34 +19,15 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
-    let cli = match Cli::try_parse() {
-        Ok(cli) => cli,
-        Err(e) => return motor_command::usage_error("motor-command", e),
-    };
-    runtime::logging::init(cli.common.log_format);
-    let cfg = match runtime::config::load_validated(
-        cli.config.config.as_deref(),
+    let cli: Cli = runtime::process::parse_args("motor-command");
+    let port = cli.port.clone().unwrap_or_default();
+    runtime::process::run_with_config(
+        "motor-command",
+        &cli.common,
+        &cli.config,
         motor_command::Config::validate,
-    ) {
-        Ok(cfg) => cfg,
-        Err(e) => {
-            eprintln!("motor-command: {e}");
-            return ExitCode::from(2);
-        }
-    };
-    if cli.config.check_config {
-        print!("{}", cfg.to_toml());
-        return ExitCode::SUCCESS;
-    }
-    let port = cli.port.unwrap_or_default();
-    let result = runtime::Shutdown::install()
-        .map_err(anyhow::Error::from)
-        .and_then(|shutdown| motor_command::run(cfg, port, cli.common.namespace, shutdown));
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("motor-command: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+        |cfg, shutdown| {
+            motor_command::run(cfg, port.clone(), cli.common.namespace.clone(), shutdown)
+        },
+    )
 }

@@ -83,11 +83,6 @@ impl Config {
     pub fn deadline(&self) -> Duration {
         Duration::from_millis(self.deadline_ms)
     }
-
-    /// The validated config as TOML, for `--check-config`.
-    pub fn to_toml(&self) -> String {
-        toml::to_string(self).unwrap_or_else(|e| format!("# cannot print the config: {e}\n"))
-    }
 }
 
 #[cfg(test)]

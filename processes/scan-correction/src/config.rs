@@ -129,11 +129,6 @@ impl Config {
     pub fn scan_deadline(&self) -> Duration {
         Duration::from_millis(self.scan_deadline_ms)
     }
-
-    /// The validated config as TOML, for `--check-config`.
-    pub fn to_toml(&self) -> String {
-        toml::to_string(self).unwrap_or_else(|e| format!("# cannot print the config: {e}\n"))
-    }
 }
 
 #[cfg(test)]
@@ -144,7 +139,7 @@ mod tests {
     #[test]
     fn defaults_are_valid_and_round_trip() {
         let c = Config::default().validate().unwrap();
-        let back: Config = toml::from_str(&c.to_toml()).unwrap();
+        let back: Config = toml::from_str(&toml::to_string(&c).unwrap()).unwrap();
         assert_eq!(back, c);
     }
 

@@ -1,0 +1,132 @@
+//! The life of a process binary, written once for all of them (STYLE.md: a thin `main`): parse
+//! the arguments with one-line errors, initialise logging, load and validate the config
+//! (`--check-config` prints it), install the signal handlers, run, and map the outcome to the
+//! exit code: 0 done, 1 failed, 2 bad arguments or config.
+
+use crate::Shutdown;
+use crate::args::{CommonArgs, ConfigArgs};
+use std::process::ExitCode;
+use std::time::Duration;
+
+/// Parses the command line; `--help` and `--version` print and exit 0, anything wrong prints
+/// one line `NAME: reason` and exits 2.
+pub fn parse_args<T: clap::Parser>(name: &str) -> T {
+    match T::try_parse() {
+        Ok(args) => args,
+        Err(e) => {
+            use clap::error::ErrorKind;
+            if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) {
+                e.exit();
+            }
+            eprintln!("{name}: {}", one_line(&e.to_string()));
+            std::process::exit(2);
+        }
+    }
+}
+
+/// clap's error text without its usage block, on one line.
+fn one_line(text: &str) -> String {
+    let parts: Vec<&str> = text
+        .lines()
+        .take_while(|l| !l.starts_with("Usage:"))
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect();
+    parts.join(" ").trim_start_matches("error: ").to_owned()
+}
+
+/// Runs a process that has a config file: logging, the config (defaults without `--config`),
+/// `--check-config`, signal handlers, then `run(cfg, shutdown)`.
+pub fn run_with_config<C, E>(
+    name: &str,
+    common: &CommonArgs,
+    config: &ConfigArgs,
+    validate: impl FnOnce(C) -> Result<C, E>,
+    run: impl FnOnce(C, Shutdown) -> anyhow::Result<()>,
+) -> ExitCode
+where
+    C: serde::de::DeserializeOwned + serde::Serialize + Default,
+    E: std::fmt::Display,
+{
+    crate::logging::init(common.log_format);
+    let cfg = match crate::config::load_validated(config.config.as_deref(), validate) {
+        Ok(cfg) => cfg,
+        Err(e) => {
+            eprintln!("{name}: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if config.check_config {
+        match toml::to_string(&cfg) {
+            Ok(text) => print!("{text}"),
+            Err(e) => eprintln!("{name}: cannot print the config: {e}"),
+        }
+        return ExitCode::SUCCESS;
+    }
+    match Shutdown::install()
+        .map_err(anyhow::Error::from)
+        .and_then(|shutdown| run(cfg, shutdown))
+    {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{name}: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Reopening delays of a device link: `initial`, doubling, capped at `max`; back to `initial`
+/// after a connection that delivered data.
+#[derive(Debug, Clone)]
+pub struct Backoff {
+    initial: Duration,
+    max: Duration,
+    next: Duration,
+}
+
+impl Backoff {
+    pub fn new(initial: Duration, max: Duration) -> Backoff {
+        Backoff {
+            initial,
+            max,
+            next: initial,
+        }
+    }
+
+    pub fn next_delay(&mut self) -> Duration {
+        let d = self.next;
+        self.next = (self.next * 2).min(self.max);
+        d
+    }
+
+    pub fn reset(&mut self) {
+        self.next = self.initial;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn backoff_doubles_to_the_cap_and_resets() {
+        let ms = Duration::from_millis;
+        let mut b = Backoff::new(ms(100), ms(1000));
+        let got: Vec<_> = (0..6).map(|_| b.next_delay()).collect();
+        assert_eq!(
+            got,
+            [ms(100), ms(200), ms(400), ms(800), ms(1000), ms(1000)]
+        );
+        b.reset();
+        assert_eq!(b.next_delay(), ms(100));
+    }
+
+    #[test]
+    fn usage_errors_fit_on_one_line() {
+        let text = "error: unexpected argument '--x' found\n\n  tip: to pass '--x' as a value, use '-- --x'\n\nUsage: navigator [OPTIONS]\n\nFor more information, try '--help'.\n";
+        assert_eq!(
+            one_line(text),
+            "unexpected argument '--x' found tip: to pass '--x' as a value, use '-- --x'"
+        );
+    }
+}
