@@ -23,6 +23,8 @@ use std::time::{Duration, Instant};
 
 /// The loop period: the resolution of heartbeat deadlines, back-offs and control requests.
 pub const TICK: Duration = Duration::from_millis(50);
+/// A loop step this much later than the previous one means the supervisor itself stalled.
+const STALL: Duration = Duration::from_millis(500);
 /// A run at least this long after becoming ready resets the back-off to its initial value.
 const STABLE_RUN: Duration = Duration::from_secs(1);
 
@@ -76,6 +78,8 @@ pub struct Supervisor {
     run_dir: PathBuf,
     total_restarts: u64,
     hung_kills: u64,
+    /// When the previous loop step ran, to notice the supervisor's own stalls.
+    last_step: Option<Instant>,
     /// Set when a `stop_all_on_exit` process ended: the supervisor's exit code.
     exit_code: Option<u8>,
 }
@@ -133,6 +137,7 @@ impl Supervisor {
             run_dir,
             total_restarts: 0,
             hung_kills: 0,
+            last_step: None,
             exit_code: None,
         })
     }
@@ -168,6 +173,26 @@ impl Supervisor {
     }
 
     fn step(&mut self, now: Instant) {
+        // A stalled supervisor (or machine) has read no heartbeats meanwhile: that gap is not
+        // the processes' fault, so their heartbeat clocks move on by it rather than every
+        // process being killed as hung at once.
+        if let Some(prev) = self.last_step.replace(now) {
+            let gap = now.duration_since(prev);
+            if gap > STALL {
+                tracing::warn!(
+                    gap_ms = ms(gap),
+                    "supervisor stalled: the gap does not count against heartbeats"
+                );
+                for inst in self.slots.iter_mut().filter_map(|s| s.instance.as_mut()) {
+                    if let Some((t, _)) = &mut inst.last_beat {
+                        *t += gap;
+                    }
+                    if let Some(t) = &mut inst.ready_at {
+                        *t += gap;
+                    }
+                }
+            }
+        }
         self.reap(now);
         self.read_heartbeats(now);
         for i in 0..self.slots.len() {
