@@ -103,7 +103,7 @@ pub fn service_name(namespace: &str, service: &str) -> String {
 }
 
 /// Every topic's service name, for tools that must know them all (robotctl, the supervisor).
-pub const ALL_SERVICES: [&str; 10] = [
+pub const ALL_SERVICES: [&str; 11] = [
     LidarScan::SERVICE,
     Odometry::SERVICE,
     TrinocularFrame::SERVICE,
@@ -112,6 +112,7 @@ pub const ALL_SERVICES: [&str; 10] = [
     PlanarScan::SERVICE,
     DoorEstimate::SERVICE,
     MotorCommand::SERVICE,
+    AppliedCommand::SERVICE,
     Heartbeat::SERVICE,
     GroundTruth::SERVICE,
 ];

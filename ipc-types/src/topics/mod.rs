@@ -34,6 +34,7 @@ mod door_observation;
 mod ground_truth;
 mod heartbeat;
 mod lidar_scan;
+mod motor_applied;
 mod motor_command;
 mod odometry;
 mod planar_scan;
@@ -47,6 +48,7 @@ pub use ground_truth::GroundTruth;
 pub use heartbeat::Counter;
 pub use heartbeat::{Heartbeat, MAX_COUNTERS, MAX_NAME, MAX_REASON, ProcessState};
 pub use lidar_scan::{LidarScan, MAX_BEAMS};
+pub use motor_applied::AppliedCommand;
 pub use motor_command::MotorCommand;
 pub use odometry::{Odometry, base_flags};
 pub use planar_scan::PlanarScan;
@@ -178,6 +180,18 @@ mod tests {
         c.v_mps = 0.0;
         c.w_radps = f64::NEG_INFINITY;
         assert_eq!(reason(&*c), "not finite");
+
+        let mut a = zeroed::<AppliedCommand>();
+        assert_eq!(reason(&*a), "ok");
+        a.deadman = 1;
+        assert_eq!(reason(&*a), "ok", "a deadman stop writes zero velocity");
+        a.v_mps = 0.1;
+        assert_eq!(reason(&*a), "deadman stop with a non-zero velocity");
+        a.deadman = 2;
+        assert_eq!(reason(&*a), "flag is neither 0 nor 1");
+        a.deadman = 0;
+        a.w_radps = f64::NAN;
+        assert_eq!(reason(&*a), "not finite");
     }
 
     #[test]

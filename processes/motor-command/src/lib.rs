@@ -2,7 +2,8 @@
 //! and 6.
 //!
 //! Reads `motor/command` ([`MotorCommand`], 10 Hz from the navigator). Writes `odometry`
-//! ([`Odometry`], one per status packet: 10 Hz) and `health` (10 Hz).
+//! ([`Odometry`], one per status packet: 10 Hz), `motor/applied` ([`AppliedCommand`], one per
+//! new command or deadman stop written to the base: 10 Hz) and `health` (10 Hz).
 //!
 //! Start-up on every (re)connection: `CLOSE` (a server left open ignores SYNC0), the
 //! SYNC0/SYNC1/SYNC2 handshake with retries (the robot's name, class and subclass are logged),
@@ -26,7 +27,15 @@
 //! `valid_until_ns` has passed, or no command came at all, zero velocity is commanded at once
 //! (the WaitSet timeout is cut to the command's expiry, so the stop does not wait for the next
 //! cycle), and `deadman_stops` counts each such transition. Received commands are counted
-//! (`commands`); their trace ends here, no stamp is added to them.
+//! (`commands`).
+//!
+//! Trace: the obeyed command's trace gets this stage's `received` stamp when the command is
+//! taken from the subscriber and `written` once the `VEL`/`RVEL` bytes are handed to the port
+//! (`write_all` returned: in the kernel's tty buffer, not necessarily on the wire), and is
+//! published on `motor/applied` with the velocities written, so the profiler sees the whole
+//! chain from the laser read to the base. A deadman stop publishes the expired command's
+//! trace with its own `written` stamp, zero velocity and `deadman = 1`. The periodic resends
+//! of a command already applied publish nothing (they would repeat the chain).
 //!
 //! Faults: no SIP for `sip_timeout_ms` (default 500 ms), a port that vanishes or fails, or
 //! `max_bad_packets_in_row` bad packets in a row end the connection: logged, counted
@@ -51,7 +60,7 @@ use anyhow::Context as _;
 use deadman::{Accepted, Deadman};
 use device::{LinkError, Port};
 use ipc_types::topics::Pose;
-use ipc_types::{MotorCommand, Odometry, ProcessState, Stage, TraceEvent};
+use ipc_types::{AppliedCommand, Header, MotorCommand, Odometry, ProcessState, Stage, TraceEvent};
 use odometry::OdometryTracker;
 use protocols::p2os::{Command, HostDecoder, ServerPacket};
 use runtime::{Context, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once};
@@ -67,9 +76,13 @@ struct Driver<'a> {
     cfg: &'a Config,
     commands: Subscriber<MotorCommand>,
     odometry: Publisher<Odometry>,
+    applied: Publisher<AppliedCommand>,
     health: Health,
     deadman: Deadman,
     last_pose: Option<Pose>,
+    /// The trace of the command in force (with this stage's `received` stamp), for the
+    /// `motor/applied` sample of its deadman stop.
+    obeyed: Option<Header>,
 }
 
 /// Runs the driver on `port` until SIGTERM/SIGINT (see the crate documentation).
@@ -85,6 +98,7 @@ pub fn run(
         cfg: &cfg,
         commands: Subscriber::new(&ctx).context("motor/command subscriber")?,
         odometry: Publisher::new(&ctx).context("odometry publisher")?,
+        applied: Publisher::new(&ctx).context("motor/applied publisher")?,
         health: Health::new(&ctx)?,
         deadman: Deadman::new(
             cfg.max_v_mps,
@@ -92,6 +106,7 @@ pub fn run(
             cfg.max_command_validity_ms * 1_000_000,
         ),
         last_pose: None,
+        obeyed: None,
     };
     for counter in [
         "commands",
@@ -126,6 +141,7 @@ pub fn run(
                 }
                 let delay = backoff.next_delay();
                 driver.deadman.clear();
+                driver.obeyed = None;
                 driver.health.count("reconnects", 1);
                 tracing::warn!(reason = %why, retry_in_ms = delay.as_millis() as u64,
                     reconnects = driver.health.counter("reconnects"), "base link lost; reopening");
@@ -298,6 +314,9 @@ impl Driver<'_> {
                 Ok(fresh) => fresh,
                 Err(e) => return e.into(),
             };
+            if let Some(h) = &fresh {
+                self.obeyed = Some(*h);
+            }
             self.health
                 .set_counter("bad_commands", self.commands.invalid());
 
@@ -311,11 +330,31 @@ impl Driver<'_> {
                 );
             }
             let cycle_due = last_send.is_none_or(|t| t.elapsed() >= cfg.cycle());
-            if fresh || out.stopped_now || cycle_due {
+            if fresh.is_some() || out.stopped_now || cycle_due {
                 if let Err(e) = send_velocity(port, out.v_mps, out.w_radps) {
                     return e;
                 }
+                let written_ns = clock::now_ns();
                 last_send = Some(Instant::now());
+                // The chain that this write completes: the new command's, or the expired one's.
+                let chain = if out.stopped_now {
+                    self.obeyed.take()
+                } else {
+                    fresh
+                };
+                if let Some(trace) = chain
+                    && let Err(e) = self.applied.send(|a| {
+                        a.header.continue_trace(&trace);
+                        a.header.stamp_ns = trace.stamp_ns;
+                        a.header
+                            .stamp(Stage::MotorCommand, TraceEvent::Written, written_ns);
+                        a.v_mps = out.v_mps;
+                        a.w_radps = out.w_radps;
+                        a.deadman = u8::from(out.stopped_now);
+                    })
+                {
+                    return e.into();
+                }
             }
             if last_pulse.elapsed() >= cfg.pulse() {
                 if let Err(e) = port.send(&Command::Pulse) {
@@ -356,21 +395,27 @@ impl Driver<'_> {
     }
 }
 
-/// Hands every received command to the deadman; the newest counts. True when one will be
-/// obeyed (send it at once).
+/// Hands every received command to the deadman; the newest counts. When one will be obeyed
+/// (send it at once), returns its header with this stage's `received` stamp appended.
 fn take_commands(
     commands: &Subscriber<MotorCommand>,
     deadman: &mut Deadman,
     health: &mut Health,
-) -> Result<bool, runtime::Error> {
-    let mut fresh = false;
+) -> Result<Option<Header>, runtime::Error> {
+    let mut fresh = None;
     while let Some(c) = commands.receive()? {
+        let received_ns = clock::now_ns();
         let c = c.payload();
         health.count("commands", 1);
-        match deadman.command(c.v_mps, c.w_radps, c.valid_until_ns, clock::now_ns()) {
-            Accepted::Yes => fresh = true,
+        let mut obeyed = || {
+            let mut h = c.header;
+            h.stamp(Stage::MotorCommand, TraceEvent::Received, received_ns);
+            fresh = Some(h);
+        };
+        match deadman.command(c.v_mps, c.w_radps, c.valid_until_ns, received_ns) {
+            Accepted::Yes => obeyed(),
             Accepted::Clamped => {
-                fresh = true;
+                obeyed();
                 health.count("clamped_commands", 1);
             }
             Accepted::Expired => health.count("expired_commands", 1),

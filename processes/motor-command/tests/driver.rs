@@ -10,6 +10,10 @@
 //! - when the commands stop (the navigator is gone), the base is stopped at the newest
 //!   command's `valid_until` plus one cycle: the wheel speeds in the SIPs fall from then on,
 //!   at the base's deceleration, to zero, and `deadman_stops` counts it once;
+//! - every obeyed command comes back on `motor/applied` with its trace continued by
+//!   motor-command's `received` and `written` stamps (in that order, after the navigator's
+//!   `published`) and the velocity written; the deadman stop comes back once, zero velocity,
+//!   flagged;
 //! - SIGTERM while driving under long-valid commands stops the base at once (before the
 //!   commands' 1 s validity cap or the base's own 2 s watchdog would) and exits 0;
 //! - after the base is unplugged and replugged, odometry flows again and its pose continues
@@ -24,11 +28,14 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+#[path = "../../lidar-stream/tests/common/mod.rs"]
 mod common;
 
 use common::*;
 use ipc_types::topics::Pose;
-use ipc_types::{GroundTruth, Heartbeat, MotorCommand, Odometry, Stage, base_flags};
+use ipc_types::{
+    AppliedCommand, GroundTruth, Heartbeat, MotorCommand, Odometry, Stage, TraceEvent, base_flags,
+};
 use runtime::{Context, Namespace, Publisher, Shutdown, Subscriber, clock};
 use std::time::{Duration, Instant};
 
@@ -228,13 +235,16 @@ fn deadman_stops_the_base_at_valid_until_plus_one_cycle() {
     let ctx = probe(&ns);
     let odometry = Subscriber::<Odometry>::new(&ctx).unwrap();
     let health = Subscriber::<Heartbeat>::new(&ctx).unwrap();
+    let applied = Subscriber::<AppliedCommand>::new(&ctx).unwrap();
     let rig = SimRig::start(&ns, &[]);
     let _base = driver(&ns, &rig);
     let mut nav = Navigator::new(&ns);
     wait_moving(&odometry);
     let mut odo = Vec::new();
+    let mut writes = Vec::new();
     let valid_until = nav.drive(0.3, 0.0, Duration::from_millis(1500), || {
-        drain(&odometry, &mut odo)
+        drain(&odometry, &mut odo);
+        drain(&applied, &mut writes);
     });
     // The navigator dies: no more commands.
     drop(nav);
@@ -297,6 +307,33 @@ fn deadman_stops_the_base_at_valid_until_plus_one_cycle() {
     std::thread::sleep(Duration::from_millis(300));
     drain(&odometry, &mut odo);
     assert_eq!(odo.last().unwrap().v_mps, 0.0);
+    drain(&applied, &mut writes);
+    let (stops, obeyed): (Vec<&AppliedCommand>, Vec<&AppliedCommand>) =
+        writes.iter().partition(|a| a.is_deadman_stop());
+    assert!(
+        obeyed.len() >= 14,
+        "{} obeyed commands applied",
+        obeyed.len()
+    );
+    for a in &obeyed {
+        let h = &a.header;
+        let at = |stage, event| h.find(stage, event).unwrap();
+        let published = at(Stage::Navigator, TraceEvent::Published);
+        let received = at(Stage::MotorCommand, TraceEvent::Received);
+        let written = at(Stage::MotorCommand, TraceEvent::Written);
+        assert!(published <= received && received <= written, "{h:?}");
+        assert!(written <= at(Stage::MotorCommand, TraceEvent::Published));
+        assert_eq!((a.v_mps, a.w_radps), (0.3, 0.0));
+    }
+    assert_eq!(stops.len(), 1, "one deadman stop");
+    assert_eq!((stops[0].v_mps, stops[0].w_radps), (0.0, 0.0));
+    assert!(
+        stops[0]
+            .header
+            .find(Stage::MotorCommand, TraceEvent::Written)
+            .unwrap()
+            >= valid_until
+    );
     let hb = heartbeat_of(&health, motor_command::PROCESS);
     assert_eq!(counter(&hb, "deadman_stops"), 1);
     assert!(counter(&hb, "commands") >= 14);

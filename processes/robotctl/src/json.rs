@@ -210,6 +210,17 @@ impl ToJson for MotorCommand {
     }
 }
 
+impl ToJson for AppliedCommand {
+    fn to_json(&self) -> Value {
+        object! {
+            "header" => self.header,
+            "v_mps" => self.v_mps,
+            "w_radps" => self.w_radps,
+            "deadman" => self.deadman,
+        }
+    }
+}
+
 impl ToJson for Heartbeat {
     fn to_json(&self) -> Value {
         let counters: Map<String, Value> = self.counters().map(|(k, v)| (k, json!(v))).collect();

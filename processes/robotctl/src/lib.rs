@@ -7,6 +7,8 @@
 //!   door, and prints the run's summary (see [`mission`]).
 //! - `robotctl experiment --world FILE [--seeds N] [--no-relocation] [--json FILE] [--plot F.svg]`
 //!   runs the paper's experiment in this process on simulated time (see [`experiment`]).
+//! - `robotctl latency [--duration S] [--json FILE] [--perfetto FILE]` profiles the live control
+//!   loop from the trace stamps, stage by stage and hop by hop (see [`latency`]).
 //! - `robotctl status [--json]` and `robotctl restart NAME` talk to the supervisor (see [`status`]).
 //!
 //! It reads topics only; it never publishes on a pipeline topic.
@@ -15,6 +17,7 @@
 mod echo;
 pub mod experiment;
 pub mod json;
+pub mod latency;
 mod list;
 pub mod mission;
 pub mod status;
@@ -46,6 +49,8 @@ pub enum Command {
     Status(status::StatusArgs),
     /// Restart one process of the supervisor while the others keep running.
     Restart(status::RestartArgs),
+    /// Profile the live control loop from the trace stamps: per stage, per hop, end to end.
+    Latency(latency::LatencyArgs),
     /// Watch a running simulated pipeline until the robot passes the door; print the summary.
     Mission(mission::MissionArgs),
     /// Run the closed loop in this process on simulated time, over many seeds (Monte Carlo).
@@ -64,6 +69,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Echo(args) => echo::run(&ctx, &args),
         Command::List => list::run(&ctx),
         Command::Mission(args) => mission::run(&ctx, &args),
+        Command::Latency(args) => latency::run(&ctx, &args),
         Command::Status(args) => status::status(&ctx, &args),
         Command::Restart(args) => status::restart(&ctx, &args),
         Command::Experiment(_) => Ok(()),
@@ -100,6 +106,9 @@ macro_rules! with_topic {
             $body
         } else if s == MotorCommand::SERVICE {
             type $T = MotorCommand;
+            $body
+        } else if s == AppliedCommand::SERVICE {
+            type $T = AppliedCommand;
             $body
         } else if s == Heartbeat::SERVICE {
             type $T = Heartbeat;

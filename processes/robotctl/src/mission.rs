@@ -4,9 +4,9 @@
 //! simulator's ground truth, and the control loop's latency and period jitter from the trace
 //! stamps. Exit 0 only on success.
 
+use crate::latency::{Latency, LatencyHistogram, PERIOD_NS};
 use anyhow::{Context as _, Result, bail};
 use geometry::Pose2;
-use hdrhistogram::Histogram;
 use ipc_types::{
     DoorEstimate, GroundTruth, Heartbeat, MotorCommand, Stage, TraceEvent, topics::Pose,
 };
@@ -26,25 +26,6 @@ pub struct MissionArgs {
     /// Seconds between two progress lines.
     #[arg(long, default_value_t = 5.0, value_name = "SECONDS")]
     pub progress: f64,
-}
-
-#[derive(Debug, Default, serde::Serialize)]
-pub struct Latency {
-    pub count: u64,
-    pub p50_us: u64,
-    pub p99_us: u64,
-    pub max_us: u64,
-}
-
-impl Latency {
-    fn of(h: &Histogram<u64>) -> Latency {
-        Latency {
-            count: h.len(),
-            p50_us: h.value_at_quantile(0.5),
-            p99_us: h.value_at_quantile(0.99),
-            max_us: h.max(),
-        }
-    }
 }
 
 #[derive(Debug, Default, serde::Serialize)]
@@ -83,9 +64,8 @@ pub fn run(ctx: &Context, args: &MissionArgs) -> Result<()> {
         .attach_interval(Duration::from_millis(50))
         .map_err(|e| anyhow::anyhow!("attaching an interval to the WaitSet: {e:?}"))?;
 
-    let new_hist = || Histogram::<u64>::new_with_bounds(1, 60_000_000, 3);
-    let mut latency = new_hist().context("histogram")?;
-    let mut jitter = new_hist().context("histogram")?;
+    let mut latency = LatencyHistogram::new()?;
+    let mut jitter = LatencyHistogram::new()?;
     let mut summary = MissionSummary::default();
     let mut last_truth: Option<GroundTruth> = None;
     let mut last_estimate: Option<DoorEstimate> = None;
@@ -131,12 +111,11 @@ pub fn run(ctx: &Context, args: &MissionArgs) -> Result<()> {
                 h.find(Stage::LidarStream, TraceEvent::Acquired),
                 h.find(Stage::Navigator, TraceEvent::Published),
             ) {
-                let _ = latency.record(pubd.saturating_sub(acq) / 1000);
+                latency.record_ns(pubd.saturating_sub(acq));
             }
             if let Some(pubd) = h.find(Stage::Navigator, TraceEvent::Published) {
                 if let Some(prev) = last_command_ns {
-                    let dev = (pubd.saturating_sub(prev) as i64 - 100_000_000).unsigned_abs();
-                    let _ = jitter.record(dev / 1000);
+                    jitter.record_ns(pubd.saturating_sub(prev).abs_diff(PERIOD_NS));
                 }
                 last_command_ns = Some(pubd);
             }
@@ -206,8 +185,8 @@ pub fn run(ctx: &Context, args: &MissionArgs) -> Result<()> {
         summary.relocations = e.relocations;
     }
     summary.reason = reason;
-    summary.latency_scan_to_command = Latency::of(&latency);
-    summary.period_jitter = Latency::of(&jitter);
+    summary.latency_scan_to_command = latency.summary();
+    summary.period_jitter = jitter.summary();
 
     let s = &summary;
     println!("\n== mission summary ({})", ctx.namespace());
@@ -230,12 +209,12 @@ pub fn run(ctx: &Context, args: &MissionArgs) -> Result<()> {
     );
     let l = &s.latency_scan_to_command;
     println!(
-        "scan read -> command    p50 {} us  p99 {} us  max {} us  ({} commands)",
+        "scan read -> command    p50 {:.0} us  p99 {:.0} us  max {:.0} us  ({} commands)",
         l.p50_us, l.p99_us, l.max_us, l.count
     );
     let j = &s.period_jitter;
     println!(
-        "period jitter (100 ms)  p50 {} us  p99 {} us  max {} us",
+        "period jitter (100 ms)  p50 {:.0} us  p99 {:.0} us  max {:.0} us",
         j.p50_us, j.p99_us, j.max_us
     );
     if let Some(path) = &args.json {

@@ -140,6 +140,17 @@ impl Known for MotorCommand {
     }
 }
 
+impl Known for AppliedCommand {
+    fn fill(s: &mut Self, k: u64) {
+        header(&mut s.header, k);
+        s.header
+            .stamp(Stage::MotorCommand, TraceEvent::Written, 30 + k);
+        s.v_mps = 0.1 * k as f64;
+        s.w_radps = 0.2;
+        s.deadman = 0;
+    }
+}
+
 impl Known for Heartbeat {
     fn fill(s: &mut Self, k: u64) {
         header(&mut s.header, k);
@@ -265,6 +276,7 @@ fn echo_prints_exactly_what_was_published_on_every_topic() {
     round_trip::<PlanarScan>(&ctx);
     round_trip::<DoorEstimate>(&ctx);
     round_trip::<MotorCommand>(&ctx);
+    round_trip::<AppliedCommand>(&ctx);
     round_trip::<Heartbeat>(&ctx);
     round_trip::<GroundTruth>(&ctx);
 }

@@ -1,5 +1,6 @@
-//! Helpers of the end-to-end tests: robot-sim and the driver as child processes in a namespace
-//! of their own, and a probe node in the test process.
+//! Helpers of the drivers' end-to-end tests: robot-sim and the driver as child processes in a
+//! namespace of their own, and a probe node in the test process. Shared by lidar-stream's and
+//! motor-command's tests (motor-command includes this file by path).
 
 #![allow(dead_code)]
 
@@ -21,7 +22,12 @@ pub fn unique_namespace(tag: &str) -> Namespace {
         .duration_since(std::time::UNIX_EPOCH)
         .unwrap()
         .subsec_nanos();
-    Namespace::new(&format!("t-ls-{tag}-{}-{nanos}", std::process::id())).unwrap()
+    // "ls" for lidar-stream, "mc" for motor-command: the crate whose test this is.
+    let krate: String = env!("CARGO_PKG_NAME")
+        .split('-')
+        .filter_map(|w| w.chars().next())
+        .collect();
+    Namespace::new(&format!("t-{krate}-{tag}-{}-{nanos}", std::process::id())).unwrap()
 }
 
 /// robot-sim, built by `cargo test --workspace` (or `cargo build -p robot-sim`) next to this
