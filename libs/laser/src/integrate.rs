@@ -87,7 +87,8 @@ impl ScanIntegrator {
             if gap > 0.0 && !near(i.checked_sub(1)) && !near(i.checked_add(1)) {
                 continue;
             }
-            self.current.insert_polar(b.rho_m, b.theta_rad, b.point());
+            self.current
+                .insert_polar_with(b.rho_m, b.theta_rad, || b.point());
         }
         let mut stored = if self.history.len() >= self.scans {
             self.history.pop_front().unwrap_or_else(|| Stored {

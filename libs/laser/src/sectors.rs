@@ -33,7 +33,15 @@ impl SectorLayout {
 
     /// Sector of a bearing (any real angle, taken modulo 2 pi; `pi` is `-pi`, sector 0).
     pub fn index(&self, bearing_rad: f64) -> usize {
-        let u = (bearing_rad + PI).rem_euclid(2.0 * PI) / self.width_rad();
+        let shifted = bearing_rad + PI;
+        // `rem_euclid` is an `fmod` call and returns its argument unchanged on [0, 2 pi), where
+        // every `atan2` bearing but pi lands: skip it there.
+        let wrapped = if (0.0..2.0 * PI).contains(&shifted) {
+            shifted
+        } else {
+            shifted.rem_euclid(2.0 * PI)
+        };
+        let u = wrapped / self.width_rad();
         // `u` is finite and >= 0 here; `as` saturates, `min` keeps rounding at 2 pi in range.
         (u as usize).min(self.count - 1)
     }
@@ -80,6 +88,17 @@ impl SectorScan {
 
     /// [`Self::insert`] for a point whose polar coordinates are known (no `atan2`).
     pub fn insert_polar(&mut self, rho_m: f64, theta_rad: f64, p: Vector2<f64>) {
+        self.insert_polar_with(rho_m, theta_rad, || p);
+    }
+
+    /// [`Self::insert_polar`] computing the cartesian point only if it is kept: most beams of
+    /// a scan are not the nearest of their sector, and this spares them their `sin_cos`.
+    pub fn insert_polar_with(
+        &mut self,
+        rho_m: f64,
+        theta_rad: f64,
+        point: impl FnOnce() -> Vector2<f64>,
+    ) {
         if !(rho_m.is_finite() && rho_m > 0.0 && theta_rad.is_finite()) {
             return;
         }
@@ -88,7 +107,7 @@ impl SectorScan {
         if let Some(slot) = self.nearest.get_mut(k) {
             match slot {
                 Some(q) if q.norm_squared() <= d2 => {}
-                _ => *slot = Some(p),
+                _ => *slot = Some(point()),
             }
         }
     }
@@ -143,6 +162,28 @@ mod tests {
         assert_eq!(s.points().count(), 2);
         s.clear();
         assert_eq!(s.points().count(), 0);
+    }
+
+    /// The `fmod`-free path gives the sector the plain `rem_euclid` formula gives.
+    #[test]
+    fn index_matches_the_rem_euclid_formula() {
+        for count in [4, 7, 72, 360, 4096] {
+            let l = SectorLayout::new(count);
+            let plain = |b: f64| {
+                let u = (b + PI).rem_euclid(2.0 * PI) / l.width_rad();
+                (u as usize).min(count - 1)
+            };
+            let edges = (0..=count).map(|k| -PI + k as f64 * l.width_rad());
+            let specials = [-PI, PI, 0.0, -0.0, 1e-300, -1e-300, 3.0 * PI, -7.0, 100.0];
+            for b in edges
+                .flat_map(|e| [e, e.next_up(), e.next_down()])
+                .chain(specials)
+                .chain((0..20_000).map(|i| -10.0 + f64::from(i) * 1e-3))
+            {
+                assert_eq!(l.index(b), plain(b), "count {count}, bearing {b}");
+            }
+            assert_eq!(l.index(f64::NAN), plain(f64::NAN));
+        }
     }
 
     proptest::proptest! {

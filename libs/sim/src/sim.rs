@@ -2,7 +2,7 @@
 
 use crate::config::{BaseConfig, CameraConfig, LidarConfig, OdometryConfig};
 use crate::error::WorldError;
-use crate::laser::Laser;
+use crate::laser::{Laser, RobotAt};
 use crate::vision::{VisionObservation, door_visible, observe_door};
 use crate::world::{Door, ObstacleId, World};
 use geometry::Pose2;
@@ -122,7 +122,11 @@ fn arc(p: Pose2, ds: f64, dth: f64) -> Pose2 {
 }
 
 fn pose_in_history(history: &VecDeque<Motion>, current: Pose2, t: f64) -> Pose2 {
-    let k = history.partition_point(|m| m.t0 <= t);
+    pose_in_piece(history, current, history.partition_point(|m| m.t0 <= t), t)
+}
+
+/// [`pose_in_history`] once `k = history.partition_point(|m| m.t0 <= t)` is known.
+fn pose_in_piece(history: &VecDeque<Motion>, current: Pose2, k: usize, t: f64) -> Pose2 {
     if k == 0 {
         return history.front().map_or(current, |m| m.pose0);
     }
@@ -132,6 +136,60 @@ fn pose_in_history(history: &VecDeque<Motion>, current: Pose2, t: f64) -> Pose2 
             arc(m.pose0, m.v * tau, m.w * tau)
         }
         None => current,
+    }
+}
+
+/// The robot at the times `t0 + i * dt`, `i < n`, as [`pose_in_history`] gives them, into `out`.
+///
+/// A scan's 1081 beam times fall into a dozen pieces of constant `(v, w)`, so the first beam
+/// of each piece takes its pose from [`pose_in_piece`] and the next ones are stepped from it by
+/// the piece's constant motion over `dt` (as rotation matrices): no trigonometry per beam. The
+/// steps drift from the closed form by ~1e-16 each, a few 1e-14 m over a piece.
+fn poses_at_beams(
+    history: &VecDeque<Motion>,
+    current: Pose2,
+    t0: f64,
+    dt: f64,
+    n: usize,
+    out: &mut Vec<RobotAt>,
+) {
+    out.clear();
+    // `k` is `history.partition_point(|m| m.t0 <= t)` for the beam's `t`: times only grow.
+    let mut k = 0;
+    let mut piece = None;
+    let mut at = RobotAt::from_pose(current);
+    // One beam step in the piece's motion: (dx, dy) in the robot frame, the turn and its
+    // cosine and sine.
+    let mut step = (0.0, 0.0, 0.0, 1.0, 0.0);
+    for i in 0..n {
+        let t = t0 + i as f64 * dt;
+        while history.get(k).is_some_and(|m| m.t0 <= t) {
+            k += 1;
+        }
+        if piece == Some(k) {
+            let (dx, dy, dth, cd, sd) = step;
+            at = RobotAt {
+                x: at.x + at.c * dx - at.s * dy,
+                y: at.y + at.s * dx + at.c * dy,
+                c: at.c * cd - at.s * sd,
+                s: at.s * cd + at.c * sd,
+                theta: at.theta + dth,
+            };
+        } else {
+            piece = Some(k);
+            at = RobotAt::from_pose(pose_in_piece(history, current, k, t));
+            step = match k.checked_sub(1).and_then(|j| history.get(j)) {
+                Some(m) => {
+                    let d = arc(Pose2::IDENTITY, m.v * dt, m.w * dt);
+                    let dth = m.w * dt;
+                    let (sd, cd) = dth.sin_cos();
+                    (d.x, d.y, dth, cd, sd)
+                }
+                // Before the history (or without one) the robot stands still.
+                None => (0.0, 0.0, 0.0, 1.0, 0.0),
+            };
+        }
+        out.push(at);
     }
 }
 
@@ -340,13 +398,16 @@ impl Sim {
     /// true pose at that time ([`Sim::pose_at`]). Ask for it once `now() >= t0 + scan duration`
     /// (as the real device delivers a scan after measuring it); later beams are extrapolated.
     pub fn scan_into(&mut self, t0: f64, out: &mut Vec<f64>) {
-        let (history, pose) = (&self.history, self.pose);
-        self.laser.scan_into(
+        let (n, dt) = (self.laser.config().beams, self.laser.config().beam_dt_s());
+        poses_at_beams(
+            &self.history,
+            self.pose,
             t0,
-            |t| pose_in_history(history, pose, t),
-            &mut self.rng_laser,
-            out,
+            dt,
+            n,
+            self.laser.robot_poses_mut(),
         );
+        self.laser.cast_scan(&mut self.rng_laser, out);
     }
 
     /// [`Sim::scan_into`] into a new vector.
@@ -410,5 +471,67 @@ impl Sim {
     /// up are free), so a harness stays deterministic per seed too.
     pub fn auxiliary_rng(seed: u64, stream_id: u64) -> ChaCha8Rng {
         stream(seed, stream_id.saturating_add(4))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::laser::reference_scan;
+    use std::path::Path;
+
+    /// The simulator's scans (poses stepped along each motion piece, culled casting) against
+    /// the straightforward scan (every beam from [`Sim::pose_at`], a linear cast) with the same
+    /// laser random stream, while driving every deployed world with changing commands, starting
+    /// and stopping: the same beams return, with ranges equal to 1e-9 m.
+    #[test]
+    fn scans_match_the_reference_scan_along_a_run() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/worlds");
+        let mut worlds = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_none_or(|e| e != "toml") {
+                continue;
+            }
+            let world = World::load(&path).unwrap();
+            let cfg = SimConfig::from_world(&world);
+            let mut sim = Sim::new(world, 5, &cfg).unwrap();
+            let (mut fast, mut slow) = (Vec::new(), Vec::new());
+            let mut worst: f64 = 0.0;
+            for k in 0..40 {
+                let (v, w) = match k % 8 {
+                    0..=2 => (0.3, 0.0),
+                    3 | 4 => (0.2, 0.6),
+                    5 => (0.0, -1.5),
+                    _ => (0.0, 0.0),
+                };
+                sim.set_command(v, w);
+                // Scans measured while stepping, ahead of `now` (extrapolated), and behind it.
+                let t0 = sim.now() + [0.0, -0.05, 0.03][k % 3];
+                sim.step(0.1);
+                let mut rng = sim.rng_laser.clone();
+                reference_scan(&sim.laser, t0, |t| sim.pose_at(t), &mut rng, &mut slow);
+                sim.scan_into(t0, &mut fast);
+                assert_eq!(fast.len(), slow.len());
+                for (i, (a, b)) in fast.iter().zip(&slow).enumerate() {
+                    assert_eq!(
+                        *a == 0.0,
+                        *b == 0.0,
+                        "{} scan {k} beam {i}: {a} vs {b}",
+                        path.display()
+                    );
+                    worst = worst.max((a - b).abs());
+                }
+                // The random stream advanced exactly as the reference's did.
+                assert_eq!(rng.random::<u64>(), sim.rng_laser.clone().random::<u64>());
+            }
+            assert!(
+                worst < 1e-9,
+                "{}: worst range difference {worst}",
+                path.display()
+            );
+            worlds += 1;
+        }
+        assert!(worlds >= 4);
     }
 }
