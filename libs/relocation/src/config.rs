@@ -49,45 +49,67 @@ fn positive(field: &'static str, value: f64) -> Result<f64, ConfigError> {
     }
 }
 
-/// Odometry noise, the "alpha" model of Probabilistic Robotics (Thrun, Burgard, Fox, table 5.6):
-/// an increment is decomposed into `rot1` (turn towards the displacement), `trans` and `rot2`,
-/// each with an independent zero-mean error of variance
+/// Odometry noise, the "alpha" model of Probabilistic Robotics (Thrun, Burgard, Fox, table 5.6)
+/// extended with terms linear in the motion: an increment is decomposed into `rot1` (turn
+/// towards the displacement), `trans` and `rot2`, each with an independent zero-mean error of
+/// variance
 ///
 /// ```text
-/// var(rot1)  = rot_per_rot * rot1^2 + rot_per_trans * trans^2
-/// var(trans) = trans_per_trans * trans^2 + trans_per_rot * (rot1^2 + rot2^2)
-/// var(rot2)  = rot_per_rot * rot2^2 + rot_per_trans * trans^2
+/// var(rot1)  = rot_per_rot * rot1^2 + rot_per_trans * trans^2 + rot_walk_per_rad * |rot1| + rot_walk_per_m * |trans| / 2
+/// var(trans) = trans_per_trans * trans^2 + trans_per_rot * (rot1^2 + rot2^2) + trans_walk_per_m * |trans|
+/// var(rot2)  = rot_per_rot * rot2^2 + rot_per_trans * trans^2 + rot_walk_per_rad * |rot2| + rot_walk_per_m * |trans| / 2
 /// ```
 ///
-/// so standard deviations grow in proportion to the distance and the rotation of the increment.
-/// As in the book the variances are per increment: the figures hold for the increment period
-/// they were fitted at (odometry at 10 Hz here); a simulator drawing odometry noise must draw
-/// it per odometry increment with the same values, or the filter is not consistent.
+/// Why the linear terms carry the defaults: the quadratic (alpha) terms are per increment, so
+/// the variance they accumulate over a motion depends on how finely it is cut (two half
+/// increments give half the variance of one). The pipeline cuts odometry at every sample and
+/// again at each scan's reference time (the experiment predicts 0.075 s then 0.025 s of every
+/// 0.1 s scan), so alpha terms fitted at 10 Hz were 37 % optimistic. A linear term is a random
+/// walk: the same variance per metre or radian however the motion is cut, which is what wheel
+/// slip is (its variance grows with the distance each wheel rolls).
+///
+/// The defaults are derived from the simulated base (wheelbase `b` = 0.33 m, per-wheel slip
+/// `s` = 2e-5 m^2 per metre, UMBmark systematic errors `Ed` 0.2 % and `Eb` 2 % one sigma, drawn
+/// once per run); refit on the real base. A systematic error is not white: a 2 % wheelbase
+/// error makes the heading error 2 % of the net rotation. The filter is relocated at every
+/// planar scan (1 s) that sees the door, so the white term is matched to the variance the
+/// systematic error accumulates over one such interval at the worst case the navigator allows
+/// (the 1 rad/s turn-rate limit: 1 rad; 0.25 m at the average drive speed); longer gaps
+/// without a hole are then covered less well (the variance grows with the rotation, the true
+/// error with its square), which is the price of not estimating `Eb` in the state.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct OdometryNoise {
-    /// rad^2 per rad^2 of rotation (alpha1; default 0.08^2: 8 % of the rotation, one sigma).
-    /// Larger than the white slip alone, to cover the systematic wheelbase error (UMBmark Eb,
-    /// 2 % one sigma on the simulated base) that turning in place accumulates linearly.
+    /// rad^2 per rad^2 of rotation (alpha1; default 0: the rotation error is in
+    /// `rot_walk_per_rad`).
     pub rot_per_rot: f64,
-    /// rad^2 per m^2 of translation (alpha2; default 0.015, about 0.12 rad per metre of one
-    /// increment). Fitted to the simulated base's default wheel slip (2e-5 m^2 per metre per
-    /// wheel, wheelbase 0.33 m) at 10 Hz and 0.25 m/s: the heading random walk of a drive is
-    /// the largest odometry error there is. Refit on the real base.
+    /// rad^2 per m^2 of translation (alpha2; default 0: in `rot_walk_per_m`).
     pub rot_per_trans: f64,
-    /// m^2 per m^2 of translation (alpha3; default 0.03^2: 3 % of the distance).
+    /// m^2 per m^2 of translation (alpha3; default 0.03^2: 3 % of the distance, a margin for
+    /// floor and tyre effects the simulator does not model).
     pub trans_per_trans: f64,
     /// m^2 per rad^2 of rotation (alpha4; default 0.01^2: 1 cm per radian).
     pub trans_per_rot: f64,
+    /// rad^2 per rad of rotation (default 4.6e-4): slip turning in place, `s / b` = 6.1e-5,
+    /// plus the wheelbase error over 1 rad, `0.02^2 * 1` = 4.0e-4.
+    pub rot_walk_per_rad: f64,
+    /// rad^2 per metre of translation (default 3.76e-4): slip driving straight, `2 s / b^2` =
+    /// 3.67e-4, plus the wheel-diameter error over 0.25 m, `(0.002 / b)^2 * 0.25` = 0.9e-5.
+    pub rot_walk_per_m: f64,
+    /// m^2 per metre of translation (default 1e-5: slip, `s / 2`).
+    pub trans_walk_per_m: f64,
 }
 
 impl Default for OdometryNoise {
     fn default() -> Self {
         OdometryNoise {
-            rot_per_rot: 0.08 * 0.08,
-            rot_per_trans: 0.015,
+            rot_per_rot: 0.0,
+            rot_per_trans: 0.0,
             trans_per_trans: 0.03 * 0.03,
             trans_per_rot: 0.01 * 0.01,
+            rot_walk_per_rad: 4.6e-4,
+            rot_walk_per_m: 3.76e-4,
+            trans_walk_per_m: 1e-5,
         }
     }
 }
@@ -139,16 +161,27 @@ impl OdometryNoise {
         non_negative("odometry.rot_per_trans", self.rot_per_trans)?;
         non_negative("odometry.trans_per_trans", self.trans_per_trans)?;
         non_negative("odometry.trans_per_rot", self.trans_per_rot)?;
+        non_negative("odometry.rot_walk_per_rad", self.rot_walk_per_rad)?;
+        non_negative("odometry.rot_walk_per_m", self.rot_walk_per_m)?;
+        non_negative("odometry.trans_walk_per_m", self.trans_walk_per_m)?;
         Ok(())
     }
 
     /// Variances of `(rot1, trans, rot2)` for the increment `m`.
     pub fn variances(&self, m: &RotTransRot) -> [f64; 3] {
         let (r1, t, r2) = (m.rot1 * m.rot1, m.trans * m.trans, m.rot2 * m.rot2);
+        let (a1, at, a2) = (m.rot1.abs(), m.trans.abs(), m.rot2.abs());
+        let rot_walk_half = self.rot_walk_per_m * at / 2.0;
         [
-            self.rot_per_rot * r1 + self.rot_per_trans * t,
-            self.trans_per_trans * t + self.trans_per_rot * (r1 + r2),
-            self.rot_per_rot * r2 + self.rot_per_trans * t,
+            self.rot_per_rot * r1
+                + self.rot_per_trans * t
+                + self.rot_walk_per_rad * a1
+                + rot_walk_half,
+            self.trans_per_trans * t + self.trans_per_rot * (r1 + r2) + self.trans_walk_per_m * at,
+            self.rot_per_rot * r2
+                + self.rot_per_trans * t
+                + self.rot_walk_per_rad * a2
+                + rot_walk_half,
         ]
     }
 
@@ -351,6 +384,29 @@ mod tests {
             let m = RotTransRot::from_increment(&u);
             assert!(m.to_increment().difference(&u).amax() < 1e-12, "{u:?}");
             assert!(m.rot1.abs() <= std::f64::consts::FRAC_PI_2 + 1e-12);
+        }
+    }
+
+    /// The default model accumulates the same variance however a motion is cut into
+    /// increments (a turn in place, a straight drive): the experiment and the pipeline cut
+    /// odometry at scan reference times.
+    #[test]
+    fn default_variance_does_not_depend_on_increment_size() {
+        let noise = OdometryNoise::default();
+        for (whole, n) in [
+            (Pose2::new(0.0, 0.0, 0.8), 8),
+            (Pose2::new(0.3, 0.0, 0.0), 3),
+        ] {
+            let one = noise.variances(&RotTransRot::from_increment(&whole));
+            let part = Pose2::new(whole.x / n as f64, 0.0, whole.theta / n as f64);
+            let parts = noise.variances(&RotTransRot::from_increment(&part));
+            let heading = |v: [f64; 3]| v[0] + v[2];
+            let cut = heading(parts) * n as f64;
+            assert!(
+                (cut - heading(one)).abs() < 1e-12,
+                "{whole:?}: {cut} vs {}",
+                heading(one)
+            );
         }
     }
 

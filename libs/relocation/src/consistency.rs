@@ -169,6 +169,9 @@ fn overconfident_odometry_model_fails_the_nees_test() {
     o.rot_per_trans /= 4.0;
     o.trans_per_trans /= 4.0;
     o.trans_per_rot /= 4.0;
+    o.rot_walk_per_rad /= 4.0;
+    o.rot_walk_per_m /= 4.0;
+    o.trans_walk_per_m /= 4.0;
     let runs: Vec<Run> = (0..RUNS as u64)
         .map(|s| run(1000 + s, &truth.odometry, &filter))
         .collect();

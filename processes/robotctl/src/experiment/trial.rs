@@ -64,7 +64,7 @@ pub struct TrialRecord {
     pub door_error_m: f64,
     /// Dead-reckoning position error at the door line (what the robot would miss by).
     pub odometry_error_m: f64,
-    /// Time-averaged NEES of the door estimate (3 dof).
+    /// Time-averaged NEES of the door estimate (3 dof): the mean of [`TrialRecord::nees`].
     pub nees_mean: f64,
     /// The largest position standard deviation the door estimate reached.
     pub max_position_sigma_m: f64,
@@ -75,6 +75,11 @@ pub struct TrialRecord {
     pub trajectory: Vec<[f64; 2]>,
     #[serde(skip)]
     pub estimates: Vec<EstimateSample>,
+    /// NEES of the door estimate after every scan step (10 Hz; step `k` ends at
+    /// `(k + 1) * scan_period`), NaN where the covariance is singular. Kept per step so that
+    /// a Monte-Carlo can average over runs at each time step before averaging over time.
+    #[serde(skip)]
+    pub nees: Vec<f64>,
 }
 
 /// Errors that stop a trial before it starts.
@@ -142,6 +147,7 @@ pub fn run_trial(world: &World, seed: u64, cfg: &TrialConfig) -> Result<TrialRec
         final_mode: String::new(),
         trajectory: Vec::new(),
         estimates: Vec::new(),
+        nees: Vec::new(),
     };
     let (mut nees_sum, mut nees_n) = (0.0, 0u32);
     let (mut v_cmd, mut w_cmd) = (0.0, 0.0);
@@ -227,10 +233,16 @@ pub fn run_trial(world: &World, seed: u64, cfg: &TrialConfig) -> Result<TrialRec
         // NEES of the door estimate against the truth, in the current robot frame.
         let est = tracker.door();
         let e = relocation::align_normal(&sim.door_in_robot(), &est).difference(&est);
-        if let Some(inv) = tracker.covariance().try_inverse() {
-            nees_sum += (e.transpose() * inv * e)[(0, 0)];
-            nees_n += 1;
-        }
+        let nees = match tracker.covariance().try_inverse() {
+            Some(inv) => {
+                let d2 = (e.transpose() * inv * e)[(0, 0)];
+                nees_sum += d2;
+                nees_n += 1;
+                d2
+            }
+            None => f64::NAN,
+        };
+        record.nees.push(nees);
 
         // Navigate on the integrated sector points (laser frame at the reference time).
         let sectors = integrator.step(&odom_ref, corrected);
