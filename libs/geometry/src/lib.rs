@@ -5,10 +5,12 @@
 //!   `J1+`, `J2+` and `J-` exactly as written in DESIGN.md section 5.
 //! - [`wrap_angle`]: angles to `(-pi, pi]`.
 //! - [`chi2`]: chi-square quantiles for the Mahalanobis gates (1 to 3 degrees of freedom).
+//! - [`camera`]: calibrated pinhole cameras on the robot and the trinocular rig.
 //!
 //! Pure: no I/O, no clock, no allocation.
 #![forbid(unsafe_code)]
 
+pub mod camera;
 pub mod chi2;
 mod pose;
 
