@@ -103,7 +103,7 @@ pub fn service_name(namespace: &str, service: &str) -> String {
 }
 
 /// Every topic's service name, for tools that must know them all (robotctl, the supervisor).
-pub const ALL_SERVICES: [&str; 11] = [
+pub const ALL_SERVICES: [&str; 12] = [
     LidarScan::SERVICE,
     Odometry::SERVICE,
     TrinocularFrame::SERVICE,
@@ -115,4 +115,5 @@ pub const ALL_SERVICES: [&str; 11] = [
     AppliedCommand::SERVICE,
     Heartbeat::SERVICE,
     GroundTruth::SERVICE,
+    GrabbedFrame::SERVICE,
 ];

@@ -141,6 +141,18 @@ impl ToJson for TrinocularFrame {
     }
 }
 
+impl ToJson for GrabbedFrame {
+    fn to_json(&self) -> Value {
+        object! {
+            "header" => self.header,
+            "width" => self.width,
+            "height" => self.height,
+            "frame_index" => self.frame_index,
+            "rgb" => self.rgb[..],
+        }
+    }
+}
+
 impl ToJson for DoorObservation {
     fn to_json(&self) -> Value {
         object! {

@@ -116,6 +116,9 @@ macro_rules! with_topic {
         } else if s == GroundTruth::SERVICE {
             type $T = GroundTruth;
             $body
+        } else if s == GrabbedFrame::SERVICE {
+            type $T = GrabbedFrame;
+            $body
         } else {
             $unknown
         }

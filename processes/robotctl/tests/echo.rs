@@ -76,6 +76,18 @@ impl Known for TrinocularFrame {
     }
 }
 
+impl Known for GrabbedFrame {
+    fn fill(s: &mut Self, k: u64) {
+        header(&mut s.header, k);
+        s.width = IMAGE_WIDTH as u32;
+        s.height = IMAGE_HEIGHT as u32;
+        s.frame_index = k;
+        for (i, p) in s.rgb.iter_mut().enumerate() {
+            *p = ((i * 3 + k as usize) % 253) as u8;
+        }
+    }
+}
+
 impl Known for DoorObservation {
     fn fill(s: &mut Self, k: u64) {
         header(&mut s.header, k);
@@ -279,6 +291,7 @@ fn echo_prints_exactly_what_was_published_on_every_topic() {
     round_trip::<AppliedCommand>(&ctx);
     round_trip::<Heartbeat>(&ctx);
     round_trip::<GroundTruth>(&ctx);
+    round_trip::<GrabbedFrame>(&ctx);
 }
 
 #[test]
