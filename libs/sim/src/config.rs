@@ -1,4 +1,4 @@
-//! Sensor, base and noise parameters: the optional `[lidar]`, `[odometry]` and `[camera]` tables
+//! Sensor, base and noise parameters: the optional `[lidar]`, `[odometry]`, `[camera]` and `[render]` tables
 //! of a world file (and the optional base keys of `[robot]`). Every field has a documented
 //! default; a table only lists what it overrides. Lengths in metres, angles in degrees (`_deg`),
 //! times in seconds (`_s`), speeds in m/s.
@@ -253,6 +253,161 @@ impl CameraConfig {
     }
 }
 
+/// The camera image renderer ([`crate::Renderer`]): the optional `[render]` table of a world
+/// file. Gray levels are 0-255; an albedo of 150 renders as about 150 under the default lighting.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RenderConfig {
+    /// Sensor noise, 1 sigma, gray levels (a sum of four uniforms: Gaussian to within 3.4 sigma).
+    /// Default 2.0.
+    pub noise_sigma: f64,
+    /// Optical blur: Gaussian sigma in pixels, 0 for none, at most 2. Default 0.7.
+    pub blur_sigma_px: f64,
+    /// Frame-to-frame exposure variation: the gain of a frame is `exp(N(0, sigma^2))`, shared by
+    /// the three cameras, clamped to `[0.6, 1.6]`. Default 0.08.
+    pub exposure_sigma: f64,
+    /// Per-camera exposure jitter within a frame (independent auto-exposure), log sigma.
+    /// Default 0.02.
+    pub camera_exposure_sigma: f64,
+    /// Fixed per-camera gain mismatch: each camera's gain is uniform in `1 +- gain_spread`,
+    /// drawn once per scene. Default 0.03.
+    pub gain_spread: f64,
+    /// Ceiling height in metres; absent: the tallest wall's height.
+    pub ceiling_height: Option<f64>,
+    /// Width of a door frame's trim strip on the wall face around the opening, metres. Default 0.07.
+    pub trim_width: f64,
+    /// Trim albedo minus wall albedo, in gray levels, drawn per door and wall side uniformly in
+    /// `[min, max]` with a random sign. Default `[15, 50]`.
+    pub trim_contrast: [f64; 2],
+    /// Closed-door leaf albedo minus floor albedo, gray levels, `[min, max]` with a random sign.
+    /// Default `[30, 60]`.
+    pub leaf_contrast: [f64; 2],
+    /// Height of the baseboard along the bottom of walls, metres (0 for none). Default 0.08.
+    pub baseboard_height: f64,
+    /// Relative amplitude of the procedural surface texture. Default 0.04.
+    pub texture_amplitude: f64,
+    /// Relative brightness change of a vertical surface with its orientation to the (fixed,
+    /// per-scene) light direction: `1 + shading * cos(normal, light)`. Default 0.15.
+    pub shading: f64,
+    /// Brightness falls as `1 / (1 + falloff_per_m * distance)`. Default 0.02.
+    pub falloff_per_m: f64,
+    /// Seed of the scene's albedos, textures and light direction, mixed with the world's name,
+    /// so a world always looks the same. Default 0.
+    pub scene_seed: u64,
+}
+
+impl Default for RenderConfig {
+    fn default() -> Self {
+        RenderConfig {
+            noise_sigma: 2.0,
+            blur_sigma_px: 0.7,
+            exposure_sigma: 0.08,
+            camera_exposure_sigma: 0.02,
+            gain_spread: 0.03,
+            ceiling_height: None,
+            trim_width: 0.07,
+            trim_contrast: [15.0, 50.0],
+            leaf_contrast: [30.0, 60.0],
+            baseboard_height: 0.08,
+            texture_amplitude: 0.04,
+            shading: 0.15,
+            falloff_per_m: 0.02,
+            scene_seed: 0,
+        }
+    }
+}
+
+impl RenderConfig {
+    /// No noise, no blur, no exposure variation: for tests that measure geometry in the images.
+    pub fn noise_free() -> Self {
+        RenderConfig {
+            noise_sigma: 0.0,
+            blur_sigma_px: 0.0,
+            exposure_sigma: 0.0,
+            camera_exposure_sigma: 0.0,
+            ..RenderConfig::default()
+        }
+    }
+
+    pub(crate) fn validate(&self, origin: &str) -> Result<(), WorldError> {
+        let c = Check::new(origin, "render");
+        let range = |field: &'static str, value: f64, max: f64, expected: &'static str| {
+            c.non_negative(field, value)?;
+            if value > max {
+                return Err(c.err(WorldErrorKind::OutOfRange {
+                    field,
+                    value,
+                    expected,
+                }));
+            }
+            Ok(())
+        };
+        range(
+            "noise_sigma",
+            self.noise_sigma,
+            50.0,
+            "at most 50 gray levels",
+        )?;
+        range("blur_sigma_px", self.blur_sigma_px, 2.0, "at most 2 pixels")?;
+        range("exposure_sigma", self.exposure_sigma, 0.5, "at most 0.5")?;
+        range(
+            "camera_exposure_sigma",
+            self.camera_exposure_sigma,
+            0.5,
+            "at most 0.5",
+        )?;
+        range("gain_spread", self.gain_spread, 0.5, "at most 0.5")?;
+        if let Some(h) = self.ceiling_height {
+            c.positive("ceiling_height", h)?;
+        }
+        range("trim_width", self.trim_width, 0.5, "at most 0.5 m")?;
+        for (field, [lo, hi]) in [
+            ("trim_contrast", self.trim_contrast),
+            ("leaf_contrast", self.leaf_contrast),
+        ] {
+            range(
+                field,
+                lo,
+                200.0,
+                "[min, max] gray levels, 0 <= min <= max <= 200",
+            )?;
+            range(
+                field,
+                hi,
+                200.0,
+                "[min, max] gray levels, 0 <= min <= max <= 200",
+            )?;
+            if lo > hi {
+                return Err(c.err(WorldErrorKind::OutOfRange {
+                    field,
+                    value: lo,
+                    expected: "[min, max] gray levels with min <= max",
+                }));
+            }
+        }
+        range(
+            "baseboard_height",
+            self.baseboard_height,
+            1.0,
+            "at most 1 m",
+        )?;
+        range(
+            "texture_amplitude",
+            self.texture_amplitude,
+            0.3,
+            "at most 0.3",
+        )?;
+        range("shading", self.shading, 0.5, "at most 0.5")?;
+        range(
+            "falloff_per_m",
+            self.falloff_per_m,
+            1.0,
+            "at most 1 per metre",
+        )?;
+        Ok(())
+    }
+}
+
 /// The differential-drive base: the optional base keys of the `[robot]` table.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BaseConfig {
@@ -295,7 +450,7 @@ impl<'a> Check<'a> {
         Check { origin, entry }
     }
 
-    fn err(&self, kind: WorldErrorKind) -> WorldError {
+    pub(crate) fn err(&self, kind: WorldErrorKind) -> WorldError {
         WorldError::new(self.origin, self.entry, kind)
     }
 

@@ -12,6 +12,10 @@
 //!   each beam from the laser pose at its own time (beam `i` at `t0 + i * 0.1 s / 1440`), so
 //!   scans carry the motion distortion the scan-correction stage removes. Gaussian range noise,
 //!   rare spurious short returns, 0 for no return within `max_range`.
+//! - [`Renderer`] ([`render`]): the trinocular rig's three 8-bit gray images of the world from
+//!   the true pose (textured walls, door trims, leaves and lintels, floor, ceiling, boxes,
+//!   cylinders, exposure variation, blur, sensor noise), and [`door_fully_visible`], the
+//!   ground truth of whether a door can be seen whole.
 //! - [`vision`]: the door observation error model (depth 10 cm, lateral 4 cm, 3 deg; `P0` in
 //!   the robot frame) standing in for the trinocular detector.
 //!
@@ -33,7 +37,8 @@
 //! | `[[door]]` | `jambs = [[x, y], [x, y]]`, `height`, `open` (true), `target` (false) |
 //! | `[[cylinder]]` | `center = [x, y]`, `radius`, `height` |
 //! | `[[box]]` | axis-aligned, `min = [x, y]`, `max = [x, y]`, `height` |
-//! | `[lidar]`, `[odometry]`, `[camera]` | optional overrides: see [`LidarConfig`], [`OdometryConfig`], [`CameraConfig`] |
+//! | `[lidar]`, `[odometry]`, `[camera]` | optional overrides: see [`LidarConfig`], [`OdometryConfig`], [`CameraConfig`] (the vision error model) |
+//! | `[render]` | optional image renderer overrides, see [`RenderConfig`]: `noise_sigma` (2.0 gray levels), `blur_sigma_px` (0.7), `exposure_sigma` (0.08), `camera_exposure_sigma` (0.02), `gain_spread` (0.03), `ceiling_height` (the tallest wall), `trim_width` (0.07), `trim_contrast` ([15, 50]), `leaf_contrast` ([30, 60]), `baseboard_height` (0.08), `texture_amplitude` (0.04), `shading` (0.15), `falloff_per_m` (0.02), `scene_seed` (0) |
 //!
 //! A door lies on a wall (both jambs within 1 cm of it); the wall between the jambs is removed,
 //! so a jamb is where a wall piece ends (no posts). A closed door (`open = false`) is a leaf
@@ -55,14 +60,16 @@ mod config;
 pub mod devices;
 mod error;
 mod laser;
+pub mod render;
 mod sim;
 pub mod vision;
 mod world;
 
-pub use config::{BaseConfig, CameraConfig, LidarConfig, OdometryConfig};
+pub use config::{BaseConfig, CameraConfig, LidarConfig, OdometryConfig, RenderConfig};
 pub use devices::{BaseDevice, LaserDevice, WheelCommand};
 pub use error::{WorldError, WorldErrorKind};
 pub use laser::Laser;
+pub use render::{RenderError, Renderer, door_fully_visible, door_in_robot};
 pub use sim::{Collision, OdometryReading, Sim, SimConfig, StepOutcome, Systematic};
 pub use vision::VisionObservation;
 pub use world::{

@@ -1,6 +1,6 @@
 //! World files (DESIGN.md section 7): parsing, validation, and the derived obstacle geometry.
 
-use crate::config::{BaseConfig, CameraConfig, Check, LidarConfig, OdometryConfig};
+use crate::config::{BaseConfig, CameraConfig, Check, LidarConfig, OdometryConfig, RenderConfig};
 use crate::error::{WorldError, WorldErrorKind};
 use geometry::{Pose2, Vector2};
 use serde::Deserialize;
@@ -37,6 +37,8 @@ struct WorldFile {
     odometry: OdometryConfig,
     #[serde(default)]
     camera: CameraConfig,
+    #[serde(default)]
+    render: RenderConfig,
 }
 
 #[derive(Debug, Deserialize)]
@@ -240,6 +242,7 @@ pub struct World {
     pub(crate) lidar: LidarConfig,
     pub(crate) odometry: OdometryConfig,
     pub(crate) camera: CameraConfig,
+    pub(crate) render: RenderConfig,
     obstacles: Obstacles,
 }
 
@@ -340,6 +343,11 @@ impl World {
         &self.camera
     }
 
+    /// The image renderer's parameters (the optional `[render]` table).
+    pub fn render_config(&self) -> &RenderConfig {
+        &self.render
+    }
+
     /// The same world with the robot starting at `start` (e.g. a randomised start for a
     /// Monte-Carlo run). Rejected like a file whose start touches an obstacle. Door normals keep
     /// the orientation the file's start gave them.
@@ -401,6 +409,7 @@ fn validate(file: WorldFile, origin: &str) -> Result<World, WorldError> {
     file.lidar.validate(origin)?;
     file.odometry.validate(origin)?;
     file.camera.validate(origin)?;
+    file.render.validate(origin)?;
 
     let mut walls = Vec::with_capacity(file.wall.len());
     for (i, w) in file.wall.iter().enumerate() {
@@ -577,6 +586,7 @@ fn validate(file: WorldFile, origin: &str) -> Result<World, WorldError> {
         lidar: file.lidar,
         odometry: file.odometry,
         camera: file.camera,
+        render: file.render,
         obstacles,
     })
 }
@@ -985,7 +995,7 @@ target = true
             if path.extension().is_some_and(|e| e == "toml") {
                 let w = World::load(&path).unwrap_or_else(|e| panic!("{e}"));
                 assert!(
-                    (0.8..=1.0 + 1e-9).contains(&w.target().width),
+                    (0.8 - 1e-9..=1.0 + 1e-9).contains(&w.target().width),
                     "{}",
                     path.display()
                 );
