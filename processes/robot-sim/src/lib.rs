@@ -6,9 +6,13 @@
 //! - `DIR/base`: a pseudo-terminal speaking P2OS as a Pioneer does (SYNC handshake, velocity
 //!   commands under the base's acceleration limits, a standard SIP every 100 ms with drifting
 //!   odometry, the 2 s watchdog);
+//! - the frame grabber: `sim/frame_grabber` at `--frame-rate` (default 2 Hz), the three cameras
+//!   of the rig (`--cameras`, deploy/config/cameras.toml) rendered from the true pose and
+//!   interleaved as the three channels of one RGB frame, for `camera-capture --source sim`
+//!   (see [`grabber`]: rendering runs on its own thread, so the devices never wait for it);
 //! - `sim/ground_truth` (10 Hz) for evaluation, and with `--door-hint` `door/vision` (1 Hz), an
-//!   observation of the target door drawn from the vision error model, until the vision stage
-//!   takes over.
+//!   observation of the target door drawn from the vision error model, for pipelines without
+//!   the vision stages.
 //!
 //! A collision ends the run with a non-zero exit and the pose. `--corrupt-rate`, `--drop-rate`
 //! and `--unplug` inject line faults so driver tests can prove recovery. There is no deadline to
@@ -16,12 +20,17 @@
 #![forbid(unsafe_code)]
 
 mod faults;
+pub mod grabber;
 mod pty;
 
 use anyhow::{Context as _, Result, bail};
 use faults::{Device, LineNoise, Unplug, parse_rate};
 use geometry::Pose2;
-use ipc_types::{DoorObservation, DoorSource, DoorState, GroundTruth, Stage, topics::Pose};
+use geometry::camera::{Rig, RigConfig};
+use grabber::Grabber;
+use ipc_types::{
+    DoorObservation, DoorSource, DoorState, GrabbedFrame, GroundTruth, Stage, topics::Pose,
+};
 use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
 use pty::VirtualPort;
 use runtime::{CommonArgs, Context, Health, Publisher, Shutdown, clock};
@@ -50,6 +59,14 @@ pub struct Args {
     /// Publish `door/vision` from the vision error model (1 Hz) for pipelines without vision.
     #[arg(long)]
     pub door_hint: bool,
+    /// The camera rig the grabber renders (deploy/config/cameras.toml); the shipped rig
+    /// without it.
+    #[arg(long, value_name = "FILE")]
+    pub cameras: Option<PathBuf>,
+    /// Frames per second of the emulated frame grabber (0: no grabber). Each frame costs a
+    /// render of the three cameras on a thread of its own.
+    #[arg(long, default_value_t = 2.0, value_name = "HZ")]
+    pub frame_rate: f64,
     /// Fraction of the bytes the devices send that get one bit flipped.
     #[arg(long, value_parser = parse_rate, default_value_t = 0.0, value_name = "RATE")]
     pub corrupt_rate: f64,
@@ -76,6 +93,8 @@ const PHYSICS_DT_S: f64 = 0.01;
 const SIP_PERIOD_S: f64 = 0.1;
 const TRUTH_PERIOD_S: f64 = 0.1;
 const HINT_PERIOD_S: f64 = 1.0;
+/// The grabber's random stream (exposure, sensor noise) among the run's auxiliary streams.
+const GRABBER_STREAM: u64 = 1;
 /// A fully charged 12 V lead-acid pack, as the base reports it.
 const BATTERY_V: f64 = 12.8;
 
@@ -127,6 +146,14 @@ pub fn run(args: &Args, shutdown: Shutdown) -> Result<Outcome> {
     } else {
         None
     };
+    let mut grabber = if args.frame_rate > 0.0 {
+        let rig = load_rig(args.cameras.as_deref())?;
+        let rng = Sim::auxiliary_rng(args.seed, GRABBER_STREAM);
+        let g = Grabber::start(&args.world, rig, sim.world().render_config().clone(), rng)?;
+        Some((g, Publisher::<GrabbedFrame>::new(&ctx)?))
+    } else {
+        None
+    };
     let mut health = Health::new(&ctx)?;
 
     let mut laser = LaserDevice::new(&cfg.lidar, clock_offset(args.seed));
@@ -149,6 +176,7 @@ pub fn run(args: &Args, shutdown: Shutdown) -> Result<Outcome> {
     let mut next_sip = SIP_PERIOD_S;
     let mut next_truth = 0.0;
     let mut next_hint = 0.0;
+    let mut next_frame = 0.0;
     let mut ranges = Vec::with_capacity(cfg.lidar.beams);
     let mut buf = [0u8; 4096];
     let start = Instant::now();
@@ -248,6 +276,18 @@ pub fn run(args: &Args, shutdown: Shutdown) -> Result<Outcome> {
             next_hint += HINT_PERIOD_S;
         }
 
+        if let Some((g, out)) = &mut grabber {
+            if sim.now() >= next_frame {
+                if !g.expose(sim.true_pose(), clock::now_ns()) {
+                    health.count("frames_dropped", 1);
+                }
+                next_frame += 1.0 / args.frame_rate;
+            }
+            if g.publish_ready(out)? {
+                health.count("frames", 1);
+            }
+        }
+
         health.set_counter(
             "bytes_corrupted",
             lines.iter().map(|l| l.noise.corrupted).sum(),
@@ -327,8 +367,25 @@ pub fn exit_code(outcome: &Result<Outcome>) -> u8 {
     }
 }
 
+/// The rig of `--cameras`, or the shipped one.
+fn load_rig(path: Option<&std::path::Path>) -> Result<Rig> {
+    let cfg: RigConfig = match path {
+        Some(p) => runtime::config::load(p)?,
+        None => RigConfig::standard(),
+    };
+    let shown = path.map_or_else(|| "<standard rig>".to_owned(), |p| p.display().to_string());
+    cfg.validate()
+        .map_err(|e| anyhow::anyhow!("camera rig {shown}: {e}"))
+}
+
 /// Rejects arguments that parse but cannot work.
 pub fn check(args: &Args) -> Result<()> {
+    if !(args.frame_rate.is_finite() && (0.0..=30.0).contains(&args.frame_rate)) {
+        bail!(
+            "--frame-rate must be 0 to 30 frames per second, not {}",
+            args.frame_rate
+        );
+    }
     if let Some(d) = args.duration
         && !(d.is_finite() && d > 0.0)
     {

@@ -335,3 +335,80 @@ fn bad_arguments_are_refused() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown device"));
 }
+
+/// The frame grabber: `sim/frame_grabber` delivers interleaved RGB frames, one camera per
+/// channel, stamped at exposure, in order; the three cameras differ (they stand apart), and
+/// each is a real picture of the room (not flat). A rig that cannot be rendered (a tilted
+/// camera) and a bad frame rate are refused at start.
+#[test]
+fn the_grabber_delivers_the_three_cameras_as_rgb_channels() {
+    use ipc_types::{GrabbedFrame, IMAGE_PIXELS, Topic};
+    let sim = RobotSim::start("grab", &["--frame-rate", "5"]);
+    let ctx = Context::new(sim.ns.clone(), "fixture", None, Shutdown::manual()).unwrap();
+    let frames = Subscriber::<GrabbedFrame>::new(&ctx).unwrap();
+    let mut got = Vec::new();
+    let t = Instant::now();
+    while got.len() < 2 {
+        assert!(
+            t.elapsed() < WATCHDOG,
+            "no frames on {}",
+            GrabbedFrame::SERVICE
+        );
+        if let Some(f) = frames.receive().unwrap() {
+            let f = f.payload();
+            let channels: Vec<Vec<u8>> = (0..3)
+                .map(|c| f.rgb.iter().skip(c).step_by(3).copied().collect())
+                .collect();
+            got.push((f.frame_index, f.header.stamp_ns, channels));
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(
+        got[1].0 > got[0].0 && got[1].1 > got[0].1,
+        "frames out of order"
+    );
+    let channels = &got[0].2;
+    for c in channels {
+        assert_eq!(c.len(), IMAGE_PIXELS);
+        let mean = c.iter().map(|&v| f64::from(v)).sum::<f64>() / c.len() as f64;
+        let var = c
+            .iter()
+            .map(|&v| (f64::from(v) - mean).powi(2))
+            .sum::<f64>()
+            / c.len() as f64;
+        assert!(var.sqrt() > 10.0, "a flat image: sd {}", var.sqrt());
+    }
+    assert_ne!(channels[0], channels[1]);
+    assert_ne!(channels[0], channels[2]);
+
+    let dir = tempfile::tempdir().unwrap();
+    let tilted = dir.path().join("cameras.toml");
+    let rig = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/config/cameras.toml"),
+    )
+    .unwrap()
+    .replacen("pitch_deg = 0.0", "pitch_deg = 10.0", 1);
+    std::fs::write(&tilted, rig).unwrap();
+    let world = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/worlds/paper-room.toml");
+    let out = Process::new(env!("CARGO_BIN_EXE_robot-sim"))
+        .arg("--world")
+        .arg(&world)
+        .arg("--run-dir")
+        .arg(dir.path())
+        .arg("--cameras")
+        .arg(&tilted)
+        .args(["--namespace", "t-tilted"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("camera rig") && err.contains("level"), "{err}");
+    let out = Process::new(env!("CARGO_BIN_EXE_robot-sim"))
+        .arg("--world")
+        .arg(&world)
+        .args(["--run-dir", "/tmp", "--frame-rate=-1"])
+        .output()
+        .unwrap();
+    assert_ne!(out.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--frame-rate"));
+}
