@@ -10,6 +10,8 @@
 //!   bad-input counters, missed-deadline reports and the systemd watchdog ping.
 //! - [`process`]: a binary's life in one place (one-line usage errors, config, `--check-config`,
 //!   exit codes) and the reconnect [`process::Backoff`] of the device drivers.
+//! - [`realtime`]: CPU affinity, `SCHED_FIFO` and `mlockall` from the `ROBOT_RT_*` variables
+//!   that the supervisor and the systemd units set from the manifest, applied at start.
 //! - [`Shutdown`]: SIGINT/SIGTERM through signal-hook; [`logging`]: tracing-subscriber set-up;
 //!   [`systemd`]: `READY=1` and watchdog notification (no-ops without `NOTIFY_SOCKET`);
 //!   [`config`]: TOML config loading with errors that name the file; [`clock`]: `CLOCK_MONOTONIC`.
@@ -26,6 +28,7 @@ pub mod logging;
 mod namespace;
 mod ports;
 pub mod process;
+pub mod realtime;
 mod shutdown;
 pub mod state;
 pub mod systemd;

@@ -1,7 +1,8 @@
 //! The life of a process binary, written once for all of them (STYLE.md: a thin `main`): parse
 //! the arguments with one-line errors, initialise logging, load and validate the config
-//! (`--check-config` prints it), install the signal handlers, run, and map the outcome to the
-//! exit code: 0 done, 1 failed, 2 bad arguments or config.
+//! (`--check-config` prints it), apply the real-time settings ([`crate::realtime`]), install the
+//! signal handlers, run, and map the outcome to the exit code: 0 done, 1 failed (a required
+//! real-time setting refused included), 2 bad arguments or config.
 
 use crate::Shutdown;
 use crate::args::{CommonArgs, ConfigArgs};
@@ -36,7 +37,7 @@ fn one_line(text: &str) -> String {
 }
 
 /// Runs a process that has a config file: logging, the config (defaults without `--config`),
-/// `--check-config`, signal handlers, then `run(cfg, shutdown)`.
+/// `--check-config`, the real-time settings, signal handlers, then `run(cfg, shutdown)`.
 pub fn run_with_config<C, E>(
     name: &str,
     common: &CommonArgs,
@@ -63,6 +64,9 @@ where
         }
         return ExitCode::SUCCESS;
     }
+    if let Err(code) = apply_realtime(name) {
+        return code;
+    }
     match Shutdown::install()
         .map_err(anyhow::Error::from)
         .and_then(|shutdown| run(cfg, shutdown))
@@ -73,6 +77,20 @@ where
             ExitCode::FAILURE
         }
     }
+}
+
+/// Applies the real-time settings the supervisor or the systemd unit asked for in the
+/// environment ([`crate::realtime`]). Call it from the main thread before any other thread
+/// starts. On failure it prints `NAME: realtime: reason` and returns the exit code: 2 for a
+/// malformed variable, 1 for a required setting that is not permitted.
+pub fn apply_realtime(name: &str) -> Result<(), ExitCode> {
+    let result = crate::realtime::Settings::from_env()
+        .map_err(|e| (e, ExitCode::from(2)))
+        .and_then(|s| crate::realtime::apply(&s).map_err(|e| (e, ExitCode::FAILURE)));
+    result.map_err(|(e, code)| {
+        eprintln!("{name}: {e}");
+        code
+    })
 }
 
 /// Reopening delays of a device link: `initial`, doubling, capped at `max`; back to `initial`

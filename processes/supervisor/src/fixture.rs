@@ -32,6 +32,10 @@ pub fn name_arg(default: &str) -> String {
 pub fn heartbeat_process(default_name: &str, behaviour: Behaviour) -> ExitCode {
     let name = name_arg(default_name);
     runtime::logging::init(runtime::logging::LogFormat::Text);
+    // As every pipeline process does at start (runtime::process::run_with_config).
+    if let Err(code) = runtime::process::apply_realtime(&name) {
+        return code;
+    }
     match run(&name, behaviour) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -73,6 +73,9 @@ pub struct RawProcess {
     /// code (robot-sim: a collision or the end of a timed run ends the whole run).
     #[serde(default)]
     pub stop_all_on_exit: bool,
+    /// Real-time settings the process applies at start: `{ cpus = [1], fifo_priority = 40,
+    /// mlockall = true, mode = "required" | "best-effort" }` (see [`runtime::realtime`]).
+    pub realtime: Option<runtime::realtime::Settings>,
 }
 
 mod defaults {
@@ -177,6 +180,8 @@ pub struct Process {
     pub stop_timeout: Duration,
     pub role: Option<Role>,
     pub stop_all_on_exit: bool,
+    /// Empty when the entry has no `realtime` table.
+    pub realtime: runtime::realtime::Settings,
 }
 
 /// A validated manifest, processes in start order (dependencies first).
@@ -422,6 +427,11 @@ impl RawManifest {
                 if k.is_empty() || k.contains('=') || k.contains('\0') {
                     return Err(e(format!("invalid environment variable name {k:?}")));
                 }
+                if runtime::realtime::ENV_VARS.contains(&k.as_str()) {
+                    return Err(e(format!(
+                        "env {k} is set from the realtime table: use realtime = {{ ... }}"
+                    )));
+                }
                 env.insert(k.clone(), x(v, "env")?);
             }
             let ready = match &raw.ready {
@@ -446,6 +456,12 @@ impl RawManifest {
             if raw.stop_timeout_ms == 0 {
                 return Err(e("stop_timeout_ms must be positive".into()));
             }
+            let realtime = raw.realtime.clone().unwrap_or_default();
+            if raw.realtime.is_some() {
+                realtime
+                    .validate()
+                    .map_err(|r| e(format!("realtime: {r}")))?;
+            }
             let ms = Duration::from_millis;
             let nonzero = |v: u64| (v > 0).then(|| ms(v));
             processes.push(Process {
@@ -464,6 +480,7 @@ impl RawManifest {
                 stop_timeout: ms(raw.stop_timeout_ms),
                 role: raw.role,
                 stop_all_on_exit: raw.stop_all_on_exit,
+                realtime,
             });
         }
         for p in &processes {
@@ -621,6 +638,25 @@ mod tests {
     }
 
     #[test]
+    fn realtime_table() {
+        let m = parse(
+            "[[process]]\nname = \"a\"\nrealtime = { cpus = [1], fifo_priority = 40, mlockall = true }\n\
+             [[process]]\nname = \"b\"\nrealtime = { fifo_priority = 10, mode = \"best-effort\" }\n\
+             [[process]]\nname = \"c\"\n",
+        )
+        .unwrap();
+        let a = &m.get("a").unwrap().realtime;
+        assert_eq!(a.cpus, [1]);
+        assert_eq!(a.fifo_priority, Some(40));
+        assert!(a.mlockall);
+        assert_eq!(a.mode, runtime::realtime::Mode::Required);
+        let b = &m.get("b").unwrap().realtime;
+        assert_eq!(b.mode, runtime::realtime::Mode::BestEffort);
+        assert!(!b.mlockall && b.cpus.is_empty());
+        assert!(m.get("c").unwrap().realtime.is_empty());
+    }
+
+    #[test]
     fn errors_name_file_entry_and_reason() {
         let cases = [
             (
@@ -656,6 +692,34 @@ mod tests {
                 "depends on itself",
             ),
             ("[[process]]\nname = \"a b\"\n", "only letters"),
+            (
+                "[[process]]\nname = \"a\"\nrealtime = { fifo_priority = 100 }\n",
+                "process \"a\": realtime: fifo_priority 100 out of range 1..99",
+            ),
+            (
+                "[[process]]\nname = \"a\"\nrealtime = { cpus = [1, 1] }\n",
+                "realtime: CPU 1 listed twice",
+            ),
+            (
+                "[[process]]\nname = \"a\"\nrealtime = { cpus = [4096] }\n",
+                "realtime: CPU index 4096 out of range",
+            ),
+            (
+                "[[process]]\nname = \"a\"\nrealtime = { mode = \"best-effort\" }\n",
+                "realtime: sets nothing",
+            ),
+            (
+                "[[process]]\nname = \"a\"\nrealtime = { fifo = 40 }\n",
+                "unknown field `fifo`",
+            ),
+            (
+                "[[process]]\nname = \"a\"\nrealtime = { mlockall = true, mode = \"soft\" }\n",
+                "unknown variant `soft`",
+            ),
+            (
+                "[[process]]\nname = \"a\"\nenv = { ROBOT_RT_FIFO = \"40\" }\n",
+                "env ROBOT_RT_FIFO is set from the realtime table",
+            ),
             ("", "no [[process]] entries"),
         ];
         for (text, want) in cases {

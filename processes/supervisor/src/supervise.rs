@@ -452,7 +452,13 @@ impl Supervisor {
             .env_remove("NOTIFY_SOCKET")
             .env_remove("WATCHDOG_USEC")
             .env_remove("WATCHDOG_PID")
-            .envs(&slot.spec.env)
+            .envs(&slot.spec.env);
+        // The child applies its real-time settings itself (runtime::realtime); only the
+        // manifest's, never ones the supervisor happened to inherit.
+        for var in runtime::realtime::ENV_VARS {
+            cmd.env_remove(var);
+        }
+        cmd.envs(slot.spec.realtime.to_env())
             .stdin(Stdio::null())
             // Own process group: a terminal's Ctrl-C reaches only the supervisor, which then
             // stops the children in order (the base first) instead of all at once.

@@ -5,7 +5,10 @@
 //! `ready = "heartbeat"` -> `Type=notify` (the processes send `READY=1`); `heartbeat_deadline_ms`
 //! -> `WatchdogSec` (they ping `WATCHDOG=1` from their loop); `restart` -> `Restart=`;
 //! `backoff_ms` -> `RestartSec`; `restart_limit` -> `StartLimitIntervalSec`/`StartLimitBurst`;
-//! `stop_timeout_ms` -> `TimeoutStopSec`; `after` -> `After=` + `Wants=`.
+//! `stop_timeout_ms` -> `TimeoutStopSec`; `after` -> `After=` + `Wants=`; `realtime` ->
+//! `Environment=ROBOT_RT_*` (the process applies its settings itself, as under the supervisor)
+//! plus what permits them: `LimitRTPRIO=` for a `fifo_priority` (`LimitMEMLOCK=infinity` is in
+//! every unit). No `CPUAffinity=` or `CPUSchedulingPolicy=`: one mechanism for each fact.
 //!
 //! systemd stops units in reverse start order, so the supervisor's "base first" rule becomes:
 //! the `role = "base"` unit is ordered `After=` every other unit (but a `sim` one), and the
@@ -172,6 +175,15 @@ fn unit(m: &Manifest, p: &Process) -> (String, String) {
     for (k, v) in &p.env {
         let _ = writeln!(u, "Environment={}", quote(&format!("{k}={v}")));
     }
+    if !p.realtime.is_empty() {
+        u.push_str(
+            "# Real-time settings from the manifest: the process applies them at start (CPU affinity,\n\
+             # SCHED_FIFO, mlockall); LimitRTPRIO= and LimitMEMLOCK= below permit them.\n",
+        );
+        for (k, v) in p.realtime.to_env() {
+            let _ = writeln!(u, "Environment={}", quote(&format!("{k}={v}")));
+        }
+    }
     let _ = writeln!(u, "StateDirectory=robot");
     let _ = writeln!(u, "StateDirectoryMode=0750");
     let _ = writeln!(u, "RuntimeDirectory=robot");
@@ -180,6 +192,9 @@ fn unit(m: &Manifest, p: &Process) -> (String, String) {
     let _ = writeln!(u, "Group=robot");
     let _ = writeln!(u, "SupplementaryGroups=dialout");
     let _ = writeln!(u, "LimitMEMLOCK=infinity");
+    if let Some(prio) = p.realtime.fifo_priority {
+        let _ = writeln!(u, "LimitRTPRIO={prio}");
+    }
     let _ = writeln!(u, "RemoveIPC=no");
     let restart = match p.restart {
         RestartPolicy::Always => "always",

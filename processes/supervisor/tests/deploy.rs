@@ -147,6 +147,46 @@ fn committed_units_are_what_the_generator_writes() {
                 .find(|l| l.starts_with("ExecStart=/usr/local/bin/"))
                 .unwrap();
             assert!(exec.contains(&name.replace(".service", "")), "{exec}");
+            // The control loop runs real-time (deploy/robot.toml): the process applies the
+            // settings from its environment, the unit permits them.
+            let realtime = [
+                "lidar-stream.service",
+                "scan-correction.service",
+                "navigator.service",
+                "motor-command.service",
+            ]
+            .contains(&name.as_str());
+            for required in [
+                "Environment=ROBOT_RT_CPUS=1",
+                "Environment=ROBOT_RT_MLOCKALL=1",
+                "Environment=ROBOT_RT_MODE=required",
+            ] {
+                assert_eq!(
+                    directives.contains(&required),
+                    realtime,
+                    "{name}: {required}"
+                );
+            }
+            let fifo = directives
+                .iter()
+                .find(|l| l.starts_with("Environment=ROBOT_RT_FIFO="));
+            let limit = directives.iter().find(|l| l.starts_with("LimitRTPRIO="));
+            assert_eq!(fifo.is_some(), realtime, "{name}");
+            assert_eq!(
+                fifo.map(|l| l.trim_start_matches("Environment=ROBOT_RT_FIFO=")),
+                limit.map(|l| l.trim_start_matches("LimitRTPRIO=")),
+                "{name}: LimitRTPRIO= must permit the priority"
+            );
+            for forbidden in [
+                "CPUAffinity=",
+                "CPUSchedulingPolicy=",
+                "CPUSchedulingPriority=",
+            ] {
+                assert!(
+                    !directives.iter().any(|l| l.starts_with(forbidden)),
+                    "{name}: {forbidden}: the process applies its settings, one mechanism"
+                );
+            }
         }
     }
 }

@@ -27,6 +27,12 @@ pub struct Sup {
 impl Sup {
     /// Writes `manifest` (fixtures are found next to the supervisor binary) and starts it.
     pub fn start(tag: &str, manifest: &str) -> Sup {
+        Self::start_with(tag, manifest, &[], &[])
+    }
+
+    /// [`Sup::start`] under the command `wrapper` (e.g. `prlimit ...`, which then executes the
+    /// supervisor), with `env` added to its environment.
+    pub fn start_with(tag: &str, manifest: &str, wrapper: &[&str], env: &[(&str, &str)]) -> Sup {
         let ns = unique_ns(tag);
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("manifest.toml");
@@ -41,7 +47,17 @@ impl Sup {
         )
         .unwrap();
         let beats = Subscriber::<Heartbeat>::new(&ctx).unwrap();
-        let child = Command::new(env!("CARGO_BIN_EXE_supervisor"))
+        let supervisor = env!("CARGO_BIN_EXE_supervisor");
+        let mut cmd = match wrapper.split_first() {
+            Some((program, args)) => {
+                let mut c = Command::new(program);
+                c.args(args).arg(supervisor);
+                c
+            }
+            None => Command::new(supervisor),
+        };
+        let child = cmd
+            .envs(env.iter().copied())
             .arg("--manifest")
             .arg(&path)
             .args(["--namespace", &ns, "--run-dir"])
@@ -147,6 +163,22 @@ impl Sup {
             .iter()
             .find(|e| e.name_text() == name)
             .unwrap()
+    }
+
+    /// Waits for the supervisor to exit by itself; returns its exit code.
+    pub fn wait_exit(&mut self) -> Option<i32> {
+        let t0 = Instant::now();
+        loop {
+            if let Some(s) = self.child.try_wait().unwrap() {
+                return s.code();
+            }
+            assert!(
+                t0.elapsed() < WATCHDOG,
+                "supervisor did not exit; log:\n{}",
+                self.log()
+            );
+            std::thread::sleep(Duration::from_millis(10));
+        }
     }
 
     /// SIGTERM to the supervisor; waits for its exit; returns its exit code and how long it took.
