@@ -9,6 +9,8 @@
 //!   runs the paper's experiment in this process on simulated time (see [`experiment`]).
 //! - `robotctl latency [--duration S] [--json FILE] [--perfetto FILE]` profiles the live control
 //!   loop from the trace stamps, stage by stage and hop by hop (see [`latency`]).
+//! - `robotctl vision-eval --world FILE --poses N [--seed S] [--json FILE]` measures the door
+//!   detector on rendered views against the simulator's truth (see [`vision_eval`]).
 //! - `robotctl status [--json]` and `robotctl restart NAME` talk to the supervisor (see [`status`]).
 //!
 //! It reads topics only; it never publishes on a pipeline topic.
@@ -21,6 +23,7 @@ pub mod latency;
 mod list;
 pub mod mission;
 pub mod status;
+pub mod vision_eval;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -55,12 +58,18 @@ pub enum Command {
     Mission(mission::MissionArgs),
     /// Run the closed loop in this process on simulated time, over many seeds (Monte Carlo).
     Experiment(experiment::ExperimentArgs),
+    /// Measure the trinocular door detector on rendered views of a world against its truth.
+    VisionEval(vision_eval::VisionEvalArgs),
 }
 
 pub fn run(cli: Cli) -> Result<()> {
     if let Command::Experiment(args) = &cli.command {
         // In-process and on simulated time: no node, no namespace.
         return experiment::run(args);
+    }
+    if let Command::VisionEval(args) = &cli.command {
+        // In-process too: renders and detects, no IPC.
+        return vision_eval::run(args);
     }
     let shutdown = runtime::Shutdown::install()?;
     let process = format!("robotctl-{}", std::process::id());
@@ -72,7 +81,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Latency(args) => latency::run(&ctx, &args),
         Command::Status(args) => status::status(&ctx, &args),
         Command::Restart(args) => status::restart(&ctx, &args),
-        Command::Experiment(_) => Ok(()),
+        Command::Experiment(_) | Command::VisionEval(_) => Ok(()),
     }
 }
 

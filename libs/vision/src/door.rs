@@ -1,0 +1,593 @@
+//! The door pattern of DESIGN.md section 5 on the 3D segments, every test a Mahalanobis gate
+//! (the reconstruction covariance plus a small model tolerance), and the door pose with `P0`.
+//!
+//! 1. Jambs: vertical 3D segments, at least `min_jamb_length_m` long; the horizontal part of
+//!    `end - start` must be zero (chi-square, 2 dof, tilt tolerance `tilt_sigma_deg` added) and
+//!    the tilt below `max_tilt_deg`. The floor position of a jamb is the generalised
+//!    least-squares common `(x, y)` of its two endpoints, with its 2x2 covariance, plus
+//!    `jamb_model_sigma_m`. Collinear fragments (same position within the gate) are merged
+//!    first (the longest keeps its position, the heights are united), then the length test.
+//! 2. Pairs of jambs: the width must be compatible with `width_min_m..width_max_m` (1 dof gate
+//!    on the width's sigma), the door's normal within `max_view_angle_deg` of the line of sight.
+//! 3. Lintel: the image segments of each camera are back-projected onto the jambs' vertical
+//!    plane; those horizontal there, between the jambs and at `height_min_m..height_max_m`
+//!    support a lintel when two cameras whose baseline separates heights (the top camera with
+//!    either other, in the shipped rig) agree on the height (1 dof gate). This monocular
+//!    back-projection onto the known plane is why a lintel parallel to the left-right baseline
+//!    cannot be confused with a line seen through the door (which lands at different heights
+//!    from the two cameras). The pairs' common intervals must cover `lintel_min_coverage` of
+//!    the width, and both jambs' tops must end near its height (`jamb_top_below_m` below, a
+//!    background that changes behind the jamb breaks it, to `jamb_top_above_m` above).
+//!    Without one: not a door.
+//! 4. Bottom: the same support below `bottom_max_height_m`, covering `bottom_min_coverage`:
+//!    the door is closed.
+//! 5. Pose: centre between the jambs on the floor, `theta` the normal of the jamb line pointing
+//!    away from the robot; `P0 = J diag(C1, C2) J^T` with `J` the Jacobian of the pose with
+//!    respect to the two jamb positions. Candidates closer than `same_door_m` are one door
+//!    (inner and outer trim edges): the narrowest pair stands.
+
+use crate::config::{DoorConfig, Gates};
+use crate::segments::Segment2;
+use crate::stereo::Segment3;
+use geometry::Pose2;
+use geometry::camera::{Camera, RIG_CAMERAS, Rig};
+use nalgebra::{Matrix2, Matrix3, Matrix4, SMatrix, Vector2, Vector3, Vector4};
+use std::fmt;
+
+/// A door jamb: a vertical 3D segment's floor position.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Jamb {
+    /// Position on the floor plane, robot frame, m.
+    pub position: Vector2<f64>,
+    /// Its covariance, m^2 (model tolerance included).
+    pub covariance: Matrix2<f64>,
+    /// Heights of the segment's ends, m.
+    pub z_min: f64,
+    pub z_max: f64,
+    /// Index of the (longest) 3D segment that made it.
+    pub segment: usize,
+}
+
+/// Whether a door is open.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DoorState {
+    Open,
+    /// A bottom edge between the jambs: the leaf is there.
+    Closed,
+}
+
+/// A door pattern found in one triplet.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Door {
+    /// Centre between the jambs on the floor, robot frame; `theta` is the normal of the jamb
+    /// line pointing away from the robot.
+    pub pose: Pose2,
+    /// `P0`: covariance of `(x, y, theta)`.
+    pub covariance: Matrix3<f64>,
+    pub width_m: f64,
+    pub width_sigma_m: f64,
+    /// Mean height of the lintel segments, m.
+    pub lintel_height_m: f64,
+    /// Fraction of the width covered by the lintel segments.
+    pub lintel_coverage: f64,
+    /// Fraction of the width covered by bottom segments (closed when large).
+    pub bottom_coverage: f64,
+    pub state: DoorState,
+    /// The jambs, right then left as the robot sees them.
+    pub jambs: [Jamb; 2],
+}
+
+/// Why a pair of jambs is not a door.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Rejection {
+    /// The width is outside the door interval.
+    Width {
+        width_m: f64,
+        min_m: f64,
+        max_m: f64,
+    },
+    /// The door would be seen too obliquely.
+    Oblique { angle_deg: f64, max_deg: f64 },
+    /// No horizontal segment over the jambs in their plane at lintel height; `coverage` is
+    /// the best fraction of the span found.
+    NoLintel { coverage: f64 },
+    /// A lintel, but the jambs do not reach up to it.
+    JambTops { lintel_height_m: f64 },
+    /// A bottom segment between the jambs: the door is closed (listed among the doors too).
+    Closed { coverage: f64 },
+    /// The same door as a narrower pair (the trim's other edge).
+    Duplicate,
+}
+
+impl fmt::Display for Rejection {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Rejection::Width {
+                width_m,
+                min_m,
+                max_m,
+            } => write!(
+                f,
+                "pair {width_m:.2} m wide outside {min_m:.2}-{max_m:.2} m"
+            ),
+            Rejection::Oblique { angle_deg, max_deg } => write!(
+                f,
+                "seen {angle_deg:.0} deg off its normal (max {max_deg:.0})"
+            ),
+            Rejection::NoLintel { coverage } => write!(
+                f,
+                "no lintel (best covers {:.0}% of the width)",
+                coverage * 100.0
+            ),
+            Rejection::JambTops { lintel_height_m } => {
+                write!(f, "jambs do not reach the lintel at {lintel_height_m:.2} m")
+            }
+            Rejection::Closed { coverage } => write!(
+                f,
+                "closed: bottom segment covers {:.0}% of the width",
+                coverage * 100.0
+            ),
+            Rejection::Duplicate => write!(f, "same door as a narrower pair"),
+        }
+    }
+}
+
+/// A rejected pair of jambs and the reason.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rejected {
+    pub jambs: [Vector2<f64>; 2],
+    pub width_m: f64,
+    pub reason: Rejection,
+}
+
+impl fmt::Display for Rejected {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let [a, b] = self.jambs;
+        write!(
+            f,
+            "jambs ({:.2}, {:.2}) ({:.2}, {:.2}): {}",
+            a.x, a.y, b.x, b.y, self.reason
+        )
+    }
+}
+
+/// Counts of one run of the pattern.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct PatternStats {
+    pub verticals: usize,
+    pub pairs: usize,
+    /// Rejected pairs, including those beyond the listed ones.
+    pub rejected: usize,
+}
+
+/// The doors and rejections of one run.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PatternResult {
+    /// Open doors first, nearest first; then closed doors, nearest first.
+    pub doors: Vec<Door>,
+    pub rejected: Vec<Rejected>,
+    pub stats: PatternStats,
+}
+
+/// An image segment back-projected onto a candidate door's plane.
+#[derive(Debug, Clone, Copy)]
+struct PlaneLine {
+    camera: usize,
+    /// Interval along the door line from the first jamb, m.
+    s0: f64,
+    s1: f64,
+    /// Height on the plane, m, and its variance from the image line alone.
+    z: f64,
+    z_var: f64,
+    /// Height change per metre of plane displacement along its normal.
+    slope: f64,
+}
+
+/// A camera pair tells heights on a plane apart only if its baseline has a component across
+/// the door's horizontal direction at least this large (sine of the angle).
+const HEIGHT_PAIR_MIN_SINE: f64 = 0.5;
+
+/// Vertical 3D segments shorter than this are not even jamb fragments.
+const MIN_FRAGMENT_M: f64 = 0.15;
+
+/// The door pattern; owns its buffers.
+#[derive(Debug, Clone)]
+pub struct DoorPattern {
+    cfg: DoorConfig,
+    gates: Gates,
+    cameras: [Camera; RIG_CAMERAS],
+    verticals: Vec<Jamb>,
+    lines: Vec<PlaneLine>,
+    intervals: Vec<(f64, f64)>,
+    candidates: Vec<Door>,
+}
+
+fn block3(c: &SMatrix<f64, 6, 6>, i: usize, j: usize) -> Matrix3<f64> {
+    c.fixed_view::<3, 3>(3 * i, 3 * j).into_owned()
+}
+
+fn xy_block(c: &Matrix3<f64>) -> Matrix2<f64> {
+    c.fixed_view::<2, 2>(0, 0).into_owned()
+}
+
+/// Length of the union of intervals clipped to `[0, len]`.
+fn union_coverage(intervals: &mut [(f64, f64)], len: f64) -> f64 {
+    intervals.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+    let (mut total, mut end) = (0.0, 0.0f64);
+    for &(a, b) in intervals.iter() {
+        let (a, b) = (a.clamp(0.0, len), b.clamp(0.0, len));
+        let a = a.max(end);
+        if b > a {
+            total += b - a;
+            end = b;
+        }
+    }
+    total
+}
+
+impl DoorPattern {
+    pub fn new(rig: &Rig, cfg: &DoorConfig, gates: Gates) -> Self {
+        DoorPattern {
+            cfg: *cfg,
+            gates,
+            cameras: rig.cameras,
+            verticals: Vec::with_capacity(64),
+            lines: Vec::with_capacity(64),
+            intervals: Vec::with_capacity(64),
+            candidates: Vec::with_capacity(16),
+        }
+    }
+
+    /// The jambs (merged verticals) of the last [`Self::find`].
+    pub fn jambs(&self) -> &[Jamb] {
+        &self.verticals
+    }
+
+    /// A vertical segment's jamb, if it passes the verticality gate.
+    fn jamb(&self, s: &Segment3, index: usize) -> Option<Jamb> {
+        let c = &s.covariance;
+        let (lo, hi, clo, chi) = if s.start.z <= s.end.z {
+            (s.start, s.end, block3(c, 0, 0), block3(c, 1, 1))
+        } else {
+            (s.end, s.start, block3(c, 1, 1), block3(c, 0, 0))
+        };
+        let d = hi - lo;
+        let len = d.norm();
+        // Fragments count: the length test applies to the merged jamb.
+        if len < MIN_FRAGMENT_M {
+            return None;
+        }
+        let g = Vector2::new(d.x, d.y);
+        if g.norm().atan2(d.z) > self.cfg.max_tilt_deg.to_radians() {
+            return None;
+        }
+        let cross = xy_block(&block3(c, 0, 1));
+        let tilt = (self.cfg.tilt_sigma_deg.to_radians() * len).powi(2);
+        let cg = xy_block(&clo) + xy_block(&chi) - cross - cross.transpose()
+            + Matrix2::identity() * tilt;
+        let d2 = cg.try_inverse().map(|i| (g.transpose() * i * g)[0])?;
+        if d2 > self.gates.chi2_2 {
+            return None;
+        }
+        // GLS common position of the two ends: z = H p, H = [I; I].
+        let mut c4 = Matrix4::zeros();
+        for (a, ia) in [0usize, 1, 3, 4].iter().enumerate() {
+            for (b, ib) in [0usize, 1, 3, 4].iter().enumerate() {
+                c4[(a, b)] = c[(*ia, *ib)];
+            }
+        }
+        let jitter = 1e-12 + 1e-9 * c4.diagonal().max();
+        let zvec = Vector4::new(s.start.x, s.start.y, s.end.x, s.end.y);
+        let (position, cov) = match (c4 + Matrix4::identity() * jitter).try_inverse() {
+            Some(w) => {
+                let h = SMatrix::<f64, 4, 2>::new(1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0);
+                let info = h.transpose() * w * h;
+                let cov = info.try_inverse()?;
+                (cov * h.transpose() * w * zvec, cov)
+            }
+            None => (
+                Vector2::new(0.5 * (lo.x + hi.x), 0.5 * (lo.y + hi.y)),
+                (xy_block(&clo) + xy_block(&chi)) * 0.25,
+            ),
+        };
+        let model = self.cfg.jamb_model_sigma_m.powi(2);
+        Some(Jamb {
+            position,
+            covariance: cov + Matrix2::identity() * model,
+            z_min: lo.z,
+            z_max: hi.z,
+            segment: index,
+        })
+    }
+
+    /// Finds the doors among the 3D `segments` (robot frame); `images` are the image
+    /// segments of each camera, for the lintel and bottom tests.
+    pub fn find(
+        &mut self,
+        segments: &[Segment3],
+        images: [&[Segment2]; RIG_CAMERAS],
+    ) -> PatternResult {
+        let mut out = PatternResult::default();
+        self.verticals.clear();
+        self.candidates.clear();
+        let mut order: Vec<usize> = (0..segments.len()).collect();
+        order.sort_unstable_by(|&a, &b| segments[b].length().total_cmp(&segments[a].length()));
+        for &i in &order {
+            let s = &segments[i];
+            if let Some(j) = self.jamb(s, i) {
+                self.add_vertical(j);
+            }
+        }
+        let min_len = self.cfg.min_jamb_length_m;
+        self.verticals.retain(|j| j.z_max - j.z_min >= min_len);
+        out.stats.verticals = self.verticals.len();
+
+        for i in 0..self.verticals.len() {
+            for j in i + 1..self.verticals.len() {
+                let (a, b) = (self.verticals[i], self.verticals[j]);
+                out.stats.pairs += 1;
+                match self.door(&a, &b, images) {
+                    Ok(door) => self.candidates.push(door),
+                    Err(reason) => self.reject(&mut out, &a, &b, reason),
+                }
+            }
+        }
+
+        // One door per place: the narrowest pair (the inner trim edges).
+        self.candidates
+            .sort_unstable_by(|a, b| a.width_m.total_cmp(&b.width_m));
+        for k in 0..self.candidates.len() {
+            let d = self.candidates[k];
+            let dup = out.doors.iter().any(|o: &Door| {
+                (o.pose.position() - d.pose.position()).norm() < self.cfg.same_door_m
+            });
+            if dup {
+                let reason = Rejection::Duplicate;
+                self.reject(&mut out, &d.jambs[0], &d.jambs[1], reason);
+            } else {
+                if d.state == DoorState::Closed {
+                    let coverage = d.bottom_coverage;
+                    let reason = Rejection::Closed { coverage };
+                    self.reject(&mut out, &d.jambs[0], &d.jambs[1], reason);
+                }
+                out.doors.push(d);
+            }
+        }
+        out.doors.sort_by(|a, b| {
+            let open = |d: &Door| u8::from(d.state != DoorState::Open);
+            open(a).cmp(&open(b)).then(
+                a.pose
+                    .position()
+                    .norm()
+                    .total_cmp(&b.pose.position().norm()),
+            )
+        });
+        out
+    }
+
+    fn reject(&self, out: &mut PatternResult, a: &Jamb, b: &Jamb, reason: Rejection) {
+        out.stats.rejected += 1;
+        if out.rejected.len() < self.cfg.max_rejections {
+            out.rejected.push(Rejected {
+                jambs: [a.position, b.position],
+                width_m: (a.position - b.position).norm(),
+                reason,
+            });
+        }
+    }
+
+    /// Merges a vertical into a kept one at the same place (fragments), or keeps it.
+    fn add_vertical(&mut self, j: Jamb) {
+        for k in self.verticals.iter_mut() {
+            let d = j.position - k.position;
+            let s = j.covariance + k.covariance;
+            let same = s
+                .try_inverse()
+                .is_some_and(|i| (d.transpose() * i * d)[0] <= self.gates.chi2_2);
+            if same {
+                k.z_min = k.z_min.min(j.z_min);
+                k.z_max = k.z_max.max(j.z_max);
+                return;
+            }
+        }
+        self.verticals.push(j);
+    }
+
+    /// The door frame of a pair: `(centre, along, normal, width)` with `along` from `a` to
+    /// `b` and `normal` pointing away from the robot.
+    fn frame(a: &Jamb, b: &Jamb) -> (Vector2<f64>, Vector2<f64>, Vector2<f64>, f64) {
+        let d = b.position - a.position;
+        let w = d.norm();
+        let along = d / w;
+        let centre = 0.5 * (a.position + b.position);
+        let mut normal = Vector2::new(-along.y, along.x);
+        if normal.dot(&centre) < 0.0 {
+            normal = -normal;
+        }
+        (centre, along, normal, w)
+    }
+
+    /// The image segments of every camera that lie, back-projected onto the plane of the
+    /// jambs `a`, `b`, horizontal and between the jambs.
+    fn plane_lines(&mut self, a: &Jamb, b: &Jamb, images: [&[Segment2]; RIG_CAMERAS]) {
+        self.lines.clear();
+        let (_, along, normal, w) = Self::frame(a, b);
+        let origin = Vector3::new(a.position.x, a.position.y, 0.0);
+        let n3 = Vector3::new(normal.x, normal.y, 0.0);
+        let max_slope = self.cfg.max_tilt_deg.to_radians().sin();
+        for (camera, (cam, segs)) in self.cameras.iter().zip(images).enumerate() {
+            let f = cam.intrinsics.fx.max(cam.intrinsics.fy);
+            for s in segs {
+                let hit = |uv: Vector2<f64>| {
+                    let r = cam.ray(uv.x, uv.y);
+                    let den = n3.dot(&r);
+                    if den.abs() < 1e-9 {
+                        return None;
+                    }
+                    let l = n3.dot(&(origin - cam.position)) / den;
+                    (l > 0.0).then(|| (cam.position + r * l, l))
+                };
+                let (Some((p, lp)), Some((q, lq))) = (hit(s.start()), hit(s.end())) else {
+                    continue;
+                };
+                let len = (q - p).norm();
+                if len < self.cfg.min_horizontal_length_m || (q.z - p.z).abs() > len * max_slope {
+                    continue;
+                }
+                let s0 = along.dot(&(Vector2::new(p.x, p.y) - a.position));
+                let s1 = along.dot(&(Vector2::new(q.x, q.y) - a.position));
+                let (s0, s1) = (s0.min(s1), s0.max(s1));
+                if s1 <= 0.0 || s0 >= w {
+                    continue;
+                }
+                let range = 0.5 * (lp + lq);
+                let z = 0.5 * (p.z + q.z);
+                let across = n3.dot(&(0.5 * (p + q) - cam.position)).max(1e-3);
+                self.lines.push(PlaneLine {
+                    camera,
+                    s0,
+                    s1,
+                    z,
+                    z_var: (range / f).powi(2) * s.var_offset,
+                    slope: (z - cam.position.z) / across,
+                });
+            }
+        }
+    }
+
+    /// Support for a horizontal edge of the door plane at a height passing `height_ok`: pairs
+    /// of back-projected lines from two cameras whose baseline separates heights, agreeing on
+    /// the height (1 dof gate: image noise, and the plane's own uncertainty, which moves the two
+    /// cameras' heights differently). Returns the covered fraction of the width (union of the
+    /// pairs' common intervals) and the mean height.
+    fn support(&mut self, a: &Jamb, b: &Jamb, height_ok: impl Fn(f64) -> bool) -> (f64, f64) {
+        let (_, along, normal, w) = Self::frame(a, b);
+        let t3 = Vector3::new(along.x, along.y, 0.0);
+        let plane_var = (normal.transpose() * (a.covariance + b.covariance) * normal)[0] * 0.25
+            + self.cfg.plane_sigma_m.powi(2);
+        self.intervals.clear();
+        let (mut zs, mut n) = (0.0, 0.0);
+        for (i, li) in self.lines.iter().enumerate() {
+            if !height_ok(li.z) {
+                continue;
+            }
+            for lj in &self.lines[i + 1..] {
+                if lj.camera == li.camera || !height_ok(lj.z) {
+                    continue;
+                }
+                let e = (self.cameras[lj.camera].position - self.cameras[li.camera].position)
+                    .normalize();
+                if (1.0 - e.dot(&t3).powi(2)).max(0.0).sqrt() < HEIGHT_PAIR_MIN_SINE {
+                    continue;
+                }
+                let var = li.z_var + lj.z_var + (li.slope - lj.slope).powi(2) * plane_var;
+                if (li.z - lj.z).powi(2) > self.gates.chi2_1 * var {
+                    continue;
+                }
+                let (lo, hi) = (li.s0.max(lj.s0), li.s1.min(lj.s1));
+                if hi > lo {
+                    self.intervals.push((lo, hi));
+                    zs += 0.5 * (li.z + lj.z);
+                    n += 1.0;
+                }
+            }
+        }
+        let coverage = union_coverage(&mut self.intervals, w) / w;
+        (coverage, if n > 0.0 { zs / n } else { f64::NAN })
+    }
+
+    fn door(
+        &mut self,
+        a: &Jamb,
+        b: &Jamb,
+        images: [&[Segment2]; RIG_CAMERAS],
+    ) -> Result<Door, Rejection> {
+        let cfg = self.cfg;
+        let (centre, along, normal, w) = Self::frame(a, b);
+        let cov_sum = a.covariance + b.covariance;
+        let sw = (along.transpose() * cov_sum * along)[0].max(0.0).sqrt();
+        let g1 = self.gates.chi2_1.sqrt();
+        if w - g1 * sw > cfg.width_max_m || w + g1 * sw < cfg.width_min_m {
+            return Err(Rejection::Width {
+                width_m: w,
+                min_m: cfg.width_min_m,
+                max_m: cfg.width_max_m,
+            });
+        }
+        let view = normal.dot(&centre.normalize()).clamp(-1.0, 1.0).acos();
+        if view > cfg.max_view_angle_deg.to_radians() {
+            return Err(Rejection::Oblique {
+                angle_deg: view.to_degrees(),
+                max_deg: cfg.max_view_angle_deg,
+            });
+        }
+        let (hmin, hmax) = (cfg.height_min_m, cfg.height_max_m);
+        self.plane_lines(a, b, images);
+        let (coverage, lintel_z) = self.support(a, b, |z| (hmin..=hmax).contains(&z));
+        if coverage < cfg.lintel_min_coverage {
+            return Err(Rejection::NoLintel { coverage });
+        }
+        let top_ok = |j: &Jamb| {
+            j.z_max >= lintel_z - cfg.jamb_top_below_m && j.z_max <= lintel_z + cfg.jamb_top_above_m
+        };
+        if !top_ok(a) || !top_ok(b) {
+            return Err(Rejection::JambTops {
+                lintel_height_m: lintel_z,
+            });
+        }
+        let bmax = cfg.bottom_max_height_m;
+        let (bottom, _) = self.support(a, b, |z| z <= bmax);
+        let state = if bottom >= cfg.bottom_min_coverage {
+            DoorState::Closed
+        } else {
+            DoorState::Open
+        };
+        // Right then left as seen from the robot: `left - right` turned by -90 degrees is the
+        // normal pointing away.
+        let (right, left) = if Vector2::new(along.y, -along.x).dot(&normal) > 0.0 {
+            (*a, *b)
+        } else {
+            (*b, *a)
+        };
+        let (pose, covariance) = door_pose(&right, &left);
+        Ok(Door {
+            pose,
+            covariance,
+            width_m: w,
+            width_sigma_m: sw,
+            lintel_height_m: lintel_z,
+            lintel_coverage: coverage,
+            bottom_coverage: bottom,
+            state,
+            jambs: [right, left],
+        })
+    }
+}
+
+/// The door pose from its right and left jambs (as the robot sees them) and its covariance
+/// `J diag(C_right, C_left) J^T`.
+pub fn door_pose(right: &Jamb, left: &Jamb) -> (Pose2, Matrix3<f64>) {
+    let d = left.position - right.position;
+    let centre = 0.5 * (right.position + left.position);
+    // Normal = d turned by -90 degrees: away from the robot when `left` is on the left.
+    let theta = (-d.x).atan2(d.y);
+    let w2 = d.norm_squared().max(1e-12);
+    let dth = Vector2::new(-d.y, d.x) / w2; // d theta / d d
+    let mut j = SMatrix::<f64, 3, 4>::zeros();
+    j[(0, 0)] = 0.5;
+    j[(1, 1)] = 0.5;
+    j[(0, 2)] = 0.5;
+    j[(1, 3)] = 0.5;
+    j[(2, 0)] = -dth.x;
+    j[(2, 1)] = -dth.y;
+    j[(2, 2)] = dth.x;
+    j[(2, 3)] = dth.y;
+    let mut c = Matrix4::zeros();
+    c.fixed_view_mut::<2, 2>(0, 0).copy_from(&right.covariance);
+    c.fixed_view_mut::<2, 2>(2, 2).copy_from(&left.covariance);
+    let p = j * c * j.transpose();
+    (
+        Pose2::new(centre.x, centre.y, theta),
+        (p + p.transpose()) * 0.5,
+    )
+}

@@ -1,0 +1,187 @@
+//! Trinocular door detection (DESIGN.md sections 1 and 5, "Vision"; the paper's vision
+//! section): from the three gray images of the rig to the door pose `x0` and covariance `P0` in
+//! the robot frame, the initial state of the door EKF.
+//!
+//! [`DoorDetector::detect`] runs, per `camera/trinocular` frame (on request or 1 Hz), as the
+//! `door-vision` process publishes `door/vision`:
+//!
+//! 1. [`SegmentDetector`]: line segments in each image, LSD-style (Sobel gradient, pseudo-ordering
+//!    by magnitude, region growing within an angle tolerance, rectangle, a-contrario NFA
+//!    validation), each line refitted to sub-pixel accuracy from intensity profiles across the
+//!    edge, with its offset and angle variances from the pixel noise.
+//! 2. [`TrinocularMatcher`]: epipolar matching with the camera pair most transverse to the
+//!    segment, verification in the third camera, 3D segments from intersecting back-projected
+//!    planes, endpoint covariance propagated from the line fits.
+//! 3. [`DoorPattern`]: vertical jambs at door width with a lintel over them (Mahalanobis gates
+//!    throughout); a bottom segment means closed; pose and `P0` from the jambs.
+//!
+//! Measured on the crate's own synthetic renders (`synth`: exact-area anti-aliasing, 0.7 px
+//! blur, noise sigma 2, edges of 8-45 gray levels; not yet the `libs/sim` renderer):
+//! - segments: fitted lines within 0.1 px of the true edges, bias below 0.02 px, endpoints
+//!   within 2.5 px; the propagated line sigma matches the Monte-Carlo spread (0.7-1.4);
+//! - `cargo test -p vision --release -- --ignored --nocapture evaluation` (60 open doors at
+//!   2.5-8 m, bearing +-11 deg, door turned +-23 deg off the line of sight): 46/60 found, all
+//!   of those closer than 5.5 m; within 5 m median depth error 2 mm, lateral below 1 mm; the
+//!   mean NEES of `P0` is 0.1-1 near (the 1 cm jamb model sigma dominates) but 17 overall,
+//!   driven by far oblique doors whose jamb pair mixes trim edges (theta off by 0.1-0.3 rad);
+//! - `cargo bench -p vision`: full detection 18.5 ms median, 35 ms p99 per triplet on one
+//!   (shared) core, almost all of it segment detection.
+//!
+//! Pure: no I/O, no clock, no iceoryx2. Images of the wrong size are an error, never a panic;
+//! each call is independent, so a missed frame is simply no observation.
+#![forbid(unsafe_code)]
+
+mod config;
+mod door;
+mod nfa;
+mod segments;
+mod stereo;
+#[cfg(test)]
+mod synth;
+#[cfg(test)]
+mod tests;
+
+pub use config::{
+    DoorConfig, Gates, MatchingConfig, SegmentConfig, VisionConfig, VisionConfigError,
+};
+pub use door::{
+    Door, DoorPattern, DoorState, Jamb, PatternResult, PatternStats, Rejected, Rejection, door_pose,
+};
+pub use segments::{PROFILE_CORRELATION, Segment2, SegmentDetector};
+pub use stereo::{Matrix6, Segment3, TrinocularMatcher, triangulate_pair};
+
+use geometry::camera::{RIG_CAMERAS, Rig};
+
+/// An input the detector cannot use.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum VisionError {
+    #[error("image {camera}: expected {expected} bytes ({width}x{height}), got {got}")]
+    ImageSize {
+        camera: usize,
+        width: usize,
+        height: usize,
+        expected: usize,
+        got: usize,
+    },
+}
+
+/// The result of one triplet.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Detection {
+    /// The best open door (the nearest), if any.
+    pub door: Option<Door>,
+    /// Every door pattern found: open doors first, nearest first, then closed ones.
+    pub doors: Vec<Door>,
+    /// Pairs of jambs that are not doors, with the reason (at most `door.max_rejections`).
+    pub rejected: Vec<Rejected>,
+    /// Segments found in each image.
+    pub segments: [usize; RIG_CAMERAS],
+    /// 3D segments reconstructed.
+    pub segments_3d: usize,
+    pub pattern: PatternStats,
+}
+
+/// The whole pipeline for one rig; owns every buffer, so repeated calls allocate only the
+/// (small) [`Detection`].
+#[derive(Debug, Clone)]
+pub struct DoorDetector {
+    segmenters: [SegmentDetector; RIG_CAMERAS],
+    matcher: TrinocularMatcher,
+    pattern: DoorPattern,
+}
+
+impl DoorDetector {
+    /// Validates `cfg` and sizes the buffers for `rig`'s images.
+    pub fn new(rig: &Rig, cfg: &VisionConfig) -> Result<Self, VisionConfigError> {
+        let cfg = cfg.validate()?;
+        let gates = cfg.gates()?;
+        let segmenters = std::array::from_fn(|i| {
+            let k = rig.cameras[i].intrinsics;
+            SegmentDetector::new(
+                k.width as usize,
+                k.height as usize,
+                &cfg.segments,
+                cfg.pixel_noise_sigma,
+            )
+        });
+        Ok(DoorDetector {
+            segmenters,
+            matcher: TrinocularMatcher::new(
+                rig,
+                &cfg.matching,
+                cfg.segments.endpoint_sigma_px,
+                cfg.covariance_scale,
+            ),
+            pattern: DoorPattern::new(rig, &cfg.door, gates),
+        })
+    }
+
+    /// Segments, 3D segments, door pattern: images are row-major 8-bit gray, camera `i` of
+    /// the rig first.
+    pub fn detect(&mut self, images: [&[u8]; RIG_CAMERAS]) -> Result<Detection, VisionError> {
+        self.detect_segments(images)?;
+        self.reconstruct();
+        Ok(self.find_doors())
+    }
+
+    /// Stage 1: the segments of each image (see [`Self::segments`]).
+    pub fn detect_segments(&mut self, images: [&[u8]; RIG_CAMERAS]) -> Result<(), VisionError> {
+        for (camera, (s, img)) in self.segmenters.iter().zip(images).enumerate() {
+            let expected = s.width() * s.height();
+            if img.len() != expected {
+                return Err(VisionError::ImageSize {
+                    camera,
+                    width: s.width(),
+                    height: s.height(),
+                    expected,
+                    got: img.len(),
+                });
+            }
+        }
+        for (s, img) in self.segmenters.iter_mut().zip(images) {
+            s.detect(img);
+        }
+        Ok(())
+    }
+
+    /// Stage 2: trinocular matching of the last segments.
+    pub fn reconstruct(&mut self) -> &[Segment3] {
+        let [a, b, c] = &self.segmenters;
+        self.matcher
+            .match_segments([a.segments(), b.segments(), c.segments()])
+    }
+
+    /// Stage 3: the door pattern on the last 3D segments.
+    pub fn find_doors(&mut self) -> Detection {
+        let [a, b, c] = &self.segmenters;
+        let images = [a.segments(), b.segments(), c.segments()];
+        let result = self.pattern.find(self.matcher.segments(), images);
+        Detection {
+            door: result
+                .doors
+                .first()
+                .filter(|d| d.state == DoorState::Open)
+                .copied(),
+            segments: std::array::from_fn(|i| self.segmenters[i].segments().len()),
+            segments_3d: self.matcher.segments().len(),
+            pattern: result.stats,
+            doors: result.doors,
+            rejected: result.rejected,
+        }
+    }
+
+    /// The segments of camera `camera` from the last detection.
+    pub fn segments(&self, camera: usize) -> &[Segment2] {
+        self.segmenters.get(camera).map_or(&[], |s| s.segments())
+    }
+
+    /// The 3D segments of the last detection.
+    pub fn segments_3d(&self) -> &[Segment3] {
+        self.matcher.segments()
+    }
+
+    /// The jambs (merged vertical 3D segments) of the last detection.
+    pub fn jambs(&self) -> &[Jamb] {
+        self.pattern.jambs()
+    }
+}

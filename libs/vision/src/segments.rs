@@ -1,0 +1,586 @@
+//! Line segments in one gray image: LSD-style detection (gradient, pseudo-ordering, region
+//! growing, rectangle, a-contrario validation) followed by a sub-pixel refit of each line from
+//! intensity profiles across the edge, with the line's covariance from the pixel noise.
+//!
+//! Differences from LSD as published, and why:
+//! - 3x3 Sobel gradient (normalised by 8) at the pixel centre instead of LSD's 2x2 mask and
+//!   its 0.8 Gaussian sub-sampling: the images are already blurred (~0.7 px) and the Sobel
+//!   mask has 2.3 times LSD's signal-to-noise ratio, which weak (15 gray level) door edges need.
+//! - No atan2 per pixel: the angle test is a dot product of unit gradients.
+//! - Refinement of low-density regions is one re-growth with half the tolerance, then LSD's
+//!   region-radius reduction; LSD's rectangle improvement by NFA is left out.
+//! - The line itself is not LSD's rectangle axis but the weighted least-squares fit described
+//!   at [`SegmentDetector`], which is what the 3D reconstruction's accuracy rests on.
+
+use crate::config::SegmentConfig;
+use crate::nfa;
+use nalgebra::Vector2;
+
+/// A line segment in one image, pixel coordinates (`u` right, `v` down, pixel centres at
+/// integers).
+///
+/// The segment is oriented: the image gets brighter along [`Segment2::normal`], which is
+/// `direction` turned by +90 degrees (`(-d.y, d.x)`). The same 3D edge therefore has the same
+/// orientation in every camera of the rig (unless its background changes between views).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Segment2 {
+    /// A point of the fitted line: the weighted centre of the fit's samples.
+    pub centre: Vector2<f64>,
+    /// Unit direction of the line.
+    pub direction: Vector2<f64>,
+    /// Extent along `direction` from `centre`, `t_start < t_end`, px.
+    pub t_start: f64,
+    pub t_end: f64,
+    /// Variance of the line's perpendicular position at `centre`, px^2.
+    pub var_offset: f64,
+    /// Variance of the line's angle, rad^2 (uncorrelated with the offset at `centre`).
+    pub var_angle: f64,
+    /// Mean gray-level step across the edge.
+    pub contrast: f64,
+    /// `log10` of the a-contrario number of false alarms (negative: meaningful).
+    pub log10_nfa: f64,
+}
+
+impl Segment2 {
+    /// Unit normal, towards the bright side.
+    pub fn normal(&self) -> Vector2<f64> {
+        Vector2::new(-self.direction.y, self.direction.x)
+    }
+
+    /// The point at `t` along the line.
+    pub fn point(&self, t: f64) -> Vector2<f64> {
+        self.centre + self.direction * t
+    }
+
+    pub fn start(&self) -> Vector2<f64> {
+        self.point(self.t_start)
+    }
+
+    pub fn end(&self) -> Vector2<f64> {
+        self.point(self.t_end)
+    }
+
+    pub fn length(&self) -> f64 {
+        self.t_end - self.t_start
+    }
+
+    /// Variance of the line's perpendicular position at `t`, px^2.
+    pub fn perpendicular_variance(&self, t: f64) -> f64 {
+        self.var_offset + t * t * self.var_angle
+    }
+
+    /// Signed distance of `p` from the line, positive on the bright side.
+    pub fn signed_distance(&self, p: &Vector2<f64>) -> f64 {
+        (p - self.centre).dot(&self.normal())
+    }
+
+    /// Position of the orthogonal projection of `p` along the line.
+    pub fn along(&self, p: &Vector2<f64>) -> f64 {
+        (p - self.centre).dot(&self.direction)
+    }
+}
+
+const UNUSED: u8 = 0;
+const USED: u8 = 1;
+const NOT_DEFINED: u8 = 2;
+const ORDER_BINS: usize = 1024;
+
+/// Detects [`Segment2`]s in images of one size; owns its buffers, so repeated calls do not
+/// allocate once the buffers have grown.
+///
+/// Sub-pixel fit: the line is parametrised along the image axis closest to it (`m`: rows for
+/// a steep line, columns otherwise) and each row (column) gives one sample of its position
+/// `b` across. The sample is the centroid of the pixel differences of the `2J + 1` pixels
+/// centred on the pixel nearest to the current line (`J = fit_half_window_px + 1`):
+/// `b = b_c + sum (j + 1/2) (I[j+1] - I[j]) / (I[J] - I[-J])`. It uses exact pixel values
+/// (no interpolation, hence no sub-pixel phase bias) and is linear in them up to the
+/// normalisation, so its variance follows from the pixel noise `sigma` exactly to first order;
+/// different rows use different pixels, so for white noise the samples are independent. A
+/// weighted least-squares line through the samples (outliers beyond 4 sigma dropped, 3
+/// re-centrings) gives the line and its offset and angle variances, scaled by the fit's
+/// reduced chi-square when it exceeds one (texture, clutter) and by [`PROFILE_CORRELATION`].
+/// Profiles of less contrast than `min_profile_contrast_sigmas` (the edge's background
+/// changes) are left out. The margin of `J` pixels at both ends keeps corners out.
+#[derive(Debug, Clone)]
+pub struct SegmentDetector {
+    width: usize,
+    height: usize,
+    cfg: SegmentConfig,
+    noise_sigma: f64,
+    log10_tests: f64,
+    gx: Vec<f32>,
+    gy: Vec<f32>,
+    mag: Vec<f32>,
+    status: Vec<u8>,
+    order: Vec<u32>,
+    bins: Vec<u32>,
+    region: Vec<u32>,
+    samples: Vec<[f64; 4]>,
+    segments: Vec<Segment2>,
+}
+
+/// Variance factor for correlated noise between neighbouring profiles (1 for white pixel
+/// noise, which the renderer adds after the blur). The Monte-Carlo test
+/// `line_fit_covariance_matches_the_spread` checks the fitted lines' spread against the
+/// propagated standard deviation.
+pub const PROFILE_CORRELATION: f64 = 1.0;
+
+impl SegmentDetector {
+    /// A detector for `width x height` images with noise `noise_sigma` gray levels. The
+    /// configuration is expected to be validated ([`crate::VisionConfig::validate`]).
+    pub fn new(width: usize, height: usize, cfg: &SegmentConfig, noise_sigma: f64) -> Self {
+        let n = width * height;
+        SegmentDetector {
+            width,
+            height,
+            cfg: *cfg,
+            noise_sigma,
+            log10_tests: nfa::log10_tests(width, height),
+            gx: vec![0.0; n],
+            gy: vec![0.0; n],
+            mag: vec![0.0; n],
+            status: vec![NOT_DEFINED; n],
+            order: Vec::with_capacity(n / 4),
+            bins: vec![0; ORDER_BINS + 1],
+            region: Vec::with_capacity(4096),
+            samples: Vec::with_capacity(1024),
+            segments: Vec::with_capacity(512),
+        }
+    }
+
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// The segments of the last [`Self::detect`].
+    pub fn segments(&self) -> &[Segment2] {
+        &self.segments
+    }
+
+    /// Detects the segments of `image` (row-major, `width * height` bytes; a shorter image
+    /// gives no segments). The longest `max_segments` are kept, longest first.
+    pub fn detect(&mut self, image: &[u8]) -> &[Segment2] {
+        self.segments.clear();
+        if image.len() < self.width * self.height || self.width < 8 || self.height < 8 {
+            return &self.segments;
+        }
+        let max_mag = self.gradient(image);
+        self.pseudo_order(max_mag);
+        let cos_tol = self.cfg.angle_tolerance_deg.to_radians().cos();
+        for oi in 0..self.order.len() {
+            let seed = self.order[oi] as usize;
+            if self.status[seed] != UNUSED {
+                continue;
+            }
+            if let Some(seg) = self.segment_from_seed(image, seed, cos_tol) {
+                self.segments.push(seg);
+            }
+        }
+        self.segments
+            .sort_unstable_by(|a, b| b.length().total_cmp(&a.length()));
+        self.segments.truncate(self.cfg.max_segments);
+        &self.segments
+    }
+
+    /// Sobel gradient, the status map (border and weak pixels not defined); returns the largest
+    /// magnitude.
+    fn gradient(&mut self, image: &[u8]) -> f32 {
+        let (w, h) = (self.width, self.height);
+        let thr = self.cfg.gradient_threshold as f32;
+        let mut max_mag = 0.0f32;
+        self.status.fill(NOT_DEFINED);
+        for y in 1..h - 1 {
+            let rows = (&image[(y - 1) * w..y * w], &image[y * w..(y + 1) * w]);
+            let below = &image[(y + 1) * w..(y + 2) * w];
+            let (above, row) = rows;
+            for x in 1..w - 1 {
+                let p = |r: &[u8], i: usize| i32::from(r[i]);
+                let gx = (p(above, x + 1) + 2 * p(row, x + 1) + p(below, x + 1))
+                    - (p(above, x - 1) + 2 * p(row, x - 1) + p(below, x - 1));
+                let gy = (p(below, x - 1) + 2 * p(below, x) + p(below, x + 1))
+                    - (p(above, x - 1) + 2 * p(above, x) + p(above, x + 1));
+                let (gx, gy) = (gx as f32 * 0.125, gy as f32 * 0.125);
+                let m = (gx * gx + gy * gy).sqrt();
+                let i = y * w + x;
+                self.gx[i] = gx;
+                self.gy[i] = gy;
+                self.mag[i] = m;
+                if m >= thr {
+                    self.status[i] = UNUSED;
+                    max_mag = max_mag.max(m);
+                }
+            }
+        }
+        max_mag
+    }
+
+    /// Seeds by decreasing gradient magnitude, bucket-sorted (LSD's pseudo-ordering).
+    fn pseudo_order(&mut self, max_mag: f32) {
+        self.bins.fill(0);
+        self.order.clear();
+        if max_mag <= 0.0 {
+            return;
+        }
+        let scale = (ORDER_BINS as f32 - 1.0) / max_mag;
+        let bin = |m: f32| ORDER_BINS - 1 - ((m * scale) as usize).min(ORDER_BINS - 1);
+        for (i, &s) in self.status.iter().enumerate() {
+            if s == UNUSED {
+                self.bins[bin(self.mag[i]) + 1] += 1;
+            }
+        }
+        for b in 1..=ORDER_BINS {
+            self.bins[b] += self.bins[b - 1];
+        }
+        let total = self.bins[ORDER_BINS] as usize;
+        self.order.resize(total, 0);
+        for (i, &s) in self.status.iter().enumerate() {
+            if s == UNUSED {
+                let b = bin(self.mag[i]);
+                self.order[self.bins[b] as usize] = i as u32;
+                self.bins[b] += 1;
+            }
+        }
+    }
+
+    /// Unit gradient at pixel `i`.
+    #[inline]
+    fn unit(&self, i: usize) -> (f64, f64) {
+        let m = f64::from(self.mag[i]);
+        (f64::from(self.gx[i]) / m, f64::from(self.gy[i]) / m)
+    }
+
+    /// Region growing from `seed`: 8-connected pixels whose gradient is within the tolerance
+    /// of the region's mean direction, which is updated as pixels join. Returns that direction.
+    fn grow(&mut self, seed: usize, cos_tol: f64) -> (f64, f64) {
+        let w = self.width;
+        self.region.clear();
+        self.region.push(seed as u32);
+        self.status[seed] = USED;
+        let (mut sx, mut sy) = self.unit(seed);
+        let (mut dx, mut dy) = (sx, sy);
+        let mut next = 0;
+        while next < self.region.len() {
+            let p = self.region[next] as usize;
+            next += 1;
+            for q in [
+                p - w - 1,
+                p - w,
+                p - w + 1,
+                p - 1,
+                p + 1,
+                p + w - 1,
+                p + w,
+                p + w + 1,
+            ] {
+                if self.status[q] != UNUSED {
+                    continue;
+                }
+                let (ux, uy) = self.unit(q);
+                if ux * dx + uy * dy >= cos_tol {
+                    self.status[q] = USED;
+                    self.region.push(q as u32);
+                    sx += ux;
+                    sy += uy;
+                    let n = (sx * sx + sy * sy).sqrt();
+                    (dx, dy) = (sx / n, sy / n);
+                }
+            }
+        }
+        (dx, dy)
+    }
+
+    /// The rectangle of the region: weighted centroid, principal axis (oriented so the
+    /// gradient points to its left-hand normal), extents along and across it.
+    fn rectangle(&self, grad: (f64, f64)) -> Rect {
+        let w = self.width;
+        let (mut sw, mut sx, mut sy) = (0.0, 0.0, 0.0);
+        for &p in &self.region {
+            let p = p as usize;
+            let m = f64::from(self.mag[p]);
+            sw += m;
+            sx += m * (p % w) as f64;
+            sy += m * (p / w) as f64;
+        }
+        let (cx, cy) = (sx / sw, sy / sw);
+        let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
+        for &p in &self.region {
+            let p = p as usize;
+            let m = f64::from(self.mag[p]);
+            let (x, y) = ((p % w) as f64 - cx, (p / w) as f64 - cy);
+            a += m * x * x;
+            b += m * x * y;
+            c += m * y * y;
+        }
+        let theta = 0.5 * (2.0 * b).atan2(a - c);
+        let (mut ux, mut uy) = (theta.cos(), theta.sin());
+        // direction = gradient turned by -90 degrees: (g.y, -g.x)
+        if ux * grad.1 - uy * grad.0 < 0.0 {
+            ux = -ux;
+            uy = -uy;
+        }
+        let (nx, ny) = (-uy, ux);
+        let (mut l0, mut l1, mut w0, mut w1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+        for &p in &self.region {
+            let p = p as usize;
+            let (x, y) = ((p % w) as f64 - cx, (p / w) as f64 - cy);
+            let l = x * ux + y * uy;
+            let q = x * nx + y * ny;
+            l0 = l0.min(l);
+            l1 = l1.max(l);
+            w0 = w0.min(q);
+            w1 = w1.max(q);
+        }
+        Rect {
+            centre: Vector2::new(cx, cy),
+            direction: Vector2::new(ux, uy),
+            l0,
+            l1,
+            w0,
+            w1,
+        }
+    }
+
+    /// `log10 NFA` of a rectangle: pixels sampled on its unit grid, aligned when defined and
+    /// within the tolerance of its normal.
+    fn log10_nfa(&self, r: &Rect, cos_tol: f64) -> f64 {
+        let n_rect = Vector2::new(-r.direction.y, r.direction.x);
+        let (mut n, mut k) = (0u32, 0u32);
+        let steps_l = (r.l1 - r.l0).round() as i32;
+        let steps_w = (r.w1 - r.w0).round() as i32;
+        for i in 0..=steps_l {
+            for j in 0..=steps_w {
+                let p =
+                    r.centre + r.direction * (r.l0 + f64::from(i)) + n_rect * (r.w0 + f64::from(j));
+                let (x, y) = (p.x.round(), p.y.round());
+                if x < 0.0 || y < 0.0 || x >= self.width as f64 || y >= self.height as f64 {
+                    continue;
+                }
+                n += 1;
+                let q = y as usize * self.width + x as usize;
+                if self.status[q] != NOT_DEFINED {
+                    let (ux, uy) = self.unit(q);
+                    if ux * n_rect.x + uy * n_rect.y >= cos_tol {
+                        k += 1;
+                    }
+                }
+            }
+        }
+        let p = self.cfg.angle_tolerance_deg / 180.0;
+        self.log10_tests + nfa::log10_binomial_tail(n, k, p)
+    }
+
+    fn segment_from_seed(&mut self, image: &[u8], seed: usize, cos_tol: f64) -> Option<Segment2> {
+        let min_len = self.cfg.min_length_px;
+        let mut grad = self.grow(seed, cos_tol);
+        if (self.region.len() as f64) < min_len {
+            return None;
+        }
+        let mut rect = self.rectangle(grad);
+        let mut tol = cos_tol;
+        if rect.density(self.region.len()) < self.cfg.min_density {
+            for &p in &self.region {
+                self.status[p as usize] = UNUSED;
+            }
+            tol = (self.cfg.angle_tolerance_deg * 0.5).to_radians().cos();
+            grad = self.grow(seed, tol);
+            if (self.region.len() as f64) < min_len {
+                return None;
+            }
+            rect = self.rectangle(grad);
+            // Then shrink the region around the seed until it is dense enough (LSD's
+            // radius reduction); the pixels given up can seed other segments.
+            let (sx, sy) = ((seed % self.width) as f64, (seed / self.width) as f64);
+            let mut radius = 0.5 * rect.length();
+            while rect.density(self.region.len()) < self.cfg.min_density {
+                radius *= 0.75;
+                let (w, r2) = (self.width, radius * radius);
+                let status = &mut self.status;
+                self.region.retain(|&p| {
+                    let (x, y) = ((p as usize % w) as f64 - sx, (p as usize / w) as f64 - sy);
+                    let keep = x * x + y * y <= r2;
+                    if !keep {
+                        status[p as usize] = UNUSED;
+                    }
+                    keep
+                });
+                if (self.region.len() as f64) < min_len || radius < min_len {
+                    return None;
+                }
+                rect = self.rectangle(grad);
+            }
+        }
+        if rect.length() < min_len {
+            return None;
+        }
+        let log10_nfa = self.log10_nfa(&rect, tol.min(cos_tol));
+        if log10_nfa > self.cfg.max_log10_nfa {
+            return None;
+        }
+        let mut seg = self.refit(image, &rect)?;
+        seg.log10_nfa = log10_nfa;
+        (seg.length() >= min_len).then_some(seg)
+    }
+
+    /// The sub-pixel line of a rectangle (see the type's documentation).
+    fn refit(&mut self, image: &[u8], rect: &Rect) -> Option<Segment2> {
+        let (w, h) = (self.width as i64, self.height as i64);
+        let half = i64::from(self.cfg.fit_half_window_px) + 1;
+        let var_i = self.noise_sigma * self.noise_sigma;
+        let min_c = self.cfg.min_profile_contrast_sigmas * self.noise_sigma;
+        // Major axis m: the image axis closest to the line; the profiles run along b.
+        let vertical = rect.direction.y.abs() >= rect.direction.x.abs();
+        let to_mb = |p: Vector2<f64>| if vertical { (p.y, p.x) } else { (p.x, p.y) };
+        let from_mb = |m: f64, b: f64| {
+            if vertical {
+                Vector2::new(b, m)
+            } else {
+                Vector2::new(m, b)
+            }
+        };
+        let (m_size, b_size) = if vertical { (h, w) } else { (w, h) };
+        let n = Vector2::new(-rect.direction.y, rect.direction.x);
+        let sign = if (if vertical { n.x } else { n.y }) >= 0.0 {
+            1.0
+        } else {
+            -1.0
+        };
+        let (dm, db) = to_mb(rect.direction);
+        let (mut m_ref, mut b0) = to_mb(rect.centre);
+        let mut slope = db / dm;
+        let end_a = rect.centre + rect.direction * (rect.l0 - 0.5);
+        let end_b = rect.centre + rect.direction * (rect.l1 + 0.5);
+        let (ma, mb) = (to_mb(end_a).0, to_mb(end_b).0);
+        // Keep the profiles clear of the ends, where other edges meet this one.
+        let margin = half as f64;
+        let m_first = ((ma.min(mb) + margin).ceil() as i64).max(0);
+        let m_last = ((ma.max(mb) - margin).floor() as i64).min(m_size - 1);
+        if m_last - m_first < 5 {
+            return None;
+        }
+        let px = |m: i64, b: i64| -> f64 {
+            let (x, y) = if vertical { (b, m) } else { (m, b) };
+            image
+                .get((y * w + x) as usize)
+                .map_or(0.0, |&v| f64::from(v))
+        };
+        let mut fit = None;
+        for iter in 0..4 {
+            self.samples.clear();
+            for m in m_first..=m_last {
+                let b_line = b0 + slope * (m as f64 - m_ref);
+                let bc = b_line.round() as i64;
+                if bc - half < 0 || bc + half >= b_size {
+                    continue;
+                }
+                // Centroid of the differences: sum (j + 1/2) (I[j+1] - I[j]), j = -J..J-1.
+                let lo = px(m, bc - half);
+                let mut prev = lo;
+                let mut num = 0.0;
+                for j in -half..half {
+                    let next = px(m, bc + j + 1);
+                    num += (j as f64 + 0.5) * (next - prev);
+                    prev = next;
+                }
+                let step = prev - lo;
+                if sign * step < min_c {
+                    continue;
+                }
+                let delta = num / step;
+                // Linearised variance: the coefficient of each pixel in d(delta).
+                let end = half as f64 - 0.5;
+                let inner = (2 * half - 1) as f64;
+                let s2 = inner + (end - delta).powi(2) + (end + delta).powi(2);
+                let var = var_i * s2 / (step * step);
+                let x = bc as f64 + delta;
+                let limit = if iter == 0 {
+                    1.5
+                } else {
+                    (4.0 * var.sqrt()).clamp(0.5, 1.5)
+                };
+                if (x - b_line).abs() > limit {
+                    continue;
+                }
+                self.samples.push([m as f64, x, 1.0 / var, sign * step]);
+            }
+            if self.samples.len() < 6 {
+                return None;
+            }
+            let sw: f64 = self.samples.iter().map(|s| s[2]).sum();
+            let mm = self.samples.iter().map(|s| s[2] * s[0]).sum::<f64>() / sw;
+            let bm = self.samples.iter().map(|s| s[2] * s[1]).sum::<f64>() / sw;
+            let (mut smm, mut smb) = (0.0, 0.0);
+            for s in &self.samples {
+                let dm = s[0] - mm;
+                smm += s[2] * dm * dm;
+                smb += s[2] * dm * (s[1] - bm);
+            }
+            if smm <= 0.0 {
+                return None;
+            }
+            let new_slope = smb / smm;
+            let chi2: f64 = self
+                .samples
+                .iter()
+                .map(|s| s[2] * (s[1] - bm - new_slope * (s[0] - mm)).powi(2))
+                .sum();
+            let chi2_red = chi2 / (self.samples.len() - 2).max(1) as f64;
+            let moved = (bm - (b0 + slope * (mm - m_ref))).abs();
+            let turned = (new_slope - slope).abs();
+            (m_ref, b0, slope) = (mm, bm, new_slope);
+            fit = Some((sw, smm, chi2_red));
+            if iter > 0 && moved < 0.002 && turned < 1e-5 {
+                break;
+            }
+        }
+        let (sw, smm, chi2_red) = fit?;
+        let scale = chi2_red.max(1.0) * PROFILE_CORRELATION;
+        let cos2 = 1.0 / (1.0 + slope * slope);
+        let centre = from_mb(m_ref, b0);
+        let mut direction = from_mb(1.0, slope).normalize();
+        if direction.dot(&rect.direction) < 0.0 {
+            direction = -direction;
+        }
+        let (ta, tb) = (
+            (end_a - centre).dot(&direction),
+            (end_b - centre).dot(&direction),
+        );
+        let contrast = self.samples.iter().map(|s| s[3]).sum::<f64>() / self.samples.len() as f64;
+        Some(Segment2 {
+            centre,
+            direction,
+            t_start: ta.min(tb),
+            t_end: ta.max(tb),
+            var_offset: scale * cos2 / sw,
+            var_angle: scale * cos2 * cos2 / smm,
+            contrast,
+            log10_nfa: 0.0,
+        })
+    }
+}
+
+/// An LSD rectangle: centre, unit axis, extents along (`l0..l1`) and across (`w0..w1`).
+#[derive(Debug, Clone, Copy)]
+struct Rect {
+    centre: Vector2<f64>,
+    direction: Vector2<f64>,
+    l0: f64,
+    l1: f64,
+    w0: f64,
+    w1: f64,
+}
+
+impl Rect {
+    fn length(&self) -> f64 {
+        self.l1 - self.l0 + 1.0
+    }
+
+    /// LSD's density: region pixels per unit area of the rectangle between the extreme pixel
+    /// centres.
+    fn density(&self, pixels: usize) -> f64 {
+        pixels as f64 / ((self.l1 - self.l0).max(1.0) * (self.w1 - self.w0).max(1.0))
+    }
+}

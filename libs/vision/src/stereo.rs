@@ -1,0 +1,496 @@
+//! Trinocular matching and 3D segments with covariance.
+//!
+//! Each image segment back-projects to a plane through its camera's optical centre. For a
+//! segment `a` of camera 0 the partner camera `p` is the one whose baseline is most transverse
+//! to `a`'s plane (a segment parallel to a baseline is invisible to that pair's epipolar
+//! geometry); the remaining camera `k` verifies.
+//!
+//! 1. Epipolar constraint: `b` in camera `p` is a candidate when the epipolar-plane angles of
+//!    the two segments' endpoints overlap (the angle of the plane through the baseline and a
+//!    ray: identical for the two cameras of a pair, so this is a cheap interval test).
+//! 2. `a`'s endpoint rays cut `b`'s plane, `b`'s cut `a`'s: the common part of the two extents
+//!    along the 3D line must cover `min_overlap` of the shorter, with the same orientation
+//!    (the gradient's polarity), at depths within `min_depth_m..max_depth_m`.
+//! 3. Verification: the 3D segment projects into camera `k`; a detected segment there must
+//!    run within `verify_angle_deg` of it, overlap it, and lie within `verify_distance_px` of
+//!    the predicted line at both ends of the overlap. The best-verified `(b, c)` wins.
+//!    When candidates of different 3D lines pass (the third camera cannot tell them apart,
+//!    e.g. a horizontal line cut by the image borders, level cameras side by side), the
+//!    segment is dropped rather than guessed.
+//! 4. The triple is triangulated again with its most transverse pair (of all three), and the
+//!    endpoints' joint 6x6 covariance is propagated from the two lines' offset and angle
+//!    variances and the endpoints' along-line uncertainty (Jacobian by central differences).
+
+use crate::config::MatchingConfig;
+use crate::segments::Segment2;
+use geometry::camera::{Camera, RIG_CAMERAS, Rig};
+use nalgebra::{SMatrix, SVector, Vector2, Vector3};
+
+/// Joint covariance of a 3D segment's two endpoints `(start, end)`.
+pub type Matrix6 = SMatrix<f64, 6, 6>;
+
+/// A reconstructed 3D segment in the robot frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Segment3 {
+    pub start: Vector3<f64>,
+    pub end: Vector3<f64>,
+    /// Joint covariance of `(start, end)`, m^2.
+    pub covariance: Matrix6,
+    /// Index of the segment in each camera's list that made it.
+    pub image_segments: [usize; RIG_CAMERAS],
+    /// The two cameras that triangulated it.
+    pub pair: [usize; 2],
+    /// Worst distance of the third camera's segment from the predicted line, px.
+    pub verify_residual_px: f64,
+}
+
+impl Segment3 {
+    pub fn direction(&self) -> Vector3<f64> {
+        (self.end - self.start).normalize()
+    }
+
+    pub fn length(&self) -> f64 {
+        (self.end - self.start).norm()
+    }
+}
+
+/// What a back-projected image segment contributes.
+#[derive(Debug, Clone, Copy)]
+struct Plane {
+    /// Unit normal of the plane through the optical centre and the segment (robot frame).
+    normal: Vector3<f64>,
+    /// Epipolar-plane angle interval of the endpoints, per other camera (`[lo, hi]`).
+    psi: [[f64; 2]; RIG_CAMERAS],
+}
+
+/// The epipolar frame of a camera pair: baseline `e`, and `u1`, `u2` spanning its normal
+/// plane; the angle `atan2(r.u2, r.u1)` of a ray `r` names its epipolar plane.
+#[derive(Debug, Clone, Copy)]
+struct EpiFrame {
+    e: Vector3<f64>,
+    u1: Vector3<f64>,
+    u2: Vector3<f64>,
+}
+
+impl EpiFrame {
+    fn psi(&self, r: &Vector3<f64>) -> f64 {
+        r.dot(&self.u2).atan2(r.dot(&self.u1))
+    }
+}
+
+const ANGLE_BINS: usize = 36;
+
+/// Candidates of one segment whose 3D lines are farther apart than this (plus the per-metre
+/// part times the range) are different lines: the match is ambiguous and dropped.
+const AMBIGUITY_M: f64 = 0.03;
+const AMBIGUITY_PER_M: f64 = 0.01;
+
+fn angle_bin(d: &Vector2<f64>) -> usize {
+    let a = d.y.atan2(d.x).rem_euclid(std::f64::consts::TAU);
+    ((a / std::f64::consts::TAU * ANGLE_BINS as f64) as usize).min(ANGLE_BINS - 1)
+}
+
+/// Intersection of the ray `origin + lambda * dir` with the plane through `point` with
+/// `normal`; `lambda` must be positive.
+fn ray_plane(
+    origin: &Vector3<f64>,
+    dir: &Vector3<f64>,
+    point: &Vector3<f64>,
+    normal: &Vector3<f64>,
+) -> Option<(Vector3<f64>, f64)> {
+    let den = normal.dot(dir);
+    if den.abs() < 1e-12 {
+        return None;
+    }
+    let lambda = normal.dot(&(point - origin)) / den;
+    (lambda > 0.0).then(|| (origin + dir * lambda, lambda))
+}
+
+/// A line in one image, perturbed: `centre + t d + (offset + t angle) n` for the Jacobians.
+#[derive(Debug, Clone, Copy)]
+struct LineParams {
+    offset: f64,
+    angle: f64,
+}
+
+fn line_point(s: &Segment2, p: LineParams, t: f64) -> Vector2<f64> {
+    s.point(t) + s.normal() * (p.offset + t * p.angle)
+}
+
+/// The back-projected plane normal of a (perturbed) segment.
+fn plane_normal(cam: &Camera, s: &Segment2, p: LineParams) -> Vector3<f64> {
+    let a = line_point(s, p, s.t_start);
+    let b = line_point(s, p, s.t_end);
+    cam.ray(a.x, a.y).cross(&cam.ray(b.x, b.y)).normalize()
+}
+
+/// Trinocular matcher for one rig; owns its buffers.
+#[derive(Debug, Clone)]
+pub struct TrinocularMatcher {
+    cameras: [Camera; RIG_CAMERAS],
+    frames: [[EpiFrame; RIG_CAMERAS]; RIG_CAMERAS],
+    cfg: MatchingConfig,
+    endpoint_var: f64,
+    covariance_scale: f64,
+    planes: [Vec<Plane>; RIG_CAMERAS],
+    bins: [Vec<Vec<u32>>; RIG_CAMERAS],
+    verified: Vec<(f64, usize, usize, Pairing)>,
+    out: Vec<Segment3>,
+}
+
+/// A triangulated pair before its covariance.
+#[derive(Debug, Clone, Copy)]
+struct Pairing {
+    start: Vector3<f64>,
+    end: Vector3<f64>,
+    /// The overlap, in the first segment's line coordinate.
+    t0: f64,
+    t1: f64,
+}
+
+impl TrinocularMatcher {
+    /// `endpoint_sigma_px`: along-line endpoint uncertainty; `covariance_scale` multiplies
+    /// every propagated covariance.
+    pub fn new(
+        rig: &Rig,
+        cfg: &MatchingConfig,
+        endpoint_sigma_px: f64,
+        covariance_scale: f64,
+    ) -> Self {
+        let cams = rig.cameras;
+        let forward = cams
+            .iter()
+            .map(|c| c.rotation * Vector3::z())
+            .sum::<Vector3<f64>>()
+            .normalize();
+        let frame = |i: usize, j: usize| {
+            let (a, b) = (i.min(j), i.max(j));
+            let e = (cams[b].position - cams[a].position).normalize();
+            let mut u1 = forward - e * forward.dot(&e);
+            if u1.norm() < 1e-6 {
+                // Baseline along the optical axes: any normal direction names the planes.
+                u1 = e.cross(&Vector3::z());
+                if u1.norm() < 1e-6 {
+                    u1 = e.cross(&Vector3::x());
+                }
+            }
+            let u1 = u1.normalize();
+            EpiFrame {
+                e,
+                u1,
+                u2: e.cross(&u1),
+            }
+        };
+        let frames = std::array::from_fn(|i| std::array::from_fn(|j| frame(i, j)));
+        TrinocularMatcher {
+            cameras: cams,
+            frames,
+            cfg: *cfg,
+            endpoint_var: endpoint_sigma_px * endpoint_sigma_px,
+            covariance_scale,
+            planes: std::array::from_fn(|_| Vec::with_capacity(512)),
+            bins: std::array::from_fn(|_| vec![Vec::new(); ANGLE_BINS]),
+            verified: Vec::with_capacity(16),
+            out: Vec::with_capacity(256),
+        }
+    }
+
+    /// The 3D segments of the last [`Self::match_segments`].
+    pub fn segments(&self) -> &[Segment3] {
+        &self.out
+    }
+
+    /// Matches the three cameras' segments and reconstructs the 3D segments.
+    pub fn match_segments(&mut self, segs: [&[Segment2]; RIG_CAMERAS]) -> &[Segment3] {
+        self.out.clear();
+        for (cam, s) in segs.iter().enumerate() {
+            self.prepare(cam, s);
+        }
+        let cos_verify = self.cfg.verify_angle_deg.to_radians().cos();
+        for ia in 0..segs[0].len() {
+            let a = &segs[0][ia];
+            let na = self.planes[0][ia].normal;
+            let tr = |j: usize| na.dot(&self.frames[0][j].e).abs();
+            let (p, k) = if tr(1) >= tr(2) { (1, 2) } else { (2, 1) };
+            if tr(p) < self.cfg.min_transversality {
+                continue;
+            }
+            let psi_a = self.planes[0][ia].psi[p];
+            let margin = 1e-3;
+            self.verified.clear();
+            for (ib, b) in segs[p].iter().enumerate() {
+                let psi_b = self.planes[p][ib].psi[0];
+                if psi_b[0] > psi_a[1] + margin || psi_b[1] < psi_a[0] - margin {
+                    continue;
+                }
+                let Some(pair) = self.pair(0, a, &self.planes[0][ia], p, b, &self.planes[p][ib])
+                else {
+                    continue;
+                };
+                if let Some((score, ic)) = self.verify(&pair, k, segs[k], cos_verify) {
+                    self.verified.push((score, ib, ic, pair));
+                }
+            }
+            let Some(&(score, ib, ic, best)) =
+                self.verified.iter().min_by(|x, y| x.0.total_cmp(&y.0))
+            else {
+                continue;
+            };
+            // Two different 3D lines pass: the third camera could not tell (a segment nearly
+            // parallel to its baseline with the pair's), so neither is trusted.
+            let dir = (best.end - best.start).normalize();
+            let ambiguous = self.verified.iter().any(|(_, _, _, other)| {
+                let mid = 0.5 * (other.start + other.end);
+                let off = (mid - best.start).cross(&dir).norm();
+                off > AMBIGUITY_M + AMBIGUITY_PER_M * mid.norm()
+            });
+            if ambiguous {
+                continue;
+            }
+            let mut idx = [0usize; RIG_CAMERAS];
+            idx[0] = ia;
+            idx[p] = ib;
+            idx[k] = ic;
+            if let Some(s3) = self.reconstruct(segs, idx, score) {
+                self.out.push(s3);
+            }
+        }
+        &self.out
+    }
+
+    fn prepare(&mut self, cam: usize, segs: &[Segment2]) {
+        let c = &self.cameras[cam];
+        self.planes[cam].clear();
+        for b in self.bins[cam].iter_mut() {
+            b.clear();
+        }
+        for (i, s) in segs.iter().enumerate() {
+            let (p, q) = (s.start(), s.end());
+            let (rs, re) = (c.ray(p.x, p.y), c.ray(q.x, q.y));
+            let normal = rs.cross(&re).normalize();
+            let mut psi = [[0.0; 2]; RIG_CAMERAS];
+            for (j, iv) in psi.iter_mut().enumerate() {
+                if j != cam {
+                    let f = &self.frames[cam][j];
+                    let (x, y) = (f.psi(&rs), f.psi(&re));
+                    *iv = [x.min(y), x.max(y)];
+                }
+            }
+            self.planes[cam].push(Plane { normal, psi });
+            self.bins[cam][angle_bin(&s.direction)].push(i as u32);
+        }
+    }
+
+    /// Triangulates segment `sx` of camera `x` with `sy` of camera `y`: the common extent, in
+    /// `sx`'s line coordinate, and its endpoints on `sy`'s plane.
+    fn pair(
+        &self,
+        x: usize,
+        sx: &Segment2,
+        px: &Plane,
+        y: usize,
+        sy: &Segment2,
+        py: &Plane,
+    ) -> Option<Pairing> {
+        let (cx, cy) = (&self.cameras[x], &self.cameras[y]);
+        let (dmin, dmax) = (self.cfg.min_depth_m, self.cfg.max_depth_m);
+        // sy's endpoints transferred onto sx's line.
+        let along_x = |uv: Vector2<f64>| -> Option<f64> {
+            let (p, l) = ray_plane(&cy.position, &cy.ray(uv.x, uv.y), &cx.position, &px.normal)?;
+            if !(dmin..=dmax).contains(&l) {
+                return None;
+            }
+            Some(sx.along(&cx.project(&p)?))
+        };
+        let (ts, te) = (along_x(sy.start())?, along_x(sy.end())?);
+        if te <= ts {
+            return None;
+        }
+        let (t0, t1) = (sx.t_start.max(ts), sx.t_end.min(te));
+        let shorter = sx.length().min(te - ts);
+        if t1 - t0 < self.cfg.min_overlap * shorter {
+            return None;
+        }
+        let on_y = |t: f64| -> Option<Vector3<f64>> {
+            let uv = sx.point(t);
+            let (p, l) = ray_plane(&cx.position, &cx.ray(uv.x, uv.y), &cy.position, &py.normal)?;
+            (dmin..=dmax).contains(&l).then_some(p)
+        };
+        Some(Pairing {
+            start: on_y(t0)?,
+            end: on_y(t1)?,
+            t0,
+            t1,
+        })
+    }
+
+    /// The best segment of camera `k` along the projection of `pair`: `(residual px, index)`.
+    fn verify(
+        &self,
+        pair: &Pairing,
+        k: usize,
+        segs: &[Segment2],
+        cos_verify: f64,
+    ) -> Option<(f64, usize)> {
+        let cam = &self.cameras[k];
+        let q0 = cam.project(&pair.start)?;
+        let q1 = cam.project(&pair.end)?;
+        let len = (q1 - q0).norm();
+        if len < 3.0 {
+            return None;
+        }
+        let u = (q1 - q0) / len;
+        let bin = angle_bin(&u);
+        let mut best: Option<(f64, usize)> = None;
+        for db in [ANGLE_BINS - 1, 0, 1] {
+            for &ic in &self.bins[k][(bin + db) % ANGLE_BINS] {
+                let c = &segs[ic as usize];
+                if c.direction.dot(&u) < cos_verify {
+                    continue;
+                }
+                let s0 = (c.start() - q0).dot(&u);
+                let s1 = (c.end() - q0).dot(&u);
+                let (o0, o1) = (s0.max(0.0), s1.min(len));
+                if o1 - o0 < self.cfg.min_overlap * c.length().min(len) {
+                    continue;
+                }
+                let d0 = c.signed_distance(&(q0 + u * o0)).abs();
+                let d1 = c.signed_distance(&(q0 + u * o1)).abs();
+                let score = d0.max(d1);
+                if score <= self.cfg.verify_distance_px && best.is_none_or(|(s, _)| score < s) {
+                    best = Some((score, ic as usize));
+                }
+            }
+        }
+        best
+    }
+
+    /// Triangulates a verified triple with its most transverse pair, with covariance.
+    fn reconstruct(
+        &self,
+        segs: [&[Segment2]; RIG_CAMERAS],
+        idx: [usize; RIG_CAMERAS],
+        residual: f64,
+    ) -> Option<Segment3> {
+        let plane = |c: usize| &self.planes[c][idx[c]];
+        let transversality = |x: usize, y: usize| {
+            let e = self.frames[x][y].e;
+            plane(x)
+                .normal
+                .dot(&e)
+                .abs()
+                .min(plane(y).normal.dot(&e).abs())
+        };
+        let [x, y] = [[0, 1], [0, 2], [1, 2]]
+            .into_iter()
+            .max_by(|a, b| transversality(a[0], a[1]).total_cmp(&transversality(b[0], b[1])))?;
+        let (sx, sy) = (&segs[x][idx[x]], &segs[y][idx[y]]);
+        let pair = self.pair(x, sx, plane(x), y, sy, plane(y))?;
+        let covariance = self.covariance(x, sx, y, sy, pair.t0, pair.t1)?;
+        Some(Segment3 {
+            start: pair.start,
+            end: pair.end,
+            covariance,
+            image_segments: idx,
+            pair: [x, y],
+            verify_residual_px: residual,
+        })
+    }
+
+    /// The endpoints as a function of the six uncertain parameters
+    /// `(offset_x, angle_x, dt0, dt1, offset_y, angle_y)`.
+    #[allow(clippy::too_many_arguments)]
+    fn endpoints(
+        &self,
+        x: usize,
+        sx: &Segment2,
+        y: usize,
+        sy: &Segment2,
+        t0: f64,
+        t1: f64,
+        q: &SVector<f64, 6>,
+    ) -> Option<SVector<f64, 6>> {
+        let (cx, cy) = (&self.cameras[x], &self.cameras[y]);
+        let lx = LineParams {
+            offset: q[0],
+            angle: q[1],
+        };
+        let ly = LineParams {
+            offset: q[4],
+            angle: q[5],
+        };
+        let ny = plane_normal(cy, sy, ly);
+        let at = |t: f64| -> Option<Vector3<f64>> {
+            let uv = line_point(sx, lx, t);
+            Some(ray_plane(&cx.position, &cx.ray(uv.x, uv.y), &cy.position, &ny)?.0)
+        };
+        let (a, b) = (at(t0 + q[2])?, at(t1 + q[3])?);
+        Some(SVector::<f64, 6>::new(a.x, a.y, a.z, b.x, b.y, b.z))
+    }
+
+    fn covariance(
+        &self,
+        x: usize,
+        sx: &Segment2,
+        y: usize,
+        sy: &Segment2,
+        t0: f64,
+        t1: f64,
+    ) -> Option<Matrix6> {
+        let steps = [1e-3, 1e-5, 1e-3, 1e-3, 1e-3, 1e-5];
+        let var = [
+            sx.var_offset,
+            sx.var_angle,
+            self.endpoint_var,
+            self.endpoint_var,
+            sy.var_offset,
+            sy.var_angle,
+        ];
+        let mut jac = Matrix6::zeros();
+        for (i, h) in steps.iter().enumerate() {
+            let mut qp = SVector::<f64, 6>::zeros();
+            qp[i] = *h;
+            let plus = self.endpoints(x, sx, y, sy, t0, t1, &qp)?;
+            let minus = self.endpoints(x, sx, y, sy, t0, t1, &(-qp))?;
+            jac.set_column(i, &((plus - minus) / (2.0 * h)));
+        }
+        let q = Matrix6::from_diagonal(&SVector::<f64, 6>::from(var)) * self.covariance_scale;
+        let c = jac * q * jac.transpose();
+        c.iter().all(|v| v.is_finite()).then_some(c)
+    }
+}
+
+/// Triangulates one image segment in each of two cameras with covariance, as the matcher does
+/// for a verified triple (for tests and tools that already know the correspondence).
+pub fn triangulate_pair(
+    rig: &Rig,
+    cfg: &MatchingConfig,
+    endpoint_sigma_px: f64,
+    x: usize,
+    sx: &Segment2,
+    y: usize,
+    sy: &Segment2,
+) -> Option<Segment3> {
+    let m = TrinocularMatcher::new(rig, cfg, endpoint_sigma_px, 1.0);
+    let plane = |c: usize, s: &Segment2| {
+        let p = (s.start(), s.end());
+        let cam = &rig.cameras[c];
+        Plane {
+            normal: cam
+                .ray(p.0.x, p.0.y)
+                .cross(&cam.ray(p.1.x, p.1.y))
+                .normalize(),
+            psi: [[0.0; 2]; RIG_CAMERAS],
+        }
+    };
+    let pair = m.pair(x, sx, &plane(x, sx), y, sy, &plane(y, sy))?;
+    let covariance = m.covariance(x, sx, y, sy, pair.t0, pair.t1)?;
+    Some(Segment3 {
+        start: pair.start,
+        end: pair.end,
+        covariance,
+        image_segments: [usize::MAX; RIG_CAMERAS],
+        pair: [x, y],
+        verify_residual_px: 0.0,
+    })
+}

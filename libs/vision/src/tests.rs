@@ -1,0 +1,476 @@
+//! Tests of the stages against independent truth: segments on synthetic renders (`synth`),
+//! triangulation against known 3D points, the door pattern on crafted 3D segments, and the
+//! whole detector on rendered triplets. Seeds are fixed.
+
+use crate::synth::{DoorScene, Imaging, Quad, render};
+use crate::*;
+use geometry::Pose2;
+use geometry::camera::{Camera, Pinhole, RigConfig};
+use nalgebra::{Matrix2, Vector2, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+fn rig() -> Rig {
+    RigConfig::standard().validate().unwrap()
+}
+
+fn small_camera() -> Camera {
+    let k = Pinhole {
+        width: 200,
+        height: 160,
+        fx: 400.0,
+        fy: 400.0,
+        cx: 99.5,
+        cy: 79.5,
+    };
+    Camera::new(k, Vector3::zeros(), 0.0, 0.0, 0.0)
+}
+
+/// A bright quadrilateral on a darker background at 4 m; its corners in pixels.
+fn quad_image(corners_px: &[[f64; 2]; 4], seed: u64) -> Vec<u8> {
+    let cam = small_camera();
+    let corners = corners_px
+        .iter()
+        .map(|c| cam.position + cam.ray(c[0], c[1]) * (4.0 / cam.ray(c[0], c[1]).x))
+        .collect();
+    let q = Quad {
+        corners,
+        albedo: 130.0,
+    };
+    let imaging = Imaging {
+        background: 105.0,
+        seed,
+        ..Imaging::default()
+    };
+    render(&cam, &[q], &imaging)
+}
+
+/// Distance of `p` from the line of `s`, px.
+fn off(s: &Segment2, p: [f64; 2]) -> f64 {
+    s.signed_distance(&Vector2::new(p[0], p[1])).abs()
+}
+
+#[test]
+fn segments_are_found_with_sub_pixel_lines_and_pixel_endpoints() {
+    // A quadrilateral with a near-vertical, an oblique and a near-horizontal side; 25 gray
+    // levels of contrast, blur 0.7 px, noise 2.
+    let c = [[40.3, 30.6], [160.7, 42.2], [150.2, 130.4], [52.8, 118.9]];
+    let img = quad_image(&c, 3);
+    let mut det = SegmentDetector::new(200, 160, &SegmentConfig::default(), 2.0);
+    let segs = det.detect(&img).to_vec();
+    assert!(
+        segs.len() >= 4 && segs.len() <= 6,
+        "{} segments",
+        segs.len()
+    );
+    for i in 0..4 {
+        let (a, b) = (c[i], c[(i + 1) % 4]);
+        let s = segs
+            .iter()
+            .find(|s| off(s, a) < 1.0 && off(s, b) < 1.0)
+            .unwrap_or_else(|| panic!("side {i} not found"));
+        // Line position: the true corners lie on the fitted line within 0.1 px.
+        assert!(
+            off(s, a) < 0.1 && off(s, b) < 0.1,
+            "side {i}: {} {}",
+            off(s, a),
+            off(s, b)
+        );
+        // Endpoints: within 2.5 px of the corners (the corner's own blur).
+        let (p, q) = (s.start(), s.end());
+        let d = |x: Vector2<f64>, y: [f64; 2]| (x - Vector2::new(y[0], y[1])).norm();
+        let e = d(p, a).min(d(p, b)).max(d(q, a).min(d(q, b)));
+        assert!(e < 2.5, "side {i}: endpoint error {e}");
+        // The brighter side is the quad's inside.
+        let centre = [101.0, 80.0];
+        assert!(s.signed_distance(&Vector2::new(centre[0], centre[1])) > 0.0);
+    }
+}
+
+#[test]
+fn line_fit_covariance_matches_the_spread() {
+    // The same edge under 40 noise draws: the spread of the fitted offset at a fixed row
+    // against the propagated sigma.
+    let c = [
+        [70.37, -20.0],
+        [250.0, -20.0],
+        [250.0, 200.0],
+        [72.1, 200.0],
+    ];
+    let truth = |v: f64| 70.37 + (72.1 - 70.37) * (v + 20.0) / 220.0;
+    let mut errs = Vec::new();
+    let mut sigmas = Vec::new();
+    let mut det = SegmentDetector::new(200, 160, &SegmentConfig::default(), 2.0);
+    for seed in 0..40 {
+        let img = quad_image(&c, 100 + seed);
+        let s = *det
+            .detect(&img)
+            .iter()
+            .find(|s| s.direction.y.abs() > 0.99)
+            .unwrap();
+        let v = 80.0;
+        let t = (v - s.centre.y) / s.direction.y;
+        errs.push(s.point(t).x - truth(v));
+        sigmas.push(s.perpendicular_variance(t).sqrt());
+    }
+    let n = errs.len() as f64;
+    let mean = errs.iter().sum::<f64>() / n;
+    let spread = (errs.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+    let sigma = sigmas.iter().sum::<f64>() / n;
+    assert!(mean.abs() < 0.02, "bias {mean}");
+    let ratio = spread / sigma;
+    assert!(
+        (0.7..1.4).contains(&ratio),
+        "spread {spread} vs sigma {sigma}"
+    );
+}
+
+/// An exact image segment of the 3D segment `a -> b` seen by `cam`, with line variances.
+fn exact_segment(cam: &Camera, a: &Vector3<f64>, b: &Vector3<f64>, var: (f64, f64)) -> Segment2 {
+    let (p, q) = (cam.project(a).unwrap(), cam.project(b).unwrap());
+    let d = (q - p).normalize();
+    let centre = 0.5 * (p + q);
+    let h = 0.5 * (q - p).norm();
+    Segment2 {
+        centre,
+        direction: d,
+        t_start: -h,
+        t_end: h,
+        var_offset: var.0,
+        var_angle: var.1,
+        contrast: 30.0,
+        log10_nfa: -50.0,
+    }
+}
+
+#[test]
+fn triangulation_is_exact_without_noise() {
+    let rig = rig();
+    let cfg = MatchingConfig::default();
+    for (a, b, x, y) in [
+        // a jamb with the left-right pair, a lintel with left-top
+        (
+            Vector3::new(4.0, 0.5, 0.1),
+            Vector3::new(4.0, 0.5, 1.9),
+            0,
+            1,
+        ),
+        (
+            Vector3::new(5.0, -0.4, 2.0),
+            Vector3::new(5.3, 0.5, 2.0),
+            0,
+            2,
+        ),
+        (
+            Vector3::new(3.0, 1.0, 0.3),
+            Vector3::new(6.0, -1.0, 1.4),
+            1,
+            2,
+        ),
+    ] {
+        let sx = exact_segment(&rig.cameras[x], &a, &b, (0.01, 1e-6));
+        let sy = exact_segment(&rig.cameras[y], &a, &b, (0.01, 1e-6));
+        let s3 = triangulate_pair(&rig, &cfg, 1.5, x, &sx, y, &sy).unwrap();
+        assert!((s3.start - a).norm() < 1e-9, "{} vs {a}", s3.start);
+        assert!((s3.end - b).norm() < 1e-9, "{} vs {b}", s3.end);
+    }
+}
+
+#[test]
+fn propagated_covariance_matches_a_monte_carlo_spread() {
+    // Perturb the two image lines by their stated variances; the spread of the triangulated
+    // endpoints must match the propagated covariance (mean NEES of each 3D endpoint ~ 3).
+    let rig = rig();
+    let cfg = MatchingConfig::default();
+    let (a, b) = (Vector3::new(5.0, 0.45, 0.2), Vector3::new(5.0, 0.45, 1.9));
+    let var = (0.03f64.powi(2), 2e-4f64.powi(2));
+    let sx = exact_segment(&rig.cameras[0], &a, &b, var);
+    let sy = exact_segment(&rig.cameras[1], &a, &b, var);
+    let nominal = triangulate_pair(&rig, &cfg, 1.5, 0, &sx, 1, &sy).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let unit = Normal::new(0.0, 1.0).unwrap();
+    let mut perturb = |s: &Segment2| {
+        let mut s = *s;
+        let (da, db) = (
+            unit.sample(&mut rng) * var.0.sqrt(),
+            unit.sample(&mut rng) * var.1.sqrt(),
+        );
+        s.centre += s.normal() * da;
+        s.direction = (s.direction + s.normal() * db).normalize();
+        s
+    };
+    let n = 2000;
+    // Only the line parameters are perturbed: compare the cross-line (x, y) block, which does
+    // not depend on the along-line endpoint sigma.
+    let mut nees = 0.0;
+    for _ in 0..n {
+        let (px, py) = (perturb(&sx), perturb(&sy));
+        let s3 = triangulate_pair(&rig, &cfg, 1.5, 0, &px, 1, &py).unwrap();
+        let e = Vector2::new(s3.start.x - nominal.start.x, s3.start.y - nominal.start.y);
+        let c = nominal.covariance.fixed_view::<2, 2>(0, 0).into_owned();
+        nees += (e.transpose() * c.try_inverse().unwrap() * e)[0];
+    }
+    let mean = nees / n as f64;
+    assert!((1.8..2.2).contains(&mean), "mean NEES {mean} (2 dof)");
+}
+
+/// A crafted scene: 3D segments with a nominal covariance and their exact projections.
+struct Crafted {
+    segments: Vec<Segment3>,
+    images: [Vec<Segment2>; 3],
+}
+
+fn crafted(lines: &[(Vector3<f64>, Vector3<f64>)]) -> Crafted {
+    let rig = rig();
+    let var = (0.05f64.powi(2), 1e-4f64.powi(2));
+    let mut c = Crafted {
+        segments: Vec::new(),
+        images: [Vec::new(), Vec::new(), Vec::new()],
+    };
+    let cfg = MatchingConfig::default();
+    for (a, b) in lines {
+        let segs: Vec<Segment2> = rig
+            .cameras
+            .iter()
+            .map(|cam| exact_segment(cam, a, b, var))
+            .collect();
+        // Triangulate with the pair most transverse to it, like the matcher.
+        let vertical = (b - a).normalize().z.abs() > 0.9;
+        let (x, y) = if vertical { (0, 1) } else { (0, 2) };
+        let mut s3 = triangulate_pair(&rig, &cfg, 1.5, x, &segs[x], y, &segs[y]).unwrap();
+        s3.start = *a;
+        s3.end = *b;
+        c.segments.push(s3);
+        for (i, s) in segs.into_iter().enumerate() {
+            c.images[i].push(s);
+        }
+    }
+    c
+}
+
+fn pattern() -> DoorPattern {
+    let cfg = VisionConfig::default();
+    DoorPattern::new(&rig(), &cfg.door, cfg.gates().unwrap())
+}
+
+fn find(c: &Crafted) -> PatternResult {
+    pattern().find(&c.segments, [&c.images[0], &c.images[1], &c.images[2]])
+}
+
+fn v(x: f64, y: f64, z: f64) -> Vector3<f64> {
+    Vector3::new(x, y, z)
+}
+
+/// A door at x = 5 between y = -0.45 and 0.45: jambs 0.05..1.95, lintel at 2.0.
+fn door_lines() -> Vec<(Vector3<f64>, Vector3<f64>)> {
+    vec![
+        (v(5.0, -0.45, 0.05), v(5.0, -0.45, 1.95)),
+        (v(5.0, 0.45, 0.05), v(5.0, 0.45, 1.95)),
+        (v(5.0, -0.43, 2.0), v(5.0, 0.43, 2.0)),
+    ]
+}
+
+#[test]
+fn a_door_is_found_with_its_pose_and_p0() {
+    let r = find(&crafted(&door_lines()));
+    assert_eq!(r.doors.len(), 1, "{:?}", r.rejected);
+    let d = r.doors[0];
+    assert_eq!(d.state, DoorState::Open);
+    assert!((d.pose.x - 5.0).abs() < 1e-6 && d.pose.y.abs() < 1e-6 && d.pose.theta.abs() < 1e-6);
+    assert!((d.width_m - 0.9).abs() < 1e-6);
+    assert!((d.lintel_height_m - 2.0).abs() < 1e-3);
+    assert!(
+        d.jambs[0].position.y < d.jambs[1].position.y,
+        "right then left"
+    );
+    assert!(geometry::is_covariance(&d.covariance, 1e-9));
+    // P0 is J diag(C1, C2) J^T: check x and theta against the jambs' covariances.
+    let (c1, c2) = (d.jambs[0].covariance, d.jambs[1].covariance);
+    assert!((d.covariance[(0, 0)] - 0.25 * (c1[(0, 0)] + c2[(0, 0)])).abs() < 1e-12);
+    let th = (c1[(0, 0)] + c2[(0, 0)]) / 0.81;
+    assert!((d.covariance[(2, 2)] - th).abs() < 1e-9 * th.max(1.0));
+}
+
+#[test]
+fn door_pose_jacobian_matches_finite_differences() {
+    let jamb = |x: f64, y: f64| Jamb {
+        position: Vector2::new(x, y),
+        covariance: Matrix2::identity() * 1e-4,
+        z_min: 0.0,
+        z_max: 2.0,
+        segment: 0,
+    };
+    let (r, l) = (jamb(4.0, -0.3), jamb(4.3, 0.55));
+    let (p, _) = door_pose(&r, &l);
+    let h = 1e-6;
+    let mut j = nalgebra::SMatrix::<f64, 3, 4>::zeros();
+    for k in 0..4 {
+        let (mut rp, mut lp, mut rm, mut lm) = (r, l, r, l);
+        if k < 2 {
+            rp.position[k] += h;
+            rm.position[k] -= h;
+        } else {
+            lp.position[k - 2] += h;
+            lm.position[k - 2] -= h;
+        }
+        let d = door_pose(&rp, &lp).0.difference(&door_pose(&rm, &lm).0) / (2.0 * h);
+        j.set_column(k, &d);
+    }
+    let c = nalgebra::Matrix4::identity() * 1e-4;
+    let (_, p0) = door_pose(&r, &l);
+    assert!(((j * c * j.transpose()) - p0).amax() < 1e-9);
+    // The normal points away from the robot.
+    assert!(p.theta.cos() * p.x + p.theta.sin() * p.y > 0.0);
+}
+
+#[test]
+fn a_bottom_segment_means_closed() {
+    let mut lines = door_lines();
+    lines.push((v(5.0, -0.44, 0.01), v(5.0, 0.44, 0.01)));
+    let r = find(&crafted(&lines));
+    assert_eq!(r.doors.len(), 1);
+    assert_eq!(r.doors[0].state, DoorState::Closed);
+    assert!(
+        r.rejected
+            .iter()
+            .any(|x| x.reason.to_string().starts_with("closed: bottom segment"))
+    );
+}
+
+#[test]
+fn unrelated_verticals_and_a_wide_pair_are_rejected_with_reasons() {
+    // Two verticals at door width without a lintel, a pair 1.6 m apart with one, and a
+    // horizontal line seen through the door (farther) that must not act as a lintel.
+    let lines = vec![
+        (v(4.0, 1.5, 0.1), v(4.0, 1.5, 1.9)),
+        (v(4.0, 2.4, 0.1), v(4.0, 2.4, 1.9)),
+        (v(6.0, -2.8, 0.1), v(6.0, -2.8, 1.95)),
+        (v(6.0, -1.2, 0.1), v(6.0, -1.2, 1.95)),
+        (v(6.0, -2.75, 2.0), v(6.0, -1.25, 2.0)),
+        (v(7.5, 1.6, 2.45), v(7.5, 2.3, 2.45)),
+    ];
+    let r = find(&crafted(&lines));
+    assert!(r.doors.is_empty(), "{:?}", r.doors);
+    let text: Vec<String> = r.rejected.iter().map(|x| x.to_string()).collect();
+    assert!(text.iter().any(|t| t.contains("no lintel")), "{text:?}");
+    assert!(
+        text.iter()
+            .any(|t| t.contains("1.60 m wide outside 0.70-1.10 m")),
+        "{text:?}"
+    );
+}
+
+fn render_triplet(scene: &DoorScene, seed: u64) -> Vec<Vec<u8>> {
+    let rig = rig();
+    let quads = scene.quads();
+    (0..3)
+        .map(|i| {
+            let imaging = Imaging {
+                seed: seed * 3 + i as u64,
+                ..Imaging::default()
+            };
+            render(&rig.cameras[i], &quads, &imaging)
+        })
+        .collect()
+}
+
+fn detect(scene: &DoorScene, seed: u64) -> Detection {
+    let imgs = render_triplet(scene, seed);
+    let mut det = DoorDetector::new(&rig(), &VisionConfig::default()).unwrap();
+    det.detect([&imgs[0], &imgs[1], &imgs[2]]).unwrap()
+}
+
+#[test]
+fn the_detector_finds_a_rendered_door() {
+    // 4 m ahead, 0.2 m left, turned 10 degrees: the trim face (the jambs) is 2 mm in front
+    // of the wall plane.
+    let truth = Pose2::new(4.0, 0.2, 10f64.to_radians());
+    let scene = DoorScene::new(truth, 0.9, true);
+    let d = detect(&scene, 1);
+    let door = d.door.unwrap_or_else(|| panic!("{:?}", d.rejected));
+    let err = door.pose.difference(&truth);
+    let (s, c) = truth.theta.sin_cos();
+    let depth = err.x * c + err.y * s;
+    let lateral = -err.x * s + err.y * c;
+    assert!(depth.abs() < 0.03 && lateral.abs() < 0.015, "{err}");
+    assert!(err.z.abs() < 0.05, "{err}");
+    assert!((door.width_m - 0.9).abs() < 0.03);
+    assert!(geometry::is_covariance(&door.covariance, 1e-9));
+}
+
+#[test]
+fn the_detector_reports_a_closed_door_and_none_open() {
+    let scene = DoorScene::new(Pose2::new(3.5, -0.3, 0.0), 0.85, false);
+    let d = detect(&scene, 2);
+    assert!(d.door.is_none(), "{:?}", d.door);
+    assert_eq!(d.doors.first().map(|d| d.state), Some(DoorState::Closed));
+}
+
+#[test]
+fn wrong_image_sizes_are_errors() {
+    let mut det = DoorDetector::new(&rig(), &VisionConfig::default()).unwrap();
+    let img = vec![0u8; 640 * 480];
+    let short = vec![0u8; 10];
+    let e = det.detect([&img, &short, &img]).unwrap_err();
+    assert!(e.to_string().contains("image 1"), "{e}");
+    let d = det.detect([&img, &img, &img]).unwrap();
+    assert!(d.door.is_none() && d.segments == [0, 0, 0]);
+}
+
+/// `cargo test -p vision --release -- --ignored --nocapture evaluation`: accuracy and NEES of
+/// `P0` over rendered doors (the figures quoted in lib.rs).
+#[test]
+#[ignore]
+fn evaluation() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let uni = |rng: &mut ChaCha8Rng, a: f64, b: f64| a + (b - a) * rand::Rng::random::<f64>(rng);
+    let (mut found, mut total, mut nees, mut depth, mut lateral) = (0, 0, 0.0, vec![], vec![]);
+    for seed in 0..60 {
+        let range = uni(&mut rng, 2.5, 8.0);
+        let bearing = uni(&mut rng, -0.2, 0.2);
+        let theta = bearing + uni(&mut rng, -0.4, 0.4);
+        let width = uni(&mut rng, 0.8, 1.0);
+        let truth = Pose2::new(range * bearing.cos(), range * bearing.sin(), theta);
+        let d = detect(&DoorScene::new(truth, width, true), seed);
+        total += 1;
+        let Some(door) = d.door else {
+            println!(
+                "{seed}: range {range:.1} missed: {:?}",
+                d.rejected.first().map(|r| r.to_string())
+            );
+            continue;
+        };
+        found += 1;
+        // The trim face is 2 mm in front of the wall plane.
+        let truth_face = truth.compose(&Pose2::new(-0.002, 0.0, 0.0));
+        let e = door.pose.difference(&truth_face);
+        let (s, c) = truth.theta.sin_cos();
+        depth.push(((e.x * c + e.y * s).abs(), range));
+        lateral.push(((-e.x * s + e.y * c).abs(), range));
+        let inv = door.covariance.try_inverse().unwrap();
+        let n = (e.transpose() * inv * e)[0];
+        nees += n;
+        println!(
+            "{seed}: range {range:.1} err depth {:+.3} lat {:+.3} th {:+.3}  sd {:.3} {:.3} {:.3} nees {n:.1}",
+            e.x * c + e.y * s,
+            -e.x * s + e.y * c,
+            e.z,
+            door.covariance[(0, 0)].sqrt(),
+            door.covariance[(1, 1)].sqrt(),
+            door.covariance[(2, 2)].sqrt()
+        );
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    };
+    let mut d5: Vec<f64> = depth.iter().filter(|x| x.1 <= 5.0).map(|x| x.0).collect();
+    let mut l5: Vec<f64> = lateral.iter().filter(|x| x.1 <= 5.0).map(|x| x.0).collect();
+    println!(
+        "found {found}/{total}; within 5 m: median depth {:.3} m, lateral {:.3} m; mean NEES {:.2}",
+        median(&mut d5),
+        median(&mut l5),
+        nees / found as f64
+    );
+}

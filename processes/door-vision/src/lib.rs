@@ -1,0 +1,225 @@
+//! `door-vision`: the trinocular door detector as a process (DESIGN.md sections 1, 3 and 5;
+//! the paper's section 3).
+//!
+//! Reads `camera/trinocular` ([`TrinocularFrame`], 1 Hz from camera-capture) and, for every
+//! frame, runs [`vision::DoorDetector`] (segments in each image, trinocular matching, 3D
+//! segments, the door pattern) with the rig of `--cameras` (deploy/config/cameras.toml: the
+//! rig the frames were taken with). Writes `door/vision` ([`DoorObservation`]) per frame:
+//! - the best open door: its pose in the robot frame at the frame's exposure time
+//!   (`header.stamp_ns`), `P0`, its width, `state = Open`, `source = Vision`. door-relocation
+//!   takes it as `x0, P0`, compensating the robot's motion since the exposure with odometry;
+//! - no open door: `source = None` (door-relocation keeps what it has).
+//!
+//! Every frame logs one line with what was found and what was rejected and why (a pair too
+//! wide, no lintel, a closed door...), and the heartbeat counts frames, doors and rejections.
+//! The trace carries the frame's stamps plus this stage's `received` and `published`.
+//!
+//! Missed deadline (no frame for `frame_deadline_ms`): counted, the heartbeat says degraded;
+//! nothing is published (door-relocation's estimate simply goes on with odometry and laser).
+//! Invalid frames are dropped by the subscriber, logged and counted (`bad_input`).
+#![forbid(unsafe_code)]
+
+use anyhow::anyhow;
+use geometry::camera::{Rig, RigConfig};
+use ipc_types::{
+    DoorObservation, DoorSource, DoorState, Pose, ProcessState, Stage, Topic, TraceEvent,
+    TrinocularFrame,
+};
+use runtime::{Context, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::time::Duration;
+use vision::{Detection, DoorDetector, VisionConfig};
+
+/// The process name: the node, the heartbeat, the state folder.
+pub const PROCESS: &str = "door-vision";
+
+/// `deploy/config/door-vision.toml`. Every key is optional; the defaults are documented on each
+/// field and in [`vision::VisionConfig`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// A frame must arrive within this, or the missed deadline is counted and the heartbeat
+    /// says degraded (default 3000 ms: three frame periods at 1 Hz).
+    pub frame_deadline_ms: u64,
+    /// The detector (segments, matching, door pattern).
+    pub vision: VisionConfig,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            frame_deadline_ms: 3000,
+            vision: VisionConfig::default(),
+        }
+    }
+}
+
+/// A config value that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    #[error("frame_deadline_ms: must be 100 to 60000")]
+    Deadline,
+    #[error("vision: {0}")]
+    Vision(#[from] vision::VisionConfigError),
+}
+
+impl Config {
+    pub fn validate(self) -> Result<Self, ConfigError> {
+        if !(100..=60_000).contains(&self.frame_deadline_ms) {
+            return Err(ConfigError::Deadline);
+        }
+        let vision = self.vision.validate()?;
+        Ok(Config { vision, ..self })
+    }
+
+    pub fn frame_deadline(&self) -> Duration {
+        Duration::from_millis(self.frame_deadline_ms)
+    }
+}
+
+/// The rig of `--cameras`, or the shipped one.
+pub fn load_rig(path: Option<&Path>) -> anyhow::Result<Rig> {
+    let cfg: RigConfig = match path {
+        Some(p) => runtime::config::load(p)?,
+        None => RigConfig::standard(),
+    };
+    let shown = path.map_or_else(|| "<standard rig>".to_owned(), |p| p.display().to_string());
+    cfg.validate()
+        .map_err(|e| anyhow!("camera rig {shown}: {e}"))
+}
+
+/// Writes one frame's outcome into a loaned `door/vision` sample.
+fn fill(out: &mut DoorObservation, frame: &TrinocularFrame, received_ns: u64, d: &Detection) {
+    out.header.continue_trace(&frame.header);
+    out.header
+        .stamp(Stage::DoorVision, TraceEvent::Received, received_ns);
+    out.header.stamp_ns = frame.header.stamp_ns;
+    match &d.door {
+        Some(door) => {
+            out.door_in_robot = Pose::new(door.pose.x, door.pose.y, door.pose.theta);
+            // Row-major, and symmetric to the last bit (validate() checks it).
+            let p = (door.covariance + door.covariance.transpose()) * 0.5;
+            out.covariance.copy_from_slice(p.transpose().as_slice());
+            out.width_m = door.width_m;
+            out.state = DoorState::Open as u8;
+            out.source = DoorSource::Vision as u8;
+        }
+        None => {
+            out.state = DoorState::Unknown as u8;
+            out.source = DoorSource::None as u8;
+        }
+    }
+}
+
+/// One line on what a frame gave.
+fn describe(d: &Detection) -> String {
+    let found = match &d.door {
+        Some(door) => format!(
+            "open door {:.2} m wide at ({:.2}, {:.2}) m, {:.1} deg",
+            door.width_m,
+            door.pose.x,
+            door.pose.y,
+            door.pose.theta.to_degrees()
+        ),
+        None => "no open door".to_owned(),
+    };
+    let rejected: Vec<String> = d.rejected.iter().map(ToString::to_string).collect();
+    format!(
+        "{found}; segments {:?}, 3D {}, rejected {}: [{}]",
+        d.segments,
+        d.segments_3d,
+        d.pattern.rejected,
+        rejected.join("; ")
+    )
+}
+
+/// Runs the process until SIGTERM/SIGINT (see the crate documentation).
+pub fn run(cfg: Config, rig: Rig, namespace: Namespace, shutdown: Shutdown) -> anyhow::Result<()> {
+    let ctx = Context::new(namespace, PROCESS, Some(Stage::DoorVision), shutdown)?;
+    let frames = Subscriber::<TrinocularFrame>::new(&ctx)?;
+    let mut doors = Publisher::<DoorObservation>::new(&ctx)?;
+    let mut health = Health::new(&ctx)?;
+    let mut detector =
+        DoorDetector::new(&rig, &cfg.vision).map_err(|e| anyhow!("vision config: {e}"))?;
+    let waitset = ctx.waitset()?;
+    let guard = waitset
+        .attach_deadline(frames.listener(), cfg.frame_deadline())
+        .map_err(|e| anyhow!("attaching {} to the WaitSet: {e:?}", frames.service()))?;
+    health.ready()?;
+    tracing::info!(namespace = %ctx.namespace(), deadline_ms = cfg.frame_deadline_ms, "door-vision running");
+
+    while !ctx.shutdown().requested() {
+        let mut missed = false;
+        wait_once(&waitset, Health::PERIOD, |id| {
+            missed |= id.has_missed_deadline(&guard);
+        })?;
+        // Only the newest frame matters: an older one would give an older door.
+        let mut got = false;
+        if let Some(frame) = frames.latest()? {
+            got = true;
+            let received_ns = clock::now_ns();
+            let frame = frame.payload();
+            let images = [
+                &frame.image[0][..],
+                &frame.image[1][..],
+                &frame.image[2][..],
+            ];
+            match detector.detect(images) {
+                Ok(d) => {
+                    doors.send(|o| fill(o, frame, received_ns, &d))?;
+                    health.count("frames", 1);
+                    health.count("doors", u64::from(d.door.is_some()));
+                    health.count("rejected", d.pattern.rejected as u64);
+                    tracing::info!(frame = frame.frame_index, "{}", describe(&d));
+                    health.set_state(ProcessState::Running, "");
+                }
+                Err(e) => {
+                    health.count("bad_input", 1);
+                    tracing::warn!(reason = %e, "frame not usable");
+                }
+            }
+        }
+        if missed && !got {
+            health.missed_deadline(TrinocularFrame::SERVICE);
+            health.set_state(
+                ProcessState::Degraded,
+                &format!(
+                    "no {} within {} ms",
+                    TrinocularFrame::SERVICE,
+                    cfg.frame_deadline_ms
+                ),
+            );
+        }
+        health.set_counter("invalid_frames", frames.invalid());
+        health.tick()?;
+    }
+    health.stopping("SIGTERM or SIGINT")?;
+    tracing::info!(
+        frames = health.counter("frames"),
+        doors = health.counter("doors"),
+        "door-vision stopped"
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_a_bad_deadline_is_named() {
+        Config::default().validate().unwrap();
+        let bad = Config {
+            frame_deadline_ms: 5,
+            ..Config::default()
+        };
+        assert!(
+            bad.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("frame_deadline_ms")
+        );
+    }
+}
