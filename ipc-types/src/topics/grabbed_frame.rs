@@ -37,7 +37,7 @@ topic!(
         history: 1,
         subscriber_buffer: 2,
         max_publishers: 1,
-        max_subscribers: 4,
+        max_subscribers: 8,
         max_loans: 1,
     }
 );

@@ -10,8 +10,9 @@
 //!   takes it as `x0, P0`, compensating the robot's motion since the exposure with odometry;
 //! - no open door: `source = None` (door-relocation keeps what it has).
 //!
-//! Every frame logs one line with what was found and what was rejected and why (a pair too
-//! wide, no lintel, a closed door...), and the heartbeat counts frames, doors and rejections.
+//! Every frame logs one line (info) with what was found and the rejected jamb pairs counted by
+//! reason (a pair too wide, no lintel, a closed door...), and each rejection with its numbers at
+//! debug (`RUST_LOG=door_vision=debug`); the heartbeat counts frames, doors and rejections.
 //! The trace carries the frame's stamps plus this stage's `received` and `published`.
 //!
 //! Missed deadline (no frame for `frame_deadline_ms`): counted, the heartbeat says degraded;
@@ -29,7 +30,7 @@ use runtime::{Context, Health, Namespace, Publisher, Shutdown, Subscriber, clock
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::time::Duration;
-use vision::{Detection, DoorDetector, VisionConfig};
+use vision::{Detection, DoorDetector, Rejection, VisionConfig};
 
 /// The process name: the node, the heartbeat, the state folder.
 pub const PROCESS: &str = "door-vision";
@@ -112,7 +113,7 @@ fn fill(out: &mut DoorObservation, frame: &TrinocularFrame, received_ns: u64, d:
     }
 }
 
-/// One line on what a frame gave.
+/// One line on what a frame gave: the door (or none) and the rejected pairs counted by reason.
 fn describe(d: &Detection) -> String {
     let found = match &d.door {
         Some(door) => format!(
@@ -124,14 +125,33 @@ fn describe(d: &Detection) -> String {
         ),
         None => "no open door".to_owned(),
     };
-    let rejected: Vec<String> = d.rejected.iter().map(ToString::to_string).collect();
+    let mut reasons: Vec<(&'static str, usize)> = Vec::new();
+    for r in &d.rejected {
+        let kind = reason_kind(&r.reason);
+        match reasons.iter_mut().find(|(k, _)| *k == kind) {
+            Some((_, n)) => *n += 1,
+            None => reasons.push((kind, 1)),
+        }
+    }
+    let reasons: Vec<String> = reasons.iter().map(|(k, n)| format!("{k} {n}")).collect();
     format!(
-        "{found}; segments {:?}, 3D {}, rejected {}: [{}]",
+        "{found}; segments {:?}, 3D {}, pairs rejected {} ({})",
         d.segments,
         d.segments_3d,
         d.pattern.rejected,
-        rejected.join("; ")
+        reasons.join(", ")
     )
+}
+
+fn reason_kind(r: &Rejection) -> &'static str {
+    match r {
+        Rejection::Width { .. } => "width",
+        Rejection::Oblique { .. } => "oblique",
+        Rejection::NoLintel { .. } => "no lintel",
+        Rejection::JambTops { .. } => "jamb tops",
+        Rejection::Closed { .. } => "closed",
+        Rejection::Duplicate => "duplicate",
+    }
 }
 
 /// Runs the process until SIGTERM/SIGINT (see the crate documentation).
@@ -172,6 +192,9 @@ pub fn run(cfg: Config, rig: Rig, namespace: Namespace, shutdown: Shutdown) -> a
                     health.count("doors", u64::from(d.door.is_some()));
                     health.count("rejected", d.pattern.rejected as u64);
                     tracing::info!(frame = frame.frame_index, "{}", describe(&d));
+                    for r in &d.rejected {
+                        tracing::debug!(frame = frame.frame_index, "rejected {r}");
+                    }
                     health.set_state(ProcessState::Running, "");
                 }
                 Err(e) => {

@@ -15,6 +15,10 @@ pub struct EchoArgs {
     /// One JSON object per line, every field included; otherwise a readable dump.
     #[arg(long)]
     pub json: bool,
+    /// Receive (and validate) every sample but print nothing until the end, then one line with
+    /// the count: a subscriber for load tests (e.g. scripts/latency-scale.sh).
+    #[arg(long, conflicts_with = "json")]
+    pub quiet: bool,
     /// Give up (exit 1) when no sample arrived for this many seconds.
     #[arg(long, value_name = "SECONDS")]
     pub timeout: Option<f64>,
@@ -48,6 +52,16 @@ fn echo<T: Topic + ToJson>(ctx: &Context, args: &EchoArgs) -> Result<()> {
     let mut last = Instant::now();
     while !ctx.shutdown().requested() {
         while let Some(sample) = sub.receive()? {
+            printed += 1;
+            last = Instant::now();
+            if args.quiet {
+                // Taken from its queue and validated (by the Subscriber): the load a
+                // subscriber puts on the publishers, without the cost of printing.
+                if args.count.is_some_and(|n| printed >= n) {
+                    break;
+                }
+                continue;
+            }
             let value = sample.payload().to_json();
             if args.json {
                 serde_json::to_writer(&mut out, &value)?;
@@ -56,11 +70,12 @@ fn echo<T: Topic + ToJson>(ctx: &Context, args: &EchoArgs) -> Result<()> {
                 writeln!(out, "--- {full}\n{}", serde_json::to_string_pretty(&value)?)?;
             }
             out.flush().context("writing to stdout")?;
-            printed += 1;
-            last = Instant::now();
             if args.count.is_some_and(|n| printed >= n) {
                 return Ok(());
             }
+        }
+        if args.quiet && args.count.is_some_and(|n| printed >= n) {
+            break;
         }
         if let Some(t) = timeout
             && last.elapsed() > t
@@ -68,6 +83,9 @@ fn echo<T: Topic + ToJson>(ctx: &Context, args: &EchoArgs) -> Result<()> {
             bail!("no sample on {full} for {:.1} s", t.as_secs_f64());
         }
         wait_once(&waitset, Duration::from_millis(100), |_| {})?;
+    }
+    if args.quiet {
+        writeln!(out, "{full}: {printed} samples")?;
     }
     Ok(())
 }
