@@ -317,3 +317,49 @@ fn bad_arguments_fail_with_one_line() {
     assert_eq!(code, Some(2));
     assert!(err.contains("invalid namespace"), "{err}");
 }
+
+/// `--quiet` takes every sample and prints only the count at the end.
+#[test]
+fn quiet_echo_counts_the_samples() {
+    let ctx = Context::new(
+        unique_namespace("quiet"),
+        "fixture",
+        None,
+        Shutdown::manual(),
+    )
+    .unwrap();
+    let mut publisher = Publisher::<Odometry>::new(&ctx).unwrap();
+    let child = Command::new(env!("CARGO_BIN_EXE_robotctl"))
+        .args([
+            "--namespace",
+            ctx.namespace().as_str(),
+            "echo",
+            Odometry::SERVICE,
+        ])
+        .args(["--quiet", "--count", "3", "--timeout", "30"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let watchdog = Instant::now();
+    while topic_ports::<Odometry>(&ctx)
+        .unwrap()
+        .is_none_or(|(_, subs)| subs == 0)
+    {
+        assert!(
+            watchdog.elapsed() < Duration::from_secs(30),
+            "robotctl never subscribed"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    for k in 0..3 {
+        publisher.send(|s| Odometry::fill(s, k)).unwrap();
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(
+        text.trim_end(),
+        format!("{}: 3 samples", ctx.namespace().service(Odometry::SERVICE))
+    );
+}
