@@ -119,6 +119,12 @@ pub struct NavConfig {
     pub stuck_force_min: f64,
     /// ...for this long (2 s).
     pub stuck_force_s: f64,
+    /// Also stuck after turning this much (3 rad, about half a revolution, counted in absolute
+    /// value) without progress: the field's dithering next to an obstacle, where it points
+    /// back, the robot turns round, the obstacle drops out of the forward-weighted field, the
+    /// robot turns back... Turning in place is where odometry drifts most (a 2% wheelbase error
+    /// is 7 degrees per revolution), so the door estimate pays for every useless turn.
+    pub stuck_turn_rad: f64,
 
     // --- wall following ----------------------------------------------------------------------
     /// Gap kept to the followed obstacle (0.3 m).
@@ -131,10 +137,12 @@ pub struct NavConfig {
     pub wall_range_m: f64,
     /// Minimum time in wall following before it may be left (1.0 s).
     pub wall_min_s: f64,
-    /// Leave when this much closer (0.2 m) to the target than where following started...
+    /// Leave when driving straight at the target through the free way the laser shows would
+    /// bring the robot this much closer (0.2 m) than it has been since following started
+    /// (DistBug)...
     pub leave_margin_m: f64,
-    /// ...and the corridor toward the target is free over this length (1.0 m, or the distance
-    /// to the target if shorter).
+    /// ...and that free way is at least this long (1.0 m, or the distance to the target if
+    /// shorter).
     pub free_check_m: f64,
     /// Give up following after the wall has been lost this long (4 s).
     pub wall_lost_s: f64,
@@ -187,6 +195,7 @@ impl Default for NavConfig {
             stuck_progress_m: 0.15,
             stuck_force_min: 0.08,
             stuck_force_s: 2.0,
+            stuck_turn_rad: 3.0,
 
             wall_gap_m: 0.3,
             wall_gain_radpm: 3.0,
@@ -246,6 +255,7 @@ impl NavConfig {
             ("stuck_window_s", self.stuck_window_s),
             ("stuck_progress_m", self.stuck_progress_m),
             ("stuck_force_s", self.stuck_force_s),
+            ("stuck_turn_rad", self.stuck_turn_rad),
             ("wall_gap_m", self.wall_gap_m),
             ("wall_gain_radpm", self.wall_gain_radpm),
             ("wall_speed_mps", self.wall_speed_mps),

@@ -38,11 +38,15 @@
 //!   would push the robot back out of the door; the sideways part centres it between the jambs.
 //!   The swept-corridor speed bound still stops it for anything really in the way.
 //! - [`Mode::WallFollow`], entered when the stuck detector fires (best distance to the target not
-//!   improved by `stuck_progress_m` in `stuck_window_s`, or resultant force below
-//!   `stuck_force_min` for `stuck_force_s`): follows the boundary of the nearest obstacle at
-//!   `wall_gap_m`, until the Bug-style leave condition holds (closer to the target than where
-//!   following started by `leave_margin_m`, and the straight corridor toward it is free), the
-//!   wall is lost, or a timeout (the next follow then takes the other side).
+//!   improved by `stuck_progress_m` in `stuck_window_s`, resultant force below
+//!   `stuck_force_min` for `stuck_force_s`, or `stuck_turn_rad` of measured rotation without
+//!   progress, the field's dithering): follows the boundary of the obstacle on the follow side
+//!   at `wall_gap_m` (in the middle of a passage narrower than twice that), never the one on the
+//!   other side. The side is where the laser shows the blocking obstacle ends nearest to the
+//!   target's direction. It is left by the DistBug condition (the free travel `F` toward the
+//!   target, within the laser's view, would bring the robot `leave_margin_m` closer than it has
+//!   been since following started, and at least `free_check_m` is free), when the wall is lost,
+//!   or after a timeout (the next follow then takes the other side).
 //! - [`Mode::Reached`] within `goal_tolerance_m` of the goal: brake to zero and stay there until
 //!   [`Navigator::reset`].
 //! - Missing input: no target, or a non-finite one, gives [`Mode::Stopped`] (brake to zero within

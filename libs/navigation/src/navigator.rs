@@ -2,18 +2,37 @@
 //! stuck detector and the velocity limits.
 
 use crate::config::NavConfig;
-use crate::obstacles::{MAX_REPORTED_M, Obstacles, corridor_free};
+use crate::obstacles::{MAX_REPORTED_M, Obstacles, corridor_travel};
 use geometry::{Pose2, wrap_angle};
 use nalgebra::Vector2;
-use std::f64::consts::{FRAC_PI_3, PI};
+use std::f64::consts::{FRAC_PI_2, FRAC_PI_6, PI};
 
 /// The door corridor, where passing may start or continue, begins this far before the approach
 /// point on the door axis.
 const CORRIDOR_BEFORE_APPROACH_M: f64 = 0.5;
 
 /// Extra half-width of the corridor that must be free toward the target to leave the wall,
-/// beyond the one of the swept footprint: leaving only to be stuck again at once wastes time.
-const LEAVE_CORRIDOR_MARGIN_M: f64 = 0.03;
+/// beyond the one of the swept footprint (0.2 m: a 1.04 m wide way). Leaving only to be stuck
+/// again at once wastes time: the potential field does not drive through a passage much
+/// narrower than that (the repulsion of both sides holds it back), the wall follower does, in
+/// its middle.
+const LEAVE_CORRIDOR_MARGIN_M: f64 = 0.2;
+
+/// The side search of a new wall follow: directions every 5 degrees on both sides of the
+/// target's, out to 135 degrees from the heading (the laser's field of view)...
+const SIDE_SEARCH_STEP_RAD: f64 = 5.0 * PI / 180.0;
+const SIDE_SEARCH_STEPS: u32 = 36;
+const SIDE_SEARCH_MAX_RAD: f64 = 135.0 * PI / 180.0;
+/// ...in which the footprint must be able to travel this far (1.5 m) to count as a way round.
+const SIDE_FREE_M: f64 = 1.5;
+
+/// Wall following is left only toward a target within this angle of the heading (90 degrees):
+/// the free way toward it must have been seen, and the laser is blind behind.
+const LEAVE_MAX_BEARING_RAD: f64 = FRAC_PI_2;
+
+/// Wall following follows obstacles on its side and up to this angle beyond straight ahead
+/// (30 degrees), so a wall across the way (a concave corner) is followed too.
+const WALL_AHEAD_RAD: f64 = FRAC_PI_6;
 
 /// When the followed wall is lost, the robot searches for it on an arc toward the follow side at
 /// this fraction of the wall-following speed...
@@ -126,10 +145,13 @@ pub enum Reason {
     WallTimeout = 12,
     /// The goal is within tolerance.
     GoalReached = 13,
+    /// The robot turned `stuck_turn_rad` without progress (dithering at a potential-field
+    /// minimum).
+    StuckTurning = 14,
 }
 
 impl Reason {
-    pub const ALL: [Reason; 14] = [
+    pub const ALL: [Reason; 15] = [
         Reason::Tracking,
         Reason::NoTarget,
         Reason::InvalidTarget,
@@ -144,6 +166,7 @@ impl Reason {
         Reason::WallLost,
         Reason::WallTimeout,
         Reason::GoalReached,
+        Reason::StuckTurning,
     ];
 
     /// The reason of a `#[repr(u8)]` value.
@@ -167,6 +190,7 @@ impl Reason {
             Reason::WallLost => "wall_lost",
             Reason::WallTimeout => "wall_timeout",
             Reason::GoalReached => "goal_reached",
+            Reason::StuckTurning => "stuck_turning",
         }
     }
 }
@@ -321,6 +345,8 @@ struct Progress {
     best: f64,
     t_best: f64,
     small_force_since: Option<f64>,
+    /// Rotation (rad, absolute) since the last progress.
+    turned: f64,
 }
 
 impl Progress {
@@ -329,13 +355,27 @@ impl Progress {
             best: dist,
             t_best: now,
             small_force_since: None,
+            turned: 0.0,
         }
     }
 
-    fn update(&mut self, now: f64, dist: f64, force: f64, cfg: &NavConfig) -> Option<Reason> {
+    /// `force` is the resultant's magnitude, `turned` the rotation of the last cycle (rad).
+    fn update(
+        &mut self,
+        now: f64,
+        dist: f64,
+        force: f64,
+        turned: f64,
+        cfg: &NavConfig,
+    ) -> Option<Reason> {
         if dist < self.best - cfg.stuck_progress_m {
             self.best = dist;
             self.t_best = now;
+            self.turned = 0.0;
+        }
+        self.turned += turned.abs();
+        if self.turned >= cfg.stuck_turn_rad {
+            return Some(Reason::StuckTurning);
         }
         if force < cfg.stuck_force_min {
             let since = *self.small_force_since.get_or_insert(now);
@@ -352,8 +392,9 @@ impl Progress {
 #[derive(Debug, Clone, Copy)]
 struct Follow {
     side: Side,
-    /// Distance to the target when following started (the Bug "hit point").
-    d_hit: f64,
+    /// Smallest distance to the target since following started (starts at the Bug "hit
+    /// point"): the DistBug `d_min` of the leave condition.
+    d_min: f64,
     t_start: f64,
     lost_since: Option<f64>,
 }
@@ -467,7 +508,8 @@ impl Navigator {
             return self.stop(dt, Reason::GoalReached, diag);
         }
 
-        let reason = self.transition(now, &plan, inputs.obstacles);
+        let turned = finite_or_zero(inputs.measured_w) * dt;
+        let reason = self.transition(now, turned, &plan, inputs.obstacles);
         // A transition may need obstacles farther out than the bins hold (into wall following).
         let reach = self.reach_gap();
         if reach > self.obstacles.reach_gap {
@@ -529,13 +571,20 @@ impl Navigator {
     }
 
     /// Mode machine. Returns the reason of a transition taken this cycle, or `Tracking`.
-    fn transition(&mut self, now: f64, plan: &Plan, points: &[Vector2<f64>]) -> Reason {
+    /// `turned` is the rotation measured by odometry over the last cycle (rad).
+    fn transition(
+        &mut self,
+        now: f64,
+        turned: f64,
+        plan: &Plan,
+        points: &[Vector2<f64>],
+    ) -> Reason {
         let cfg = &self.cfg;
         let field_dist = plan.field_target().norm();
         match self.mode {
             Mode::Stopped | Mode::Reached => {
                 self.enter(Mode::GoToApproach, now, field_dist);
-                self.transition(now, plan, points)
+                self.transition(now, turned, plan, points)
             }
             Mode::GoToApproach => {
                 if let Some(door) = plan.door {
@@ -559,15 +608,18 @@ impl Navigator {
                 }
                 let force = self.field(plan);
                 let force_mag = (force.f_att + force.f_rep).norm();
-                if let Some(why) = self.progress.update(now, field_dist, force_mag, cfg) {
+                if let Some(why) = self
+                    .progress
+                    .update(now, field_dist, force_mag, turned, cfg)
+                {
                     let side = self
                         .next_side
                         .take()
-                        .unwrap_or_else(|| self.pick_side(plan));
+                        .unwrap_or_else(|| self.pick_side(plan, points));
                     self.enter(Mode::WallFollow, now, field_dist);
                     self.follow = Some(Follow {
                         side,
-                        d_hit: field_dist,
+                        d_min: field_dist,
                         t_start: now,
                         lost_since: None,
                     });
@@ -587,9 +639,9 @@ impl Navigator {
                     return Reason::LostDoorAxis;
                 }
                 // Force magnitude plays no part here: the carrot keeps it near 1.
-                if let Some(why) = self
-                    .progress
-                    .update(now, plan.goal.norm(), f64::INFINITY, cfg)
+                if let Some(why) =
+                    self.progress
+                        .update(now, plan.goal.norm(), f64::INFINITY, 0.0, cfg)
                 {
                     self.enter(Mode::GoToApproach, now, field_dist);
                     return why;
@@ -597,11 +649,14 @@ impl Navigator {
                 Reason::Tracking
             }
             Mode::WallFollow => {
-                let Some(follow) = self.follow else {
+                let Some(mut follow) = self.follow else {
                     self.enter(Mode::GoToApproach, now, field_dist);
                     return Reason::Tracking;
                 };
                 let elapsed = now - follow.t_start;
+                let d_min = follow.d_min;
+                follow.d_min = d_min.min(field_dist);
+                self.follow = Some(follow);
                 let why = if elapsed >= cfg.wall_timeout_s {
                     self.next_side = Some(follow.side.other());
                     Some(Reason::WallTimeout)
@@ -611,8 +666,7 @@ impl Navigator {
                 {
                     Some(Reason::WallLost)
                 } else if elapsed >= cfg.wall_min_s
-                    && field_dist < follow.d_hit - cfg.leave_margin_m
-                    && self.target_free(plan.field_target(), points)
+                    && self.may_leave(plan.field_target(), d_min, points)
                 {
                     Some(Reason::TargetFree)
                 } else {
@@ -636,29 +690,68 @@ impl Navigator {
         }
     }
 
-    /// Straight corridor toward `target` free of points over `free_check_m` (or less if the
-    /// target is closer)?
-    fn target_free(&self, target: Vector2<f64>, points: &[Vector2<f64>]) -> bool {
+    /// The DistBug leave condition (Kamon and Rivlin): with `F` the free travel of the
+    /// footprint straight toward the target (what the laser shows is free, up to the target),
+    /// leave the wall when `d - F <= d_min - leave_margin_m`, i.e. when driving straight at
+    /// the target would bring the robot closer than it has been since following started, and
+    /// at least `free_check_m` (or the whole way, if shorter) is free.
+    ///
+    /// Plain Bug leaving (closer than the hit point, only the next metre checked) misses the
+    /// way out whenever the hit point itself was the closest point of the loop the follower
+    /// runs (a potential-field minimum usually is): the robot then circles the room. Looking as
+    /// far as the sensors see toward the target, as DistBug does, leaves at the first place
+    /// from which the way to the target is really open.
+    fn may_leave(&self, target: Vector2<f64>, d_min: f64, points: &[Vector2<f64>]) -> bool {
         let cfg = &self.cfg;
         let dist = target.norm();
         if dist < 1e-9 {
             return true;
         }
-        corridor_free(
+        // Only where the laser looks: its 270 degrees leave a blind sector behind, where "no
+        // point" means "not seen", not "free".
+        if target.y.atan2(target.x).abs() > LEAVE_MAX_BEARING_RAD {
+            return false;
+        }
+        let free = corridor_travel(
             points,
             target / dist,
-            dist.min(cfg.free_check_m),
+            dist,
             cfg.robot_radius_m + cfg.front_margin_m + LEAVE_CORRIDOR_MARGIN_M,
-            cfg.robot_radius_m,
-        )
+        );
+        free >= dist.min(cfg.free_check_m) && dist - free <= d_min - cfg.leave_margin_m
     }
 
-    /// Side for a new wall follow: keep the obstacle on the side away from the target, so the
-    /// first turn goes toward it; if the target is nearly straight ahead, turn toward the side
-    /// with more room.
-    fn pick_side(&self, plan: &Plan) -> Side {
+    /// Side for a new wall follow. First, as the laser shows it: the direction nearest to the
+    /// target's, on either side, in which the footprint can travel `SIDE_FREE_M` (or the whole
+    /// way to the target): the blocking obstacle ends on that side, so going round it there is
+    /// the shorter way (a row of cabinets ending against a wall on one side and leaving a gap on
+    /// the other must be followed toward the gap, not round the room). Turning left means
+    /// keeping the obstacle on the right. Failing that: keep the obstacle on the side away from
+    /// the target, so the first turn goes toward it; if the target is nearly straight ahead,
+    /// turn toward the side with more room.
+    fn pick_side(&self, plan: &Plan, points: &[Vector2<f64>]) -> Side {
+        let cfg = &self.cfg;
         let t = plan.field_target();
         let bearing = t.y.atan2(t.x);
+        let need = t.norm().min(SIDE_FREE_M);
+        let half_width = cfg.robot_radius_m + cfg.front_margin_m + LEAVE_CORRIDOR_MARGIN_M;
+        let free = |a: f64| {
+            // Only where the laser looks (see `may_leave`).
+            let a = wrap_angle(a);
+            a.abs() <= SIDE_SEARCH_MAX_RAD
+                && corridor_travel(points, Vector2::new(a.cos(), a.sin()), need, half_width) >= need
+        };
+        for k in 1..=SIDE_SEARCH_STEPS {
+            let delta = f64::from(k) * SIDE_SEARCH_STEP_RAD;
+            match (free(bearing + delta), free(bearing - delta)) {
+                (true, false) => return Side::Right,
+                (false, true) => return Side::Left,
+                _ => {}
+            }
+            if free(bearing + delta) {
+                break;
+            }
+        }
         if bearing.abs() > 0.2 && bearing.abs() < PI - 0.2 {
             return if bearing > 0.0 {
                 Side::Right
@@ -769,27 +862,43 @@ impl Navigator {
         let Some(mut follow) = self.follow else {
             return self.stopped_desired();
         };
-        // The followed obstacle is on the follow side or ahead; what is behind on the other
-        // side (e.g. the opposite wall of a corridor) is not ours.
-        let nearest = match follow.side {
-            Side::Right => self
-                .obstacles
-                .nearest_where(cfg.wall_range_m, |a| a <= FRAC_PI_3),
-            Side::Left => self
-                .obstacles
-                .nearest_where(cfg.wall_range_m, |a| a >= -FRAC_PI_3),
-        };
+        // The followed obstacle is on the follow side or nearly straight ahead (a concave
+        // corner). What is on the other side is not ours: in a passage narrower than twice the
+        // wall gap the opposite wall is as near as the followed one, and a follower that takes
+        // the nearest point anywhere hops over to it and turns back the way it came.
         let turn = match follow.side {
             Side::Right => 1.0,
             Side::Left => -1.0,
         };
+        // Angles measured toward the follow side (positive = on it). What is ahead is followed
+        // only when it blocks (nearer than half the wall gap and than the side obstacle):
+        // rounding a convex corner into a passage with a wall ahead across it, the corner is
+        // ours, not that wall (the stopping-distance bound keeps the robot off it anyway).
+        let side = self
+            .obstacles
+            .nearest_where(cfg.wall_range_m, |a| -turn * a >= 0.0);
+        let ahead = self.obstacles.nearest_where(0.5 * cfg.wall_gap_m, |a| {
+            (-turn * a) < 0.0 && -turn * a >= -WALL_AHEAD_RAD
+        });
+        let nearest = match (side, ahead) {
+            (Some(s), Some(a)) if a.gap < s.gap => Some(a),
+            (None, a) => a,
+            (s, _) => s,
+        };
+        let opposite = self.obstacles.nearest_where(cfg.wall_range_m, |a| {
+            -turn * a < -WALL_AHEAD_RAD && -turn * a > -(PI - WALL_AHEAD_RAD)
+        });
         let d = match nearest {
             Some(bin) => {
                 follow.lost_since = None;
                 let n = bin.point / bin.range;
                 // Tangent: the normal turned by +90 deg (obstacle on the right) or -90 deg.
                 let t = Vector2::new(-n.y, n.x) * turn;
-                let beta = (cfg.wall_gain_radpm * (bin.gap - cfg.wall_gap_m)).clamp(-1.0, 1.0);
+                // In a passage narrower than twice the wall gap, keep to its middle.
+                let gap_goal = opposite.map_or(cfg.wall_gap_m, |o| {
+                    cfg.wall_gap_m.min(0.5 * (bin.gap + o.gap.max(0.0)))
+                });
+                let beta = (cfg.wall_gain_radpm * (bin.gap - gap_goal)).clamp(-1.0, 1.0);
                 let u = t * beta.cos() + n * beta.sin();
                 let mut d = self.drive(u, cfg.wall_speed_mps, u * (bin.range.max(0.5)));
                 d.f_att = u;
@@ -946,7 +1055,7 @@ mod tests {
             assert_eq!(Reason::from_u8(r as u8), Some(r));
         }
         assert_eq!(Mode::from_u8(5), None);
-        assert_eq!(Reason::from_u8(14), None);
+        assert_eq!(Reason::from_u8(15), None);
         let names: std::collections::HashSet<_> = Reason::ALL.iter().map(|r| r.as_str()).collect();
         assert_eq!(names.len(), Reason::ALL.len());
     }

@@ -178,22 +178,25 @@ fn bin_centre(i: usize) -> f64 {
     -PI + (i as f64 + 0.5) * (2.0 * PI / BINS as f64)
 }
 
-/// True when no point lies in the corridor of half-width `half_width` from the robot centre
-/// along `dir` (unit), over `length` plus the robot radius (so the footprint at the end of the
-/// corridor is free too).
-pub(crate) fn corridor_free(
+/// How far a circle of radius `half_width` can move from the robot centre along `dir` (unit)
+/// before it touches a point, capped at `max`. 0 when a point already lies inside it, ahead.
+pub(crate) fn corridor_travel(
     points: &[Vector2<f64>],
     dir: Vector2<f64>,
-    length: f64,
+    max: f64,
     half_width: f64,
-    radius: f64,
-) -> bool {
-    let reach = length + radius;
-    !points.iter().any(|p| {
+) -> f64 {
+    let hw_sq = half_width * half_width;
+    let mut travel = max;
+    for p in points {
         let along = p.x * dir.x + p.y * dir.y;
         let across = p.y * dir.x - p.x * dir.y;
-        along > 0.0 && along < reach && across.abs() < half_width
-    })
+        let across_sq = across * across;
+        if along > 0.0 && across_sq < hw_sq {
+            travel = travel.min((along - (hw_sq - across_sq).sqrt()).max(0.0));
+        }
+    }
+    travel.max(0.0)
 }
 
 /// `atan2` to about 1e-5 rad, a few times cheaper than the libm one; only used to pick bins.
@@ -277,35 +280,27 @@ mod tests {
     }
 
     #[test]
-    fn corridor_sees_points_in_the_way_only() {
+    fn corridor_travel_is_the_swept_circle() {
         let dir = Vector2::new(0.0, 1.0);
-        assert!(!corridor_free(
-            &[Vector2::new(0.1, 0.8)],
-            dir,
-            1.0,
-            0.35,
-            0.3
-        ));
-        assert!(corridor_free(
-            &[Vector2::new(0.5, 0.8)],
-            dir,
-            1.0,
-            0.35,
-            0.3
-        ));
-        assert!(corridor_free(
-            &[Vector2::new(0.0, -0.8)],
-            dir,
-            1.0,
-            0.35,
-            0.3
-        ));
-        assert!(corridor_free(
-            &[Vector2::new(0.0, 1.5)],
-            dir,
-            1.0,
-            0.35,
-            0.3
-        ));
+        // Hand-computed: a point 0.2 m off the axis touches the 0.35 m circle after
+        // 0.8 - sqrt(0.35^2 - 0.2^2).
+        let t = corridor_travel(&[Vector2::new(0.2, 0.8)], dir, 5.0, 0.35);
+        assert!(
+            (t - (0.8 - (0.35f64 * 0.35 - 0.04).sqrt())).abs() < 1e-12,
+            "{t}"
+        );
+        // Off the corridor, behind, or beyond the cap: the cap.
+        for p in [
+            Vector2::new(0.5, 0.8),
+            Vector2::new(0.0, -0.8),
+            Vector2::new(0.0, 6.0),
+        ] {
+            assert_eq!(corridor_travel(&[p], dir, 5.0, 0.35), 5.0);
+        }
+        // Already inside, ahead: 0.
+        assert_eq!(
+            corridor_travel(&[Vector2::new(0.0, 0.1)], dir, 5.0, 0.35),
+            0.0
+        );
     }
 }

@@ -15,8 +15,9 @@ pub use trial::{TrialConfig, TrialRecord, run_trial};
 
 #[derive(Debug, clap::Args)]
 pub struct ExperimentArgs {
-    /// World file (deploy/worlds/*.toml); repeat for several worlds.
-    #[arg(long, value_name = "FILE", required = true)]
+    /// World file (deploy/worlds/*.toml), or a folder meaning every `*.toml` in it (sorted by
+    /// name); repeat for several. Several worlds print one row each and a total.
+    #[arg(long, value_name = "FILE|DIR", required = true)]
     pub world: Vec<PathBuf>,
     /// Trials per world, seeds `first-seed .. first-seed + seeds`.
     #[arg(long, default_value_t = 20)]
@@ -79,6 +80,35 @@ pub fn summarize(records: &[TrialRecord]) -> Summary {
     }
 }
 
+/// The world files named by `--world`: files as given, folders expanded to their `*.toml` files
+/// sorted by name (not recursive).
+pub fn world_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    let mut files = Vec::new();
+    for path in paths {
+        if !path.is_dir() {
+            files.push(path.clone());
+            continue;
+        }
+        let mut found = Vec::new();
+        for entry in
+            std::fs::read_dir(path).with_context(|| format!("reading {}", path.display()))?
+        {
+            let p = entry
+                .with_context(|| format!("reading {}", path.display()))?
+                .path();
+            if p.is_file() && p.extension().is_some_and(|e| e == "toml") {
+                found.push(p);
+            }
+        }
+        if found.is_empty() {
+            bail!("{}: no *.toml world file in this folder", path.display());
+        }
+        found.sort();
+        files.extend(found);
+    }
+    Ok(files)
+}
+
 pub fn run(args: &ExperimentArgs) -> Result<()> {
     if args.seeds == 0 {
         bail!("--seeds must be at least 1");
@@ -97,7 +127,8 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         )),
         None => None,
     };
-    let total = args.seeds * args.world.len() as u64;
+    let worlds = world_files(&args.world)?;
+    let total = args.seeds * worlds.len() as u64;
     let bar = ProgressBar::new(total).with_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} trials, {eta} left")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
@@ -117,7 +148,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         "NEES"
     );
     let mut rows = Vec::new();
-    for path in &args.world {
+    for path in &worlds {
         let world = sim::World::load(path).map_err(|e| anyhow::anyhow!("{e}"))?;
         let mut records = Vec::new();
         for seed in args.first_seed..args.first_seed + args.seeds {
@@ -136,8 +167,8 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         all.extend(records);
     }
     bar.finish_and_clear();
-    if args.world.len() > 1 {
-        rows.push(("all".into(), summarize(&all)));
+    if worlds.len() > 1 {
+        rows.push((format!("all ({} worlds)", worlds.len()), summarize(&all)));
     }
     for (name, s) in &rows {
         println!(
@@ -166,7 +197,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         out.flush()?;
     }
     if let Some(svg) = &args.plot {
-        let world = sim::World::load(&args.world[0]).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let world = sim::World::load(&worlds[0]).map_err(|e| anyhow::anyhow!("{e}"))?;
         let with = run_trial(
             &world,
             args.first_seed,

@@ -1,0 +1,91 @@
+//! The benchmark worlds in the test suite: every world file in deploy/worlds parses and has a
+//! valid vision start, and a short Monte-Carlo run over the whole set (two seeds per world)
+//! passes the door in at least 90% of the trials without a collision. The full figure (50 seeds
+//! per world, at least 95%) is `robotctl experiment --world deploy/worlds --seeds 50`.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use robotctl::experiment::{TrialConfig, run_trial, summarize, world_files};
+use std::path::{Path, PathBuf};
+
+fn worlds_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/worlds")
+}
+
+/// The folder expands to every world file, sorted; each parses, its target door is 0.8-1.0 m
+/// wide and its start sees it (the trial initialises the door estimate from vision there).
+#[test]
+fn every_world_file_parses_and_starts() {
+    let files = world_files(&[worlds_dir()]).unwrap();
+    assert!(files.len() >= 20, "{} worlds", files.len());
+    let mut sorted = files.clone();
+    sorted.sort();
+    assert_eq!(files, sorted);
+    let mut names = std::collections::HashSet::new();
+    for path in &files {
+        let w = sim::World::load(path).unwrap_or_else(|e| panic!("{e}"));
+        assert!(
+            names.insert(w.name().to_owned()),
+            "duplicate name {}",
+            w.name()
+        );
+        let width = w.target().width;
+        assert!(
+            (0.8 - 1e-9..=1.0 + 1e-9).contains(&width),
+            "{}: door {width}",
+            path.display()
+        );
+        let text = std::fs::read_to_string(path).unwrap();
+        assert!(
+            text.lines().next().is_some_and(|l| l.starts_with("# ")),
+            "{}: the first line must say what the world tests",
+            path.display()
+        );
+        // A one-second trial: the door is in view from the start.
+        let cfg = TrialConfig {
+            time_limit_s: 1.0,
+            ..TrialConfig::default()
+        };
+        run_trial(&w, 1, &cfg).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    }
+}
+
+/// Two seeds on every world, with relocation: at least 90% success, no collision.
+#[test]
+fn short_monte_carlo_over_the_benchmark_worlds() {
+    let worlds: Vec<_> = world_files(&[worlds_dir()])
+        .unwrap()
+        .iter()
+        .map(|p| sim::World::load(p).unwrap())
+        .collect();
+    let cfg = TrialConfig::default();
+    // Two threads: the debug build is slow and the machine has two cores.
+    let (even, odd): (Vec<_>, Vec<_>) = worlds.iter().enumerate().partition(|(i, _)| i % 2 == 0);
+    let run = |set: Vec<(usize, &sim::World)>| {
+        let mut records = Vec::new();
+        for (_, w) in set {
+            for seed in 1..=2 {
+                let r = run_trial(w, seed, &cfg).unwrap();
+                if !r.success {
+                    eprintln!("{} seed {seed}: {} ({})", w.name(), r.final_mode, r.time_s);
+                }
+                records.push(r);
+            }
+        }
+        records
+    };
+    let records = std::thread::scope(|s| {
+        let a = s.spawn(|| run(even));
+        let mut b = run(odd);
+        b.extend(a.join().unwrap());
+        b
+    });
+    let sum = summarize(&records);
+    assert_eq!(sum.collisions, 0, "{sum:?}");
+    assert!(
+        10 * sum.success >= 9 * sum.trials,
+        "{} of {} trials passed: {sum:?}",
+        sum.success,
+        sum.trials
+    );
+}
