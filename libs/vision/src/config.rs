@@ -46,8 +46,11 @@ pub struct VisionConfig {
     /// Standard deviation of the image noise, gray levels (default 2.0, the camera's and the
     /// renderer's). Every covariance starts from it.
     pub pixel_noise_sigma: f64,
-    /// Factor on every propagated covariance (default 1.0). Calibrate it with the NEES of `P0`
-    /// over a Monte-Carlo run: a mean NEES of 3 (3 dof) means honest.
+    /// Factor on every propagated covariance (default 1.35). Calibrate it with the NEES of `P0`
+    /// over a Monte-Carlo run: a mean NEES of 3 (3 dof) means honest. 1.35 is `robotctl
+    /// vision-eval` on the `libs/sim` renderer, where the per-jamb NEES was 1.3x its 2 dof
+    /// uniformly from 1.5 to 6.5 m (the shape of the propagated covariance over distance is
+    /// right; only its level was low).
     pub covariance_scale: f64,
     /// Probability of every Mahalanobis gate (default 0.99; 0.90, 0.95, 0.99 or 0.999, the
     /// levels `geometry::chi2` tabulates).
@@ -61,7 +64,7 @@ impl Default for VisionConfig {
     fn default() -> Self {
         VisionConfig {
             pixel_noise_sigma: 2.0,
-            covariance_scale: 1.0,
+            covariance_scale: 1.35,
             gate_probability: 0.99,
             segments: SegmentConfig::default(),
             matching: MatchingConfig::default(),
@@ -191,8 +194,10 @@ pub struct DoorConfig {
     pub bottom_max_height_m: f64,
     /// ... when it covers this fraction of the width (default 0.5).
     pub bottom_min_coverage: f64,
-    /// Added to each jamb's floor position, one sigma per axis: which edge of the trim the
-    /// segment is, the frame's own imperfection (default 0.01 m).
+    /// Added to each jamb's floor position, one sigma per axis: the frame's own imperfection
+    /// (default 0: the renderer's frames are exact, and the propagated covariance alone is
+    /// consistent there; 0.01 m made the near NEES 0.01-0.1). Which edge of the frame a jamb
+    /// is, is resolved (or its ambiguity added to `P0`) by the casing logic, not by this.
     pub jamb_model_sigma_m: f64,
     /// Doors whose normal is more than this from the line of sight are not accepted (default
     /// 75 deg): the far jamb is then hidden by the near one.
@@ -200,6 +205,12 @@ pub struct DoorConfig {
     /// Two door candidates whose centres are closer than this are the same door (trim edges);
     /// the narrowest pair is kept (default 0.3 m).
     pub same_door_m: f64,
+    /// A vertical on the door line 2 cm to this far outside a jamb is the outer edge of the
+    /// frame's casing (default 0.2 m) ...
+    pub casing_max_m: f64,
+    /// ... and the casing's top must end at least this far above the opening's for the two
+    /// kinds of edge to be told apart by their tops (default 0.03 m).
+    pub casing_top_min_m: f64,
     /// At most this many rejected candidates are listed in a detection (default 32).
     pub max_rejections: usize,
 }
@@ -221,9 +232,11 @@ impl Default for DoorConfig {
             lintel_min_coverage: 0.5,
             bottom_max_height_m: 0.25,
             bottom_min_coverage: 0.5,
-            jamb_model_sigma_m: 0.01,
+            jamb_model_sigma_m: 0.0,
             max_view_angle_deg: 75.0,
             same_door_m: 0.3,
+            casing_max_m: 0.2,
+            casing_top_min_m: 0.03,
             max_rejections: 32,
         }
     }
@@ -341,6 +354,14 @@ impl VisionConfig {
         check(v < 90.0, "door.max_view_angle_deg", "must be below 90")?;
         finite("door.same_door_m", g.same_door_m)?;
         check(g.same_door_m >= 0.0, "door.same_door_m", "must be >= 0")?;
+        let c = finite("door.casing_max_m", g.casing_max_m)?;
+        check(c > 0.02, "door.casing_max_m", "must exceed 0.02")?;
+        finite("door.casing_top_min_m", g.casing_top_min_m)?;
+        check(
+            g.casing_top_min_m >= 0.0,
+            "door.casing_top_min_m",
+            "must be >= 0",
+        )?;
         Ok(self)
     }
 

@@ -73,8 +73,42 @@ pub struct Door {
     /// Fraction of the width covered by bottom segments (closed when large).
     pub bottom_coverage: f64,
     pub state: DoorState,
-    /// The jambs, right then left as the robot sees them.
+    /// Which edges of the frame the pose comes from.
+    pub edges: DoorEdges,
+    /// The edges the pose was computed from, right then left as the robot sees them (the
+    /// casing's outer edges when `edges` is [`DoorEdges::Casing`]).
     pub jambs: [Jamb; 2],
+}
+
+/// Which vertical edges of a door frame give the door's pose.
+///
+/// A frame has two edges per side: the opening's (the jamb proper, against what is seen through
+/// the door) and the casing's outer edge (against the wall). The opening's edge can vanish when
+/// the background happens to match the casing; the casing's rarely does. Pairing an opening edge
+/// with the other side's casing edge would shift the centre by half the casing width.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DoorEdges {
+    /// Both opening edges (or one edge per side, of indistinguishable kinds).
+    Opening,
+    /// One opening edge was not seen: both casing edges, symmetric about the same centre.
+    Casing,
+    /// One side shows a single edge that cannot be told opening or casing: the pose is the
+    /// moment-matched mixture of the two pairings, `P0` includes their spread.
+    Ambiguous,
+}
+
+impl Door {
+    /// How far the door is from the course of a robot pointed at its exit, rad: the bearing
+    /// of its centre plus half the angle between the line of sight and its normal,
+    /// `|bearing| + |view| / 2`. The detector reports the open door with the least (see
+    /// [`crate::Detection::door`]). The bearing says how directly the robot is pointed at the
+    /// door; the view angle how squarely it faces it. The view counts half: the navigator
+    /// turns onto the normal progressively on its way to the approach point, while a side
+    /// opening seen edge-on (a doorway in a side wall) is not the exit the robot is pointed at.
+    pub fn selection_cost_rad(&self) -> f64 {
+        let bearing = self.pose.y.atan2(self.pose.x);
+        bearing.abs() + 0.5 * geometry::wrap_angle(self.pose.theta - bearing).abs()
+    }
 }
 
 /// Why a pair of jambs is not a door.
@@ -163,7 +197,7 @@ pub struct PatternStats {
 /// The doors and rejections of one run.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct PatternResult {
-    /// Open doors first, nearest first; then closed doors, nearest first.
+    /// Open doors first, then closed doors, each by [`Door::selection_cost_rad`].
     pub doors: Vec<Door>,
     pub rejected: Vec<Rejected>,
     pub stats: PatternStats,
@@ -186,6 +220,9 @@ struct PlaneLine {
 /// A camera pair tells heights on a plane apart only if its baseline has a component across
 /// the door's horizontal direction at least this large (sine of the angle).
 const HEIGHT_PAIR_MIN_SINE: f64 = 0.5;
+
+/// Two parallel edges closer than this along the door line are one edge, not a casing's two.
+const CASING_MIN_M: f64 = 0.02;
 
 /// Vertical 3D segments shorter than this are not even jamb fragments.
 const MIN_FRAGMENT_M: f64 = 0.15;
@@ -290,10 +327,10 @@ impl DoorPattern {
                 (xy_block(&clo) + xy_block(&chi)) * 0.25,
             ),
         };
-        let model = self.cfg.jamb_model_sigma_m.powi(2);
+        // The model tolerance is added once the fragments are fused (it is common to them).
         Some(Jamb {
             position,
-            covariance: cov + Matrix2::identity() * model,
+            covariance: cov,
             z_min: lo.z,
             z_max: hi.z,
             segment: index,
@@ -320,6 +357,10 @@ impl DoorPattern {
         }
         let min_len = self.cfg.min_jamb_length_m;
         self.verticals.retain(|j| j.z_max - j.z_min >= min_len);
+        let model = Matrix2::identity() * self.cfg.jamb_model_sigma_m.powi(2);
+        for j in self.verticals.iter_mut() {
+            j.covariance += model;
+        }
         out.stats.verticals = self.verticals.len();
 
         for i in 0..self.verticals.len() {
@@ -353,14 +394,14 @@ impl DoorPattern {
                 out.doors.push(d);
             }
         }
+        for k in 0..out.doors.len() {
+            out.doors[k] = self.resolve_edges(out.doors[k]);
+        }
         out.doors.sort_by(|a, b| {
             let open = |d: &Door| u8::from(d.state != DoorState::Open);
-            open(a).cmp(&open(b)).then(
-                a.pose
-                    .position()
-                    .norm()
-                    .total_cmp(&b.pose.position().norm()),
-            )
+            open(a)
+                .cmp(&open(b))
+                .then(a.selection_cost_rad().total_cmp(&b.selection_cost_rad()))
         });
         out
     }
@@ -376,21 +417,148 @@ impl DoorPattern {
         }
     }
 
-    /// Merges a vertical into a kept one at the same place (fragments), or keeps it.
+    /// Merges a vertical into a kept one at the same place (fragments of one edge), or keeps
+    /// it. The fragments' noises are independent: the merged position is their
+    /// information-weighted mean (the gate allows the model tolerance on top).
     fn add_vertical(&mut self, j: Jamb) {
+        let model = Matrix2::identity() * (2.0 * self.cfg.jamb_model_sigma_m.powi(2));
         for k in self.verticals.iter_mut() {
             let d = j.position - k.position;
-            let s = j.covariance + k.covariance;
+            let s = j.covariance + k.covariance + model;
             let same = s
                 .try_inverse()
                 .is_some_and(|i| (d.transpose() * i * d)[0] <= self.gates.chi2_2);
             if same {
+                if let (Some(ik), Some(ij)) =
+                    (k.covariance.try_inverse(), j.covariance.try_inverse())
+                    && let Some(cov) = (ik + ij).try_inverse()
+                {
+                    k.position = cov * (ik * k.position + ij * j.position);
+                    k.covariance = (cov + cov.transpose()) * 0.5;
+                }
                 k.z_min = k.z_min.min(j.z_min);
                 k.z_max = k.z_max.max(j.z_max);
                 return;
             }
         }
         self.verticals.push(j);
+    }
+
+    /// The casing's outer edge of jamb `j`: another vertical on the door line (within the
+    /// plane gate), `casing_min_m..casing_max_m` beyond `j` in direction `outward`.
+    fn casing_edge(&self, j: &Jamb, outward: Vector2<f64>, normal: Vector2<f64>) -> Option<Jamb> {
+        let (lo, hi) = (CASING_MIN_M, self.cfg.casing_max_m);
+        self.verticals
+            .iter()
+            .filter_map(|v| {
+                let r = v.position - j.position;
+                let s = r.dot(&outward);
+                let var = (normal.transpose() * (v.covariance + j.covariance) * normal)[0]
+                    + self.cfg.plane_sigma_m.powi(2);
+                let on_line = r.dot(&normal).powi(2) <= self.gates.chi2_1 * var;
+                ((lo..=hi).contains(&s) && on_line).then_some((s, *v))
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .map(|(_, v)| v)
+    }
+
+    /// One edge per side: when their tops differ by `casing_top_min_m` or more, one is likely
+    /// the opening's and the other the casing's (whose top is higher by about the casing
+    /// width), and which side is which cannot be told apart from the pose's centre: the centre
+    /// is then uncertain along the door line by half the tops' difference, added to `P0`
+    /// (the mixture of "same kind" and "different kinds", moment-matched about the measured
+    /// centre).
+    fn single_edges(&self, d: Door, along: Vector2<f64>) -> Door {
+        let [right, left] = d.jambs;
+        let dz = (right.z_max - left.z_max).abs();
+        if dz < self.cfg.casing_top_min_m {
+            return d;
+        }
+        let half = 0.5 * dz.min(self.cfg.casing_max_m);
+        let mut covariance = d.covariance;
+        let extra = along * along.transpose() * half.powi(2);
+        let mut top = covariance.fixed_view_mut::<2, 2>(0, 0);
+        top += extra;
+        Door {
+            covariance,
+            edges: DoorEdges::Ambiguous,
+            ..d
+        }
+    }
+
+    /// Makes sure both sides of `d` use the same kind of frame edge (see [`DoorEdges`]).
+    ///
+    /// `d` is the narrowest pair at its place. If one side shows a casing edge outside its
+    /// jamb and the other side a single edge, that edge is either the opening's (its casing
+    /// edge unseen) or the casing's (its opening edge unseen). The casing's outer edge runs up
+    /// to the casing's top, above the opening's top: the lone edge is the casing's when its top
+    /// is nearer the other side's casing top than its opening top, the opening's when its top
+    /// is at the opening's. When the two tops on the other side are too close to tell
+    /// (`casing_top_min_m`), or the lone edge ends well below both, both pairings are kept as
+    /// a two-component mixture, moment-matched.
+    fn resolve_edges(&self, d: Door) -> Door {
+        let [right, left] = d.jambs;
+        let along = (left.position - right.position).normalize();
+        let normal = Vector2::new(d.pose.theta.cos(), d.pose.theta.sin());
+        let casing = (
+            self.casing_edge(&right, -along, normal),
+            self.casing_edge(&left, along, normal),
+        );
+        let (inner, outer, lone, right_has) = match casing {
+            (Some(o), None) => (right, o, left, true),
+            (None, Some(o)) => (left, o, right, false),
+            (None, None) => return self.single_edges(d, along),
+            (Some(_), Some(_)) => return d,
+        };
+        let pair = |side: Jamb| {
+            if right_has {
+                (side, lone)
+            } else {
+                (lone, side)
+            }
+        };
+        let casing_m = (outer.position - inner.position).norm();
+        let with_casing = |door: Door| {
+            let (r, l) = pair(outer);
+            let (pose, covariance) = door_pose(&r, &l);
+            Door {
+                pose,
+                covariance,
+                width_m: (l.position - r.position).norm() - 2.0 * casing_m,
+                edges: DoorEdges::Casing,
+                jambs: [r, l],
+                ..door
+            }
+        };
+        let gap = outer.z_max - inner.z_max;
+        if gap >= self.cfg.casing_top_min_m {
+            if lone.z_max > inner.z_max + 0.5 * gap {
+                return with_casing(d);
+            }
+            // A top well below the opening's says nothing: the edge may be cut (out of view,
+            // occluded, a background that matches the casing).
+            if lone.z_max >= inner.z_max - 0.25 * gap {
+                return d;
+            }
+        }
+        let c = with_casing(d);
+        let delta = Vector3::new(
+            c.pose.x - d.pose.x,
+            c.pose.y - d.pose.y,
+            geometry::wrap_angle(c.pose.theta - d.pose.theta),
+        );
+        let covariance = (d.covariance + c.covariance) * 0.5 + delta * delta.transpose() * 0.25;
+        Door {
+            pose: Pose2::new(
+                d.pose.x + 0.5 * delta.x,
+                d.pose.y + 0.5 * delta.y,
+                geometry::wrap_angle(d.pose.theta + 0.5 * delta.z),
+            ),
+            covariance,
+            width_m: 0.5 * (d.width_m + c.width_m),
+            edges: DoorEdges::Ambiguous,
+            ..d
+        }
     }
 
     /// The door frame of a pair: `(centre, along, normal, width)` with `along` from `a` to
@@ -559,6 +727,7 @@ impl DoorPattern {
             lintel_coverage: coverage,
             bottom_coverage: bottom,
             state,
+            edges: DoorEdges::Opening,
             jambs: [right, left],
         })
     }

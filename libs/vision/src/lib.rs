@@ -15,17 +15,17 @@
 //! 3. [`DoorPattern`]: vertical jambs at door width with a lintel over them (Mahalanobis gates
 //!    throughout); a bottom segment means closed; pose and `P0` from the jambs.
 //!
-//! Measured on the crate's own synthetic renders (`synth`: exact-area anti-aliasing, 0.7 px
-//! blur, noise sigma 2, edges of 8-45 gray levels; not yet the `libs/sim` renderer):
-//! - segments: fitted lines within 0.1 px of the true edges, bias below 0.02 px, endpoints
-//!   within 2.5 px; the propagated line sigma matches the Monte-Carlo spread (0.7-1.4);
-//! - `cargo test -p vision --release -- --ignored --nocapture evaluation` (60 open doors at
-//!   2.5-8 m, bearing +-11 deg, door turned +-23 deg off the line of sight): 46/60 found, all
-//!   of those closer than 5.5 m; within 5 m median depth error 2 mm, lateral below 1 mm; the
-//!   mean NEES of `P0` is 0.1-1 near (the 1 cm jamb model sigma dominates) but 17 overall,
-//!   driven by far oblique doors whose jamb pair mixes trim edges (theta off by 0.1-0.3 rad);
-//! - `cargo bench -p vision`: full detection 18.5 ms median, 35 ms p99 per triplet on one
-//!   (shared) core, almost all of it segment detection.
+//! Door frames have two vertical edges per side (the opening's and the casing's outer edge);
+//! [`DoorEdges`] records which pair gave the pose: a lone edge on one side is classified by its
+//! top, or the ambiguity is added to `P0`. Fragments of one edge are fused by information.
+//!
+//! Measured with `robotctl vision-eval` on the `libs/sim` renderer (paper-room, 200 views):
+//! 98.8 % of the fully visible views detected (100 % within 5 m), 0.5 % false doors, median
+//! depth / lateral error 1 mm / below 1 mm within 5 m, mean NEES of `P0` 3.0 within 5 m and
+//! 3.5 at 5-8 m. On the other worlds of `deploy/worlds/` the mean NEES is dominated by a few
+//! views pairing the opening's edge of one side with the casing's of the other (a 3.5 cm
+//! centre error against a millimetre `P0`). `cargo bench -p vision`: full detection 7.9 ms
+//! median, 12 ms p99 per rendered paper-room triplet, on one (shared) core.
 //!
 //! Pure: no I/O, no clock, no iceoryx2. Images of the wrong size are an error, never a panic;
 //! each call is independent, so a missed frame is simply no observation.
@@ -45,7 +45,8 @@ pub use config::{
     DoorConfig, Gates, MatchingConfig, SegmentConfig, VisionConfig, VisionConfigError,
 };
 pub use door::{
-    Door, DoorPattern, DoorState, Jamb, PatternResult, PatternStats, Rejected, Rejection, door_pose,
+    Door, DoorEdges, DoorPattern, DoorState, Jamb, PatternResult, PatternStats, Rejected,
+    Rejection, door_pose,
 };
 pub use segments::{PROFILE_CORRELATION, Segment2, SegmentDetector};
 pub use stereo::{Matrix6, Segment3, TrinocularMatcher, triangulate_pair};
@@ -68,9 +69,14 @@ pub enum VisionError {
 /// The result of one triplet.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Detection {
-    /// The best open door (the nearest), if any.
+    /// The best open door, if any: the one nearest the course of a robot pointed at its exit
+    /// ([`Door::selection_cost_rad`]: its bearing plus half its view angle). Not the nearest:
+    /// a side doorway near the robot would win over the exit ahead. Two identical doors side by
+    /// side in one wall, the robot pointed between them, cannot be told apart by any rule
+    /// without a prior on the exit's direction: the more central one is reported.
     pub door: Option<Door>,
-    /// Every door pattern found: open doors first, nearest first, then closed ones.
+    /// Every door pattern found: open doors first, then closed ones, each by
+    /// [`Door::selection_cost_rad`].
     pub doors: Vec<Door>,
     /// Pairs of jambs that are not doors, with the reason (at most `door.max_rejections`).
     pub rejected: Vec<Rejected>,

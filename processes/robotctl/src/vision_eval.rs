@@ -26,9 +26,13 @@ use sim::World;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
-/// A reported door this close to the target door's centre is the target door.
-pub const MATCH_RADIUS_M: f64 = 0.5;
-/// The distances at which views are drawn.
+/// A reported door this close to the target door's centre is the target door. Any door-width
+/// pair that shares one edge with the target lies within 0.2 m of its centre; a report farther
+/// off puts a jamb across the path of a 0.6 m robot through a 0.8-0.9 m door, so it is not the
+/// door it can pass (0.5 m until this was found to count such reports as detections).
+pub const MATCH_RADIUS_M: f64 = 0.2;
+/// The distances at which views are drawn, from the rig's centre to the door's (the report's
+/// distance bands use the same distance).
 pub const DISTANCE_M: (f64, f64) = (1.5, 8.0);
 /// Distance bands of the report.
 const BANDS: [(f64, f64); 3] = [(1.5, 3.0), (3.0, 5.0), (5.0, 8.0)];
@@ -74,8 +78,26 @@ pub struct ViewRecord {
     pub lateral_error_m: f64,
     pub angle_error_rad: f64,
     pub nees: f64,
-    /// Why the detector rejected candidates (first few), for diagnosis.
+    /// The target door in the robot frame, `(x, y, phi)`.
+    pub truth_in_robot: [f64; 3],
+    /// Every door pattern the detector found, the reported one first when there is one.
+    pub doors: Vec<DoorRecord>,
+    /// Why the detector rejected candidates (first few, the informative reasons before the
+    /// width test's), for diagnosis.
     pub rejected: Vec<String>,
+}
+
+/// A door pattern found in a view.
+#[derive(Debug, Clone, Serialize)]
+pub struct DoorRecord {
+    /// `(x, y, phi)` in the robot frame.
+    pub pose: [f64; 3],
+    pub width_m: f64,
+    pub open: bool,
+    /// Which frame edges gave the pose: `opening`, `casing` or `ambiguous`.
+    pub edges: String,
+    /// The jambs' floor positions, right then left, robot frame.
+    pub jambs: [[f64; 2]; 2],
 }
 
 /// The figures of a set of views.
@@ -178,8 +200,8 @@ fn clear_2d(world: &World, a: Vector2<f64>, b: Vector2<f64>) -> bool {
     })
 }
 
-/// Draws a robot pose with the target door in view: on the room side of the door, 1.5-8 m
-/// from it, within 60 degrees of its normal, heading at the door within 15 degrees, clear of
+/// Draws a robot pose with the target door in view: on the room side of the door, the rig
+/// 1.5-8 m from it, within 60 degrees of its normal, heading at the door within 15 degrees, clear of
 /// obstacles, with a clear line of sight from the rig to the door centre.
 pub fn draw_view<R: Rng + ?Sized>(world: &World, rig: &Rig, rng: &mut R) -> Option<Pose2> {
     let door = world.target().pose;
@@ -198,6 +220,12 @@ pub fn draw_view<R: Rng + ?Sized>(world: &World, rig: &Rig, rng: &mut R) -> Opti
             continue;
         }
         let cam = robot.transform_point(Vector2::new(rig_centre.x, rig_centre.y));
+        // `d` is measured from the robot's centre; the rig sits ahead of it. Without this check
+        // views at 1.4-1.5 m were drawn, outside every distance band of the report.
+        let range = (door.position() - cam).norm();
+        if !(DISTANCE_M.0..DISTANCE_M.1).contains(&range) {
+            continue;
+        }
         if !clear_2d(world, cam, door.position()) {
             continue;
         }
@@ -292,12 +320,29 @@ fn evaluate_view(
         lateral_error_m: f64::NAN,
         angle_error_rad: f64::NAN,
         nees: f64::NAN,
-        rejected: detection
-            .rejected
+        truth_in_robot: [truth.x, truth.y, truth.theta],
+        doors: detection
+            .doors
             .iter()
-            .take(8)
-            .map(|r| r.to_string())
+            .map(|d| DoorRecord {
+                pose: [d.pose.x, d.pose.y, d.pose.theta],
+                width_m: d.width_m,
+                open: d.state == vision::DoorState::Open,
+                edges: format!("{:?}", d.edges).to_lowercase(),
+                jambs: d.jambs.map(|j| [j.position.x, j.position.y]),
+            })
             .collect(),
+        rejected: {
+            let width = |r: &&vision::Rejected| matches!(r.reason, vision::Rejection::Width { .. });
+            let (wide, other): (Vec<&vision::Rejected>, Vec<&vision::Rejected>) =
+                detection.rejected.iter().partition(width);
+            other
+                .iter()
+                .chain(&wide)
+                .take(8)
+                .map(|r| r.to_string())
+                .collect()
+        },
     };
     if let Some(door) = &detection.door {
         if (door.pose.position() - truth.position()).norm() <= MATCH_RADIUS_M {

@@ -1,0 +1,83 @@
+//! `robotctl vision-eval` in the test suite (issue #7 item 7): a short run on paper-room with
+//! thresholds, and the `--json` records through the binary.
+//!
+//! What it proves: on views rendered by `libs/sim` the detector finds the exit door (not the
+//! decoy side doorway) in nearly every fully visible view, reports no wrong door, within a few
+//! centimetres, with a `P0` of the right size; and the JSON contract of DESIGN.md section 8
+//! holds. The thresholds leave margin over the measured figures (100 % detected, no false door,
+//! millimetre errors, mean NEES about 3 on 200 views) so that a small change of the renderer's
+//! random streams does not break the test, while a regression of the detector does.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn world_path() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../deploy/worlds/paper-room.toml")
+}
+
+#[test]
+fn paper_room_views_meet_the_detection_thresholds() {
+    let world = sim::World::load(world_path()).unwrap();
+    let rig = robotctl::vision_eval::load_rig(None).unwrap();
+    let cfg = robotctl::vision_eval::load_vision_config(None).unwrap();
+    let records = robotctl::vision_eval::evaluate(&world, &rig, &cfg, 3, 30, None).unwrap();
+    assert_eq!(records.len(), 30);
+    let s = robotctl::vision_eval::summarize(&records);
+    println!("{}", robotctl::vision_eval::table(&records));
+    assert!(s.fully_visible >= 6, "too few fully visible views: {s:?}");
+    assert!(
+        s.detected_visible as f64 >= 0.8 * s.fully_visible as f64,
+        "detection rate: {s:?}"
+    );
+    assert!(s.false_doors <= 1, "false doors: {s:?}");
+    assert!(s.median_depth_error_m.abs() <= 0.03, "depth error: {s:?}");
+    assert!(
+        s.median_lateral_error_m.abs() <= 0.01,
+        "lateral error: {s:?}"
+    );
+    // A consistent P0 gives 3 on average; a short run and a heavy tail allow a wide band,
+    // but not the 0.01-0.1 of an inflated P0 nor the hundreds of an overconfident one.
+    assert!(
+        (0.8..=10.0).contains(&s.mean_nees),
+        "mean NEES of P0: {s:?}"
+    );
+}
+
+#[test]
+fn the_json_records_carry_the_documented_fields() {
+    let dir = std::env::temp_dir().join(format!("vision-eval-json-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let json = dir.join("views.json");
+    let out = Command::new(env!("CARGO_BIN_EXE_robotctl"))
+        .args(["vision-eval", "--world"])
+        .arg(world_path())
+        .args(["--poses", "4", "--seed", "5", "--json"])
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("| within 5 m |"), "{stdout}");
+    let text = std::fs::read_to_string(&json).unwrap();
+    let records: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(records.len(), 4);
+    for r in &records {
+        let distance = r["distance_m"].as_f64().unwrap();
+        assert!((1.5..8.0).contains(&distance), "{r}");
+        let detected = r["detected"].as_bool().unwrap();
+        assert!(r["false_door"].is_boolean(), "{r}");
+        for key in ["depth_error_m", "lateral_error_m", "nees"] {
+            // Errors are numbers when detected; NaN serializes as null otherwise.
+            assert_eq!(r[key].is_f64(), detected, "{key} in {r}");
+        }
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
