@@ -68,15 +68,15 @@ fn positive(field: &'static str, value: f64) -> Result<f64, ConfigError> {
 /// walk: the same variance per metre or radian however the motion is cut, which is what wheel
 /// slip is (its variance grows with the distance each wheel rolls).
 ///
+/// This is the *white* part of the odometry error only. The systematic part (UMBmark `Eb`,
+/// `Ed`: a constant per robot, not white) is [`OdometryBias`], carried in the filter's state:
+/// a white term fitted to it is right over one interval only, and after a long stretch without
+/// a door sighting (turning in place, wall following) the heading error it leaves grows with
+/// the rotation while a white variance grows with its square root, so the filter becomes
+/// overconfident and gates the true door out (seeds 132 and 181 of paper-room did).
+///
 /// The defaults are derived from the simulated base (wheelbase `b` = 0.33 m, per-wheel slip
-/// `s` = 2e-5 m^2 per metre, UMBmark systematic errors `Ed` 0.2 % and `Eb` 2 % one sigma, drawn
-/// once per run); refit on the real base. A systematic error is not white: a 2 % wheelbase
-/// error makes the heading error 2 % of the net rotation. The filter is relocated at every
-/// planar scan (1 s) that sees the door, so the white term is matched to the variance the
-/// systematic error accumulates over one such interval at the worst case the navigator allows
-/// (the 1 rad/s turn-rate limit: 1 rad; 0.25 m at the average drive speed); longer gaps
-/// without a hole are then covered less well (the variance grows with the rotation, the true
-/// error with its square), which is the price of not estimating `Eb` in the state.
+/// `s` = 2e-5 m^2 per metre); refit on the real base.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OdometryNoise {
@@ -90,11 +90,9 @@ pub struct OdometryNoise {
     pub trans_per_trans: f64,
     /// m^2 per rad^2 of rotation (alpha4; default 0.01^2: 1 cm per radian).
     pub trans_per_rot: f64,
-    /// rad^2 per rad of rotation (default 4.6e-4): slip turning in place, `s / b` = 6.1e-5,
-    /// plus the wheelbase error over 1 rad, `0.02^2 * 1` = 4.0e-4.
+    /// rad^2 per rad of rotation (default 6.1e-5): slip turning in place, `s / b`.
     pub rot_walk_per_rad: f64,
-    /// rad^2 per metre of translation (default 3.76e-4): slip driving straight, `2 s / b^2` =
-    /// 3.67e-4, plus the wheel-diameter error over 0.25 m, `(0.002 / b)^2 * 0.25` = 0.9e-5.
+    /// rad^2 per metre of translation (default 3.67e-4): slip driving straight, `2 s / b^2`.
     pub rot_walk_per_m: f64,
     /// m^2 per metre of translation (default 1e-5: slip, `s / 2`).
     pub trans_walk_per_m: f64,
@@ -107,8 +105,8 @@ impl Default for OdometryNoise {
             rot_per_trans: 0.0,
             trans_per_trans: 0.03 * 0.03,
             trans_per_rot: 0.01 * 0.01,
-            rot_walk_per_rad: 4.6e-4,
-            rot_walk_per_m: 3.76e-4,
+            rot_walk_per_rad: 6.1e-5,
+            rot_walk_per_m: 3.67e-4,
             trans_walk_per_m: 1e-5,
         }
     }
@@ -196,6 +194,60 @@ impl OdometryNoise {
     }
 }
 
+/// The systematic odometry errors (UMBmark, Borenstein and Feng 1996), constant for a given
+/// base and carried in the door EKF's state as considered parameters (see [`crate::DoorEkf`]). With `Eb` the ratio of
+/// the true to the nominal wheelbase and `Ed` the ratio of the wheel diameters, an odometry
+/// increment of rotation `theta` and signed translation `trans` really turns
+///
+/// ```text
+/// theta_true = theta * (1 + rotation_scale) + trans * rotation_per_m
+/// rotation_scale = 1 / Eb - 1 ~ -(Eb - 1),   rotation_per_m = (Ed - 1) / b
+/// ```
+///
+/// (the translation errors they cause are second order). Both start at 0 with these standard
+/// deviations; the filter carries them so that the heading error they cause is correlated over
+/// time as it is in reality: after a net rotation `R` without a sighting its standard deviation
+/// is `rotation_scale_sigma * |R|`, not a random walk's `sqrt(R)`. Zero standard deviations
+/// remove them (the filter is then exactly the 3-state filter of DESIGN.md section 5).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OdometryBias {
+    /// One sigma of the rotation scale error (default 0.02: the simulated base's 2 % `Eb`).
+    pub rotation_scale_sigma: f64,
+    /// One sigma of the heading drift per metre driven, rad/m (default 0.00606: the simulated
+    /// base's 0.2 % `Ed` over its 0.33 m wheelbase).
+    pub rotation_per_m_sigma: f64,
+}
+
+impl Default for OdometryBias {
+    fn default() -> Self {
+        OdometryBias {
+            rotation_scale_sigma: 0.02,
+            rotation_per_m_sigma: 0.00606,
+        }
+    }
+}
+
+impl OdometryBias {
+    /// Both standard deviations zero: no bias states (the 3-state filter of DESIGN.md).
+    pub const NONE: OdometryBias = OdometryBias {
+        rotation_scale_sigma: 0.0,
+        rotation_per_m_sigma: 0.0,
+    };
+
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        non_negative(
+            "odometry_bias.rotation_scale_sigma",
+            self.rotation_scale_sigma,
+        )?;
+        non_negative(
+            "odometry_bias.rotation_per_m_sigma",
+            self.rotation_per_m_sigma,
+        )?;
+        Ok(())
+    }
+}
+
 /// Noise of the laser flank points that make a door measurement.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -279,6 +331,7 @@ impl StatusConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct RelocationConfig {
     pub odometry: OdometryNoise,
+    pub odometry_bias: OdometryBias,
     pub laser: LaserNoise,
     /// Probability of the chi-square gate, 3 dof: one of 0.90, 0.95, 0.99, 0.999 (default 0.99,
     /// D^2 <= 11.345). At 1 Hz, 0.95 would throw away one true door sighting in twenty; the
@@ -294,6 +347,7 @@ impl Default for RelocationConfig {
     fn default() -> Self {
         RelocationConfig {
             odometry: OdometryNoise::default(),
+            odometry_bias: OdometryBias::default(),
             laser: LaserNoise::default(),
             gate_probability: 0.99,
             goal_distance_m: 1.0,
@@ -305,6 +359,7 @@ impl Default for RelocationConfig {
 impl RelocationConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.odometry.validate()?;
+        self.odometry_bias.validate()?;
         self.laser.validate()?;
         self.gate()?;
         finite("goal_distance_m", self.goal_distance_m)?;
@@ -358,6 +413,9 @@ mod tests {
         c = RelocationConfig::default();
         c.laser.range_sigma_m = f64::NAN;
         assert!(matches!(c.validate(), Err(ConfigError::NotFinite { .. })));
+        c = RelocationConfig::default();
+        c.odometry_bias.rotation_scale_sigma = -0.01;
+        assert!(c.validate().is_err());
         c = RelocationConfig::default();
         c.status.misses_for_closed = 0;
         assert!(c.validate().is_err());

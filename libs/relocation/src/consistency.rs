@@ -180,3 +180,92 @@ fn overconfident_odometry_model_fails_the_nees_test() {
     println!("overconfident filter: time-averaged NEES {avg:.3} (upper bound {hi:.3})");
     assert!(avg > hi, "NEES {avg} should exceed {hi}");
 }
+
+/// One run against a base with the simulator's systematic errors (UMBmark `Eb`, `Ed` drawn
+/// per run, slip as the white model): turning in place for `turn_s` seconds (the door out of
+/// sight, no update), returning the time-averaged NEES of that prediction-only stretch.
+fn turning_run(seed: u64, cfg: &RelocationConfig, turn_s: f64) -> f64 {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let bias = OdometryBiasDraw {
+        rot: 0.02 * gaussian(&mut rng),
+        per_m: 0.00606 * gaussian(&mut rng),
+    };
+    let slip = RelocationConfig::default().odometry;
+    let door_world = Pose2::new(6.0, 0.8, 0.1);
+    let mut robot = Pose2::IDENTITY;
+    let p0 = Matrix3::from_diagonal(&Vector3::new(
+        0.1f64.powi(2),
+        0.1f64.powi(2),
+        0.05f64.powi(2),
+    ));
+    let l0 = p0.cholesky().unwrap().l();
+    let truth0 = robot.relative(&door_world);
+    let e0 = l0 * Vector3::new(gaussian(&mut rng), gaussian(&mut rng), gaussian(&mut rng));
+    let x0 = Pose2::new(truth0.x + e0.x, truth0.y + e0.y, truth0.theta + e0.z);
+    let mut ekf = DoorEkf::new(x0, p0, cfg).unwrap();
+    let steps = (turn_s / DT) as usize;
+    let mut sum = 0.0;
+    for k in 0..steps {
+        // a turn in place that mostly goes one way (a search, a wall-follow around a corner)
+        let w = 0.8 * (0.3 + (k as f64 * 0.05).sin());
+        let u_odo = unicycle(0.02, w, DT);
+        let m = RotTransRot::from_increment(&u_odo);
+        let sd = slip.variances(&m).map(f64::sqrt);
+        let mut u_true = RotTransRot {
+            rot1: m.rot1 + sd[0] * gaussian(&mut rng),
+            trans: m.trans + sd[1] * gaussian(&mut rng),
+            rot2: m.rot2 + sd[2] * gaussian(&mut rng),
+        }
+        .to_increment();
+        u_true.theta += u_odo.theta * bias.rot + m.trans * bias.per_m;
+        robot = robot.compose(&u_true);
+        ekf.predict(&u_odo, &cfg.odometry.covariance(&u_odo))
+            .unwrap();
+        let e = robot.relative(&door_world).difference(&ekf.door());
+        sum += e.dot(&(ekf.covariance().try_inverse().unwrap() * e));
+    }
+    sum / steps as f64
+}
+
+struct OdometryBiasDraw {
+    rot: f64,
+    per_m: f64,
+}
+
+/// The failure of seeds 132 and 181 of paper-room, in isolation: 30 s of turning (about 7 rad
+/// net) without a door sighting, on a base with a systematic wheelbase error. The heading
+/// error is then `Eb`'s share of the net rotation; a white model matched to one relocation
+/// interval (the former defaults) is overconfident (5.3 for 200 runs), the filter with the
+/// bias states nearly consistent (3.6: what is left is the first-order linearisation of a
+/// ~8 degree heading error carrying a door 6 m away along an arc).
+#[test]
+fn long_turn_without_sighting_is_consistent_with_bias_states() {
+    let runs = 200;
+    let (lo, hi) = nees_bounds(3, runs, Confidence::P95);
+    let avg = |cfg: &RelocationConfig| {
+        (0..runs as u64)
+            .map(|s| turning_run(5000 + s, cfg, 30.0))
+            .sum::<f64>()
+            / runs as f64
+    };
+    let with_bias = avg(&RelocationConfig::default());
+    let mut white = RelocationConfig {
+        odometry_bias: crate::OdometryBias::NONE,
+        ..RelocationConfig::default()
+    };
+    white.odometry.rot_walk_per_rad = 4.6e-4;
+    white.odometry.rot_walk_per_m = 3.76e-4;
+    let white_only = avg(&white);
+    println!(
+        "30 s turning, no sighting: NEES {with_bias:.3} with bias states, {white_only:.3} \
+         white model matched to 1 rad (95% bounds [{lo:.3}, {hi:.3}])"
+    );
+    assert!(
+        with_bias < 4.0,
+        "bias-state filter overconfident: {with_bias}"
+    );
+    assert!(
+        white_only > hi && white_only > 1.3 * with_bias,
+        "white model {white_only} should be clearly overconfident (bound {hi})"
+    );
+}

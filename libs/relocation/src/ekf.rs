@@ -1,11 +1,15 @@
 //! The door EKF of DESIGN.md section 5 (the paper's relocation section): the door pose in the
 //! current robot frame, predicted with odometry, corrected with gated laser holes.
 
-use crate::config::{ConfigError, OdometryNoise, RelocationConfig};
+use crate::config::{ConfigError, OdometryBias, OdometryNoise, RelocationConfig, RotTransRot};
 use crate::measurement::DoorMeasurement;
 use geometry::{Matrix3, Pose2, Vector3, wrap_angle};
-use nalgebra::Cholesky;
+use nalgebra::{Cholesky, Matrix2, SMatrix, SVector, Vector2};
 use std::f64::consts::PI;
+
+/// Covariance of the augmented state `(x, y, phi, b_rot, b_m)`.
+pub type Matrix5 = SMatrix<f64, 5, 5>;
+type Vector5 = SVector<f64, 5>;
 
 /// Bad input to the filter; the state is left as it was.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -78,12 +82,36 @@ pub struct UpdateOutcome {
 /// Covariance propagation uses the additive form `Sigma' = A Sigma A^T + B Q B^T`; the paper's
 /// SPmodel form is in [`crate::spmodel`], and the tests show both give the same covariance and
 /// the same Mahalanobis distances.
+///
+/// Deviation from DESIGN.md section 5, documented here: the state is augmented with the two
+/// systematic odometry errors of [`OdometryBias`] (rotation scale, heading drift per metre),
+/// `X = (x, y, phi, b_rot, b_m)`. They enter the prediction through the increment's rotation,
+/// `u_c = (u_x, u_y, u_theta (1 + b_rot) + trans b_m)`, `x' = (-)u_c (+) x`, so
+///
+/// ```text
+/// Sigma' = F Sigma F^T + G Q G^T,  F = [[A, B_3 (u_theta, trans)], [0, I]],  G = [[B], [0]]
+/// ```
+///
+/// with `A`, `B` exactly as in the design (at `u_c`) and `B_3` the third column of `B`; the
+/// measurement is the door pose (`H = [I 0]`), gated with the door block of `Sigma` at 3 dof
+/// and updated in Joseph form with the bias rows of `K` set to 0 (a Schmidt, "consider",
+/// filter: the biases stay at their prior mean 0, so the mean of the door is exactly the
+/// design's; only the covariance accounts for them, with their correlation to the door kept
+/// through updates). With both bias sigmas 0 it *is* the design's filter. Why: a
+/// white odometry model cannot be consistent both over one relocation interval and over a long
+/// stretch without one (see [`crate::OdometryNoise`]), and the true door is then gated out.
 #[derive(Debug, Clone)]
 pub struct DoorEkf {
     x: Pose2,
-    p: Matrix3<f64>,
+    /// `(b_rot, b_m)`, see [`OdometryBias`].
+    bias: Vector2<f64>,
+    /// Covariance of `(x, y, phi, b_rot, b_m)`.
+    p: Matrix5,
+    /// Its door block, what [`DoorEkf::covariance`] returns.
+    p_door: Matrix3<f64>,
     gate: f64,
     odometry: OdometryNoise,
+    bias_prior: Matrix2<f64>,
 }
 
 fn check_cov(m: &Matrix3<f64>, what: &'static str) -> Result<(), EkfError> {
@@ -100,25 +128,70 @@ impl DoorEkf {
     /// `x0`, `P0`: the door pose in the robot frame and its covariance (from vision).
     pub fn new(x0: Pose2, p0: Matrix3<f64>, cfg: &RelocationConfig) -> Result<Self, EkfError> {
         cfg.validate()?;
+        let OdometryBias {
+            rotation_scale_sigma: sr,
+            rotation_per_m_sigma: sm,
+        } = cfg.odometry_bias;
+        let bias_prior = Matrix2::new(sr * sr, 0.0, 0.0, sm * sm);
+        let mut p = Matrix5::zeros();
+        p.fixed_view_mut::<2, 2>(3, 3).copy_from(&bias_prior);
         let mut ekf = DoorEkf {
             x: Pose2::IDENTITY,
-            p: Matrix3::identity(),
+            bias: Vector2::zeros(),
+            p,
+            p_door: Matrix3::identity(),
             gate: cfg.gate()?,
             odometry: cfg.odometry,
+            bias_prior,
         };
         ekf.reset(x0, p0)?;
         Ok(ekf)
     }
 
-    /// Replaces the state (a new vision fix, a restored state).
+    /// Replaces the door (a new vision fix): the door and its covariance are `x0`, `P0`, the
+    /// odometry biases (a property of the base, not of the door) are kept with their variance,
+    /// and their correlation with the old door is dropped.
     pub fn reset(&mut self, x0: Pose2, p0: Matrix3<f64>) -> Result<(), EkfError> {
         if !x0.is_finite() {
             return Err(EkfError::NotFinite("x0"));
         }
         check_cov(&p0, "P0")?;
+        let bias_cov = self.p.fixed_view::<2, 2>(3, 3).into_owned();
+        let mut p = Matrix5::zeros();
+        p.fixed_view_mut::<3, 3>(0, 0).copy_from(&p0);
+        p.fixed_view_mut::<2, 2>(3, 3).copy_from(&bias_cov);
         self.x = Pose2::new(x0.x, x0.y, x0.theta);
-        self.p = (p0 + p0.transpose()) * 0.5;
+        self.set_p(p);
         Ok(())
+    }
+
+    /// Replaces the whole state (a restored state): door, biases and their joint covariance.
+    pub fn restore(&mut self, x: Pose2, bias: Vector2<f64>, p: Matrix5) -> Result<(), EkfError> {
+        if !x.is_finite() || !bias.iter().all(|v| v.is_finite()) {
+            return Err(EkfError::NotFinite("restored state"));
+        }
+        if p.iter().any(|v| !v.is_finite()) {
+            return Err(EkfError::NotFinite("restored covariance"));
+        }
+        let scale = p.amax().max(1.0);
+        let sym = (p + p.transpose()) * 0.5;
+        if (p - p.transpose()).amax() > 1e-9 * scale
+            || sym
+                .symmetric_eigenvalues()
+                .iter()
+                .any(|&l| l < -1e-9 * scale)
+        {
+            return Err(EkfError::NotCovariance("restored covariance"));
+        }
+        self.x = x;
+        self.bias = bias;
+        self.set_p(p);
+        Ok(())
+    }
+
+    fn set_p(&mut self, p: Matrix5) {
+        self.p = (p + p.transpose()) * 0.5;
+        self.p_door = self.p.fixed_view::<3, 3>(0, 0).into_owned();
     }
 
     /// Door pose in the current robot frame.
@@ -126,8 +199,25 @@ impl DoorEkf {
         self.x
     }
 
+    /// Covariance of the door pose (the door block of the augmented covariance).
     pub fn covariance(&self) -> &Matrix3<f64> {
+        &self.p_door
+    }
+
+    /// The odometry biases `(b_rot, b_m)` of [`OdometryBias`] the prediction uses: 0 unless
+    /// restored otherwise (they are considered, not estimated).
+    pub fn odometry_bias(&self) -> Vector2<f64> {
+        self.bias
+    }
+
+    /// Covariance of `(x, y, phi, b_rot, b_m)`.
+    pub fn full_covariance(&self) -> &Matrix5 {
         &self.p
+    }
+
+    /// The configured prior covariance of the biases.
+    pub fn bias_prior(&self) -> &Matrix2<f64> {
+        &self.bias_prior
     }
 
     pub fn gate_threshold(&self) -> f64 {
@@ -140,11 +230,20 @@ impl DoorEkf {
             return Err(EkfError::NotFinite("u"));
         }
         check_cov(q, "Q")?;
-        let x = predict_mean(&self.x, u);
-        let (a, b) = prediction_jacobians(&x, u);
-        let p = a * self.p * a.transpose() + b * q * b.transpose();
+        // The increment's true rotation as the biases make it: d theta / d bias.
+        let d_theta = Vector2::new(u.theta, RotTransRot::from_increment(u).trans);
+        let uc = Pose2::new(u.x, u.y, u.theta + d_theta.dot(&self.bias));
+        let x = predict_mean(&self.x, &uc);
+        let (a, b) = prediction_jacobians(&x, &uc);
+        let mut f = Matrix5::identity();
+        f.fixed_view_mut::<3, 3>(0, 0).copy_from(&a);
+        f.fixed_view_mut::<3, 2>(0, 3)
+            .copy_from(&(b.column(2) * d_theta.transpose()));
+        let mut g = SMatrix::<f64, 5, 3>::zeros();
+        g.fixed_view_mut::<3, 3>(0, 0).copy_from(&b);
+        let p = f * self.p * f.transpose() + g * q * g.transpose();
         self.x = x;
-        self.p = (p + p.transpose()) * 0.5;
+        self.set_p(p);
         Ok(())
     }
 
@@ -171,7 +270,7 @@ impl DoorEkf {
         }
         let z = align_normal(&m.z, &self.x);
         let nu = z.difference(&self.x);
-        let s = self.p + m.r;
+        let s = self.p_door + m.r;
         let chol = Cholesky::new((s + s.transpose()) * 0.5)?;
         let d2 = nu.dot(&chol.solve(&nu));
         d2.is_finite()
@@ -179,8 +278,9 @@ impl DoorEkf {
     }
 
     /// Gates every candidate, accepts the one with the smallest `D^2` if `D^2 <= gate`, and
-    /// applies the Joseph-form update with it: `K = Sigma' S^-1`,
-    /// `Sigma = (I-K) Sigma' (I-K)^T + K R K^T`. No match: the prediction is kept.
+    /// applies the Joseph-form update with it: `K = Sigma' H^T S^-1` with its bias rows zeroed,
+    /// `Sigma = (I-KH) Sigma' (I-KH)^T + K R K^T` (`H = [I 0]`; on the door block alone this is
+    /// the design's `K = Sigma' S^-1`). No match: the prediction is kept.
     pub fn update(&mut self, measurements: &[DoorMeasurement]) -> UpdateOutcome {
         let mut best: Option<(usize, Gated, Cholesky<f64, nalgebra::U3>)> = None;
         let mut candidates = 0;
@@ -203,13 +303,20 @@ impl DoorEkf {
             && g.d2 <= self.gate
             && let Some(m) = measurements.get(i)
         {
-            // K = P S^-1  <=>  K^T = S^-1 P (S, P symmetric)
-            let k = chol.solve(&self.p).transpose();
-            let i_k = Matrix3::identity() - k;
-            let p = i_k * self.p * i_k.transpose() + k * m.r * k.transpose();
-            let dx = k * g.innovation;
-            self.x = Pose2::new(self.x.x + dx.x, self.x.y + dx.y, self.x.theta + dx.z);
-            self.p = (p + p.transpose()) * 0.5;
+            // K = P H^T S^-1  <=>  K^T = S^-1 H P (S, P symmetric)
+            let hp = self.p.fixed_view::<3, 5>(0, 0).into_owned();
+            let mut k: SMatrix<f64, 5, 3> = chol.solve(&hp).transpose();
+            // Schmidt (consider) update: the biases are not corrected, only their uncertainty
+            // is carried. The Joseph form below is the exact covariance for any gain, so the
+            // filter stays consistent, and the door's mean is exactly the design's filter's (a
+            // wrongly accepted hole cannot corrupt a bias that every later prediction uses).
+            k.fixed_rows_mut::<2>(3).fill(0.0);
+            let i_kh = Matrix5::identity() - k * SMatrix::<f64, 3, 5>::identity();
+            let p = i_kh * self.p * i_kh.transpose() + k * m.r * k.transpose();
+            let dx: Vector5 = k * g.innovation;
+            self.x = Pose2::new(self.x.x + dx[0], self.x.y + dx[1], self.x.theta + dx[2]);
+            self.bias += Vector2::new(dx[3], dx[4]);
+            self.set_p(p);
             outcome.matched = Some(i);
         }
         outcome
@@ -271,9 +378,25 @@ mod tests {
     /// Sigma = diag(0.04, 0.09, 0.01), Q = diag(0.01, 0.0004, 0.0025):
     /// A Sigma A^T = diag(0.09, 0.04, 0.01);
     /// B Q B^T = [[0.0004 + 9 * 0.0025, 0, 3 * 0.0025], [0, 0.01, 0], [3 * 0.0025, 0, 0.0025]].
+    /// With the odometry-bias states (default config) the door block gains
+    /// `b3 b3^T (theta^2 s_rot^2 + trans^2 s_m^2)`, `b3 = (y', -x', -1) = (-3, 0, -1)` the third
+    /// column of `B`, `theta = pi/2`, `trans = 1`; the mean is unchanged (zero bias estimate).
     #[test]
     fn prediction_by_hand() {
-        let cfg = RelocationConfig::default();
+        let design = RelocationConfig {
+            odometry_bias: OdometryBias::NONE,
+            ..RelocationConfig::default()
+        };
+        let with_bias = RelocationConfig::default();
+        let q = Matrix3::from_diagonal(&Vector3::new(0.01, 0.0004, 0.0025));
+        let mut biased = DoorEkf::new(
+            Pose2::new(4.0, 0.0, 0.0),
+            Matrix3::from_diagonal(&Vector3::new(0.04, 0.09, 0.01)),
+            &with_bias,
+        )
+        .unwrap();
+        biased.predict(&Pose2::new(1.0, 0.0, PI / 2.0), &q).unwrap();
+        let cfg = design;
         let mut ekf = DoorEkf::new(
             Pose2::new(4.0, 0.0, 0.0),
             Matrix3::from_diagonal(&Vector3::new(0.04, 0.09, 0.01)),
@@ -295,6 +418,28 @@ mod tests {
             "{}",
             ekf.covariance()
         );
+        let b = with_bias.odometry_bias;
+        let extra =
+            (PI / 2.0).powi(2) * b.rotation_scale_sigma.powi(2) + b.rotation_per_m_sigma.powi(2);
+        let b3 = Vector3::new(-3.0, 0.0, -1.0);
+        let expect_biased = expect + b3 * b3.transpose() * extra;
+        assert_eq!(biased.door(), ekf.door());
+        assert!(
+            (biased.covariance() - expect_biased).amax() < 1e-12,
+            "{}",
+            biased.covariance()
+        );
+        // the door's new correlation with the biases: d x' / d b = b3 (theta, trans)
+        let cross = biased
+            .full_covariance()
+            .fixed_view::<3, 2>(0, 3)
+            .into_owned();
+        let expect_cross = b3
+            * nalgebra::RowVector2::new(
+                PI / 2.0 * b.rotation_scale_sigma.powi(2),
+                b.rotation_per_m_sigma.powi(2),
+            );
+        assert!((cross - expect_cross).amax() < 1e-12, "{cross}");
     }
 
     /// Hand computation of one scalar-diagonal update: Sigma' = diag(0.09, 0.04, 0.01),

@@ -5,6 +5,10 @@
 //!   robot frame, with covariance `Sigma`; initialised from vision (`door/vision`, `x0`, `P0`).
 //! - Predict on every `odometry` sample (10 Hz): `x' = (-)u (+) x`,
 //!   `Sigma' = A Sigma A^T + B Q B^T`, `Q` from the alpha odometry model ([`OdometryNoise`]).
+//!   Deviation: the state also carries the two systematic odometry errors ([`OdometryBias`],
+//!   considered, not estimated),
+//!   which make the heading error correlated over time; see [`DoorEkf`] for the augmented
+//!   equations. With zero bias sigmas the filter is exactly DESIGN.md's.
 //!   [`spmodel`] holds the paper's equivalent `P + F Q F^T` form, the tests' reference.
 //! - Update on every `scan/planar` (1 Hz): each laser hole (from `laser::HoleDetector`) becomes a
 //!   [`DoorMeasurement`] with `R` propagated from the flanks' range and bearing noise; the
@@ -28,12 +32,14 @@ pub mod spmodel;
 mod tracker;
 
 pub use config::{
-    ConfigError, LaserNoise, OdometryNoise, RelocationConfig, RotTransRot, StatusConfig,
+    ConfigError, LaserNoise, OdometryBias, OdometryNoise, RelocationConfig, RotTransRot,
+    StatusConfig,
 };
 pub use ekf::{
-    DoorEkf, EkfError, Gated, UpdateOutcome, align_normal, predict_mean, prediction_jacobians,
+    DoorEkf, EkfError, Gated, Matrix5, UpdateOutcome, align_normal, predict_mean,
+    prediction_jacobians,
 };
 pub use measurement::{DoorMeasurement, Flank, MeasurementError, door_pose_from_flanks};
 pub use tracker::{
-    DoorStatus, DoorTracker, ScanOutcome, TrackerState, door_normal, point_on_normal,
+    BiasState, DoorStatus, DoorTracker, ScanOutcome, TrackerState, door_normal, point_on_normal,
 };

@@ -74,7 +74,11 @@ mod tests {
     #[test]
     fn additive_and_spmodel_forms_agree() {
         let mut rng = ChaCha8Rng::seed_from_u64(9);
-        let cfg = RelocationConfig::default();
+        // the design's 3-state filter (no odometry-bias states)
+        let cfg = RelocationConfig {
+            odometry_bias: crate::OdometryBias::NONE,
+            ..RelocationConfig::default()
+        };
         let (mut worst_cov, mut worst_d2) = (0.0f64, 0.0f64);
         for _ in 0..500 {
             let x = Pose2::new(

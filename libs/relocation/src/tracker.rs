@@ -2,7 +2,7 @@
 //! plain state for restart recovery.
 
 use crate::config::RelocationConfig;
-use crate::ekf::{DoorEkf, EkfError, UpdateOutcome};
+use crate::ekf::{DoorEkf, EkfError, Matrix5, UpdateOutcome};
 use crate::measurement::DoorMeasurement;
 use geometry::{Matrix3, Pose2, Vector2};
 use serde::{Deserialize, Serialize};
@@ -37,6 +37,21 @@ pub struct TrackerState {
     /// Planar scans processed and holes accepted since the vision fix (diagnostics).
     pub scans: u64,
     pub matches: u64,
+    /// The odometry biases and the joint covariance (absent in states saved before they were
+    /// carried: they then start from the configured prior, uncorrelated with the door).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub odometry_bias: Option<BiasState>,
+}
+
+/// The odometry-bias part of a [`TrackerState`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BiasState {
+    /// `(b_rot, b_m)` of [`crate::OdometryBias`].
+    pub bias: [f64; 2],
+    /// Row-major covariance of `(x, y, phi, b_rot, b_m)`; its door block equals
+    /// [`TrackerState::covariance`].
+    pub covariance: [[f64; 5]; 5],
 }
 
 /// What one planar scan did to the tracker.
@@ -77,6 +92,13 @@ impl DoorTracker {
         let [x, y, phi] = state.door_in_robot;
         let p = Matrix3::from_fn(|i, j| state.covariance[i][j]);
         let mut t = Self::new(Pose2::new(x, y, phi), p, cfg)?;
+        if let Some(b) = &state.odometry_bias {
+            let full = Matrix5::from_fn(|i, j| b.covariance[i][j]);
+            if (full.fixed_view::<3, 3>(0, 0) - p).amax() > 1e-9 * p.amax().max(1.0) {
+                return Err(EkfError::NotCovariance("saved covariance blocks disagree"));
+            }
+            t.ekf.restore(Pose2::new(x, y, phi), b.bias.into(), full)?;
+        }
         t.status = state.status;
         t.consecutive_misses = state.consecutive_misses;
         t.scans = state.scans;
@@ -87,6 +109,8 @@ impl DoorTracker {
     pub fn state(&self) -> TrackerState {
         let x = self.ekf.door();
         let p = self.ekf.covariance();
+        let b = self.ekf.odometry_bias();
+        let full = self.ekf.full_covariance();
         TrackerState {
             door_in_robot: [x.x, x.y, x.theta],
             covariance: std::array::from_fn(|i| std::array::from_fn(|j| p[(i, j)])),
@@ -94,6 +118,10 @@ impl DoorTracker {
             consecutive_misses: self.consecutive_misses,
             scans: self.scans,
             matches: self.matches,
+            odometry_bias: Some(BiasState {
+                bias: [b.x, b.y],
+                covariance: std::array::from_fn(|i| std::array::from_fn(|j| full[(i, j)])),
+            }),
         }
     }
 

@@ -13,9 +13,15 @@
 //!
 //! The 200-run version is `#[ignore]`d (about 1 s per trial in a debug build); run it with
 //! `cargo test --release -p robotctl --test nees -- --ignored --nocapture`. Status with the
-//! default odometry model: 30 runs 2.79; 200 runs 8.03, outside the band, entirely because of two
-//! runs (seeds 132 and 181) that accept a wrong hole after a long stretch without a relocation
-//! (their NEES goes to thousands); the other 198 give 2.95.
+//! default model (white slip terms plus the two odometry-bias states of
+//! `relocation::OdometryBias`): 30 runs 3.40 ([2.19, 3.94]); 200 runs 3.20 ([2.670, 3.349]),
+//! 200/200 successes. Before the bias states (white rotation terms matched to one relocation
+//! interval) two runs (seeds 132 and 181, with
+//! the navigator of the time) turned through about one net turn before the door came within
+//! laser range; the systematic wheelbase error left a heading error of 13-18 deg against a
+//! believed 5-6 deg (prior NEES 20-36), the gate rejected the true door for up to 17 s, and
+//! then accepted a hole the distance filter had cut out of a wall along the wrong predicted
+//! door line (NEES in the thousands; ensemble 8.03).
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
