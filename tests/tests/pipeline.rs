@@ -17,7 +17,9 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 /// The stages killed in turn, in this order.
-const STAGES: [&str; 5] = [
+const STAGES: [&str; 7] = [
+    "camera-capture",
+    "door-vision",
     "lidar-stream",
     "scan-correction",
     "door-relocation",
@@ -75,14 +77,14 @@ fn kill_and_wait_restart(p: &mut Pipeline, name: &str, old_pid: u32) -> (u32, Du
 /// Live restart of every stage, during one run to the door.
 ///
 /// Proves, with the real binaries under the supervisor on `deploy/sim.toml`:
-/// - each of lidar-stream, scan-correction, door-relocation, navigator and motor-command, killed
-///   with SIGKILL while the robot drives, is restarted by the supervisor and beats again (a
-///   heartbeat from a new pid) within the 1 s (measured and printed; asserted < 3 s);
+/// - each of camera-capture, door-vision, lidar-stream, scan-correction, door-relocation,
+///   navigator and motor-command, killed with SIGKILL while the robot drives, is restarted by
+///   the supervisor and beats again (a heartbeat from a new pid) within the 1 s (measured and printed; asserted < 3 s);
 /// - door-relocation resumes its saved tracker: the first estimate of the new instance carries
 ///   at least the planar scans and relocations of the last one before the kill, its door (in the
 ///   world, through the ground-truth pose at the estimate's stamp) is within 0.3 m of the last
 ///   one, and the process logs "resumed the saved tracker state" (it did not restart from the
-///   vision hint);
+///   vision's first observation);
 /// - while the navigator is down, motor-command's deadman stops the base within the issue's
 ///   0.5 s (the navigator is frozen with SIGSTOP first so that it stays silent: a SIGKILLed
 ///   navigator restarts in about the 300 ms its last command is valid for, which would race the
@@ -129,8 +131,8 @@ fn live_restart_of_every_stage() {
         match name {
             "door-relocation" => {
                 // Something worth resuming: a tracked door the laser has corrected at least
-                // once (usually about 15-25 s into the run), so that a restart from the vision
-                // hint could not pass for a resumption. On a slow run, a tracked door with a
+                // once (usually about 15-25 s into the run), so that a restart from vision's
+                // observation could not pass for a resumption. On a slow run, a tracked door with a
                 // planar scan behind it has to do.
                 let tracked = |min_relocations: u32| {
                     move |p: &Pipeline| {

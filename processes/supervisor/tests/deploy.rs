@@ -51,6 +51,8 @@ fn manifests_are_valid_and_their_configs_exist() {
         names,
         [
             "robot-sim",
+            "camera-capture",
+            "door-vision",
             "lidar-stream",
             "motor-command",
             "scan-correction",

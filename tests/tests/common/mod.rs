@@ -21,8 +21,10 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 pub const WATCHDOG: Duration = Duration::from_secs(150);
 
 /// The processes of `deploy/sim.toml`, in start order.
-pub const PIPELINE: [&str; 6] = [
+pub const PIPELINE: [&str; 8] = [
     "robot-sim",
+    "camera-capture",
+    "door-vision",
     "lidar-stream",
     "motor-command",
     "scan-correction",
@@ -30,7 +32,7 @@ pub const PIPELINE: [&str; 6] = [
     "navigator",
 ];
 
-/// The pipeline is heavy (six processes and a simulator in real time on two cores): its tests
+/// The pipeline is heavy (seven processes and a simulator in real time on two cores): its tests
 /// run one at a time.
 static SERIAL: Mutex<()> = Mutex::new(());
 
