@@ -48,6 +48,12 @@ pub struct Config {
     /// A door observation taken longer than this before the newest odometry is ignored
     /// (default 5000 ms).
     pub max_observation_age_ms: u64,
+    /// Vision observations that must agree before the tracker starts from one (default 2): a
+    /// door seen once may be another opening the detector took for the exit (paper-room's side
+    /// doorway, when the exit was missed in that frame); two observations agree when their
+    /// doors, placed in the odom frame through the odometry at their stamps, pass the EKF's
+    /// chi-square gate (3 dof) on the sum of their covariances. 1 starts from the first.
+    pub confirm_observations: u32,
     /// A planar scan whose time is farther than this from the newest odometry is skipped
     /// (default 1000 ms).
     pub max_planar_age_ms: u64,
@@ -74,6 +80,7 @@ impl Default for Config {
             save_period_ms: 1000,
             max_restore_age_ms: 30_000,
             max_observation_age_ms: 5000,
+            confirm_observations: 2,
             max_planar_age_ms: 1000,
             max_odometry_jump_m: 1.0,
             odometry_history: 64,
@@ -102,6 +109,11 @@ impl Config {
             self.max_observation_age_ms > 0,
             "max_observation_age_ms",
             "must be > 0",
+        )?;
+        require(
+            (1..=10).contains(&self.confirm_observations),
+            "confirm_observations",
+            "must be 1 to 10",
         )?;
         require(
             self.max_planar_age_ms > 0,

@@ -167,6 +167,9 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
                     health.count("ignored_observations", 1);
                     tracing::debug!(reason = why, "door observation ignored");
                 }
+                Ok(ObservationOutcome::Unconfirmed) => {
+                    tracing::info!(door = ?obs.door_in_robot, "door observation kept until the next one confirms it");
+                }
                 Ok(outcome) => {
                     tracing::info!(?outcome, door = ?obs.door_in_robot, "door observation used");
                     if let Some(s) = relocator.saved() {

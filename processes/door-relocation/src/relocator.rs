@@ -49,6 +49,9 @@ pub enum ObservationOutcome {
     Reinitialised,
     /// No odometry yet: kept until the first sample, then used.
     Pending,
+    /// Kept as the candidate until the next observations agree with it
+    /// (`confirm_observations`).
+    Unconfirmed,
     /// Not used, with the reason.
     Ignored(&'static str),
 }
@@ -103,11 +106,21 @@ pub struct Relocator {
     tracker_pose: Pose2,
     tracker_stamp_ns: u64,
     pending: Option<Observation>,
+    candidate: Option<Candidate>,
     width_m: f64,
     last_d2: Option<f64>,
     planar_scans: u32,
     holes_seen: u32,
     relocations: u32,
+}
+
+/// A vision observation waiting for confirmation: its door in the odom frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Candidate {
+    door_in_odom: Pose2,
+    covariance: Matrix3<f64>,
+    /// Consecutive observations that agreed, this one included.
+    agreeing: u32,
 }
 
 /// The base's top speed (DESIGN.md section 5: 1 m/s), bounding how far the odometry can move
@@ -146,6 +159,7 @@ impl Relocator {
             tracker_pose: Pose2::IDENTITY,
             tracker_stamp_ns: 0,
             pending: None,
+            candidate: None,
             width_m: 0.0,
             last_d2: None,
             planar_scans: 0,
@@ -255,6 +269,7 @@ impl Relocator {
             // Observed before any odometry: taken as seen from this first pose.
             if stamp_ns.saturating_sub(pending.stamp_ns)
                 <= self.cfg.max_observation_age_ms * 1_000_000
+                && self.confirmed(&pending, new)
             {
                 self.start(&pending, new, stamp_ns)?;
             }
@@ -274,6 +289,41 @@ impl Relocator {
         Ok(anomaly)
     }
 
+    /// Whether `o`, seen from the odometry pose `at`, completes `confirm_observations`
+    /// consecutive observations of one door: each agrees with the previous one when their doors
+    /// in the odom frame pass the EKF's gate on the sum of their covariances (the odometry
+    /// between them, a second or two, is neglected). Otherwise `o` becomes the candidate.
+    fn confirmed(&mut self, o: &Observation, at: Pose2) -> bool {
+        let j = at.j2_compose();
+        let door_in_odom = at.compose(&o.door_in_robot);
+        let covariance = j * o.covariance * j.transpose();
+        let agrees = self.candidate.is_some_and(|c| {
+            let e = geometry::Vector3::new(
+                door_in_odom.x - c.door_in_odom.x,
+                door_in_odom.y - c.door_in_odom.y,
+                geometry::wrap_angle(door_in_odom.theta - c.door_in_odom.theta),
+            );
+            let gate = self.cfg.relocation.gate().unwrap_or(f64::INFINITY);
+            (covariance + c.covariance)
+                .try_inverse()
+                .is_some_and(|inv| (e.transpose() * inv * e)[0] <= gate)
+        });
+        let agreeing = match self.candidate {
+            Some(c) if agrees => c.agreeing + 1,
+            _ => 1,
+        };
+        if agreeing >= self.cfg.confirm_observations {
+            self.candidate = None;
+            return true;
+        }
+        self.candidate = Some(Candidate {
+            door_in_odom,
+            covariance,
+            agreeing,
+        });
+        false
+    }
+
     fn start(&mut self, o: &Observation, at: Pose2, stamp_ns: u64) -> Result<(), EkfError> {
         let (x0, p0) = (o.door_in_robot, o.covariance);
         match &mut self.tracker {
@@ -287,7 +337,8 @@ impl Relocator {
         Ok(())
     }
 
-    /// A door observation from vision. Used when there is no tracker yet, or when it is lost;
+    /// A door observation from vision. Used when there is no tracker yet, or when it is lost,
+    /// once `confirm_observations` consecutive observations agree (see [`Self::confirmed`]);
     /// ignored while tracking (the laser relocates a tracked door better than a new fix would,
     /// and a fix of another door would throw the track away).
     ///
@@ -312,6 +363,9 @@ impl Relocator {
             ));
         }
         let at = self.pose_at(o.stamp_ns).unwrap_or(newest);
+        if !self.confirmed(o, at) {
+            return Ok(ObservationOutcome::Unconfirmed);
+        }
         self.start(o, at, o.stamp_ns)?;
         if let Some(t) = &mut self.tracker {
             t.predict_odometry(&at, &newest)?;
@@ -447,8 +501,44 @@ mod tests {
 
     const MS: u64 = 1_000_000;
 
+    /// A relocator that starts from the first observation (the confirmation has its own test).
     fn relocator() -> Relocator {
-        Relocator::new(&Config::default()).unwrap()
+        Relocator::new(&Config {
+            confirm_observations: 1,
+            ..Config::default()
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn the_tracker_starts_once_two_observations_agree() {
+        let mut r = Relocator::new(&Config::default()).unwrap();
+        drive(&mut r, 0, 3000);
+        // The robot drives at 1 m/s along x: a door at x = 5 in the odom frame is seen at
+        // 5 - t. One observation is only a candidate; another opening seen next replaces it.
+        let side = observation(1000, Pose2::new(2.0, 2.5, 1.5));
+        assert_eq!(
+            r.on_observation(&side).unwrap(),
+            ObservationOutcome::Unconfirmed
+        );
+        let exit = observation(2000, Pose2::new(3.0, 0.0, 0.0));
+        assert_eq!(
+            r.on_observation(&exit).unwrap(),
+            ObservationOutcome::Unconfirmed
+        );
+        assert!(r.tracker().is_none());
+        // The same door again, 0.02 m off (within the gate): the tracker starts from it.
+        let again = observation(2500, Pose2::new(2.52, 0.01, 0.01));
+        assert_eq!(
+            r.on_observation(&again).unwrap(),
+            ObservationOutcome::Initialised
+        );
+        let door = r.tracker().unwrap().door();
+        // Predicted to the newest odometry pose (x = 3): the door is 2 m ahead.
+        assert!(
+            (door.x - 2.02).abs() < 1e-6 && door.y.abs() < 0.02,
+            "{door:?}"
+        );
     }
 
     fn observation(stamp_ms: u64, door: Pose2) -> Observation {
@@ -575,7 +665,10 @@ mod tests {
     /// A lost tracker takes the next vision fix; a tracked one does not.
     #[test]
     fn lost_tracker_is_reinitialised_by_the_next_observation() {
-        let mut cfg = Config::default();
+        let mut cfg = Config {
+            confirm_observations: 1,
+            ..Config::default()
+        };
         cfg.relocation.odometry.trans_per_trans = 4.0; // 2 m per metre: lost within a few metres
         let mut r = Relocator::new(&cfg).unwrap();
         drive(&mut r, 0, 100);

@@ -1,7 +1,8 @@
 //! End-to-end tests of the `door-relocation` binary: each test starts it in a namespace (and a
 //! state folder) of its own and plays vision, the base and scan-correction from this process
 //! with a `sim` run in the paper room: the robot drives toward the exit door on drifting
-//! odometry, one vision fix at the start, a motion-free planar scan every second.
+//! odometry, one vision fix at the start (two agreeing observations), a motion-free planar scan
+//! every second.
 //!
 //! They prove that
 //! - an estimate is published for every odometry sample, with the odometry's trace carried on
@@ -257,25 +258,30 @@ impl Rig {
             return None;
         }
         let estimate = self.estimate_for(stamp_ns);
-        if !self.observed
-            && let Some(obs) = self.sim.observe_door()
-        {
-            self.observed = true;
-            self.vision
-                .send(|v| {
-                    v.header.stamp_ns = stamp_ns;
-                    v.door_in_robot = Pose::new(
-                        obs.door_in_robot.x,
-                        obs.door_in_robot.y,
-                        obs.door_in_robot.theta,
-                    );
-                    v.covariance
-                        .copy_from_slice(obs.covariance.transpose().as_slice());
-                    v.width_m = 0.9;
-                    v.state = DoorState::Open as u8;
-                    v.source = DoorSource::Model as u8;
-                })
-                .unwrap();
+        // The vision fix: two frames' worth (two draws of the error model), since the process
+        // starts tracking once two observations agree (`confirm_observations`).
+        if !self.observed {
+            for _ in 0..2 {
+                let Some(obs) = self.sim.observe_door() else {
+                    break;
+                };
+                self.observed = true;
+                self.vision
+                    .send(|v| {
+                        v.header.stamp_ns = stamp_ns;
+                        v.door_in_robot = Pose::new(
+                            obs.door_in_robot.x,
+                            obs.door_in_robot.y,
+                            obs.door_in_robot.theta,
+                        );
+                        v.covariance
+                            .copy_from_slice(obs.covariance.transpose().as_slice());
+                        v.width_m = 0.9;
+                        v.state = DoorState::Open as u8;
+                        v.source = DoorSource::Model as u8;
+                    })
+                    .unwrap();
+            }
         }
         Some(Cycle {
             odom_pose: o.pose,
@@ -553,7 +559,11 @@ fn check_config_accepts_the_deploy_file_and_rejects_bad_ones() {
 #[test]
 fn state_save_cost() {
     let ns = unique_namespace("save");
-    let mut r = door_relocation::Relocator::new(&door_relocation::Config::default()).unwrap();
+    let mut r = door_relocation::Relocator::new(&door_relocation::Config {
+        confirm_observations: 1,
+        ..door_relocation::Config::default()
+    })
+    .unwrap();
     r.on_odometry(1, &Pose::new(0.0, 0.0, 0.0)).unwrap();
     r.on_observation(&door_relocation::Observation {
         stamp_ns: 1,
