@@ -161,8 +161,10 @@ impl Default for MatchingConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DoorConfig {
-    /// Accepted door widths, jamb to jamb (default 0.70 to 1.10 m), tested with the width's
-    /// standard deviation (a pair is rejected when the interval is out of its gate).
+    /// Accepted door widths, the opening's jamb to jamb (default 0.70 to 1.10 m), tested with
+    /// the width's standard deviation (a pair is rejected when the interval is out of its
+    /// gate). A pair of casing edges, up to `2 * casing_max_m` wider, is tested on its
+    /// opening's width (the pair's less twice the casing width the lintel shows).
     pub width_min_m: f64,
     pub width_max_m: f64,
     /// Accepted lintel heights above the floor (default 1.8 to 2.3 m).

@@ -9,6 +9,12 @@
 //!    first (the longest keeps its position, the heights are united), then the length test.
 //! 2. Pairs of jambs: the width must be compatible with `width_min_m..width_max_m` (1 dof gate
 //!    on the width's sigma), the door's normal within `max_view_angle_deg` of the line of sight.
+//!    The interval is the opening's. A pair up to two `casing_max_m` wider may be the casing's
+//!    outer edges (the opening's edges lost against what is seen through the door, common
+//!    far away): it is a door only if the lintel shows the frame's head as seen between the
+//!    casing edges, the casing's top across the whole width and the opening's top lower by
+//!    the casing width and stopping that far short of each edge; the opening, the pair's
+//!    width less two casing widths, must then be in the interval ([`DoorEdges::Casing`]).
 //! 3. Lintel: the image segments of each camera are back-projected onto the jambs' vertical
 //!    plane; those horizontal there, between the jambs and at `height_min_m..height_max_m`
 //!    support a lintel when two cameras whose baseline separates heights (the top camera with
@@ -236,6 +242,8 @@ pub struct DoorPattern {
     verticals: Vec<Jamb>,
     lines: Vec<PlaneLine>,
     intervals: Vec<(f64, f64)>,
+    /// The supporting pairs of the last [`Self::support`]: `(height, from, to)`.
+    heights: Vec<(f64, f64, f64)>,
     candidates: Vec<Door>,
 }
 
@@ -271,6 +279,7 @@ impl DoorPattern {
             verticals: Vec::with_capacity(64),
             lines: Vec::with_capacity(64),
             intervals: Vec::with_capacity(64),
+            heights: Vec::with_capacity(64),
             candidates: Vec::with_capacity(16),
         }
     }
@@ -375,8 +384,9 @@ impl DoorPattern {
         }
 
         // One door per place: the narrowest pair (the inner trim edges).
+        let span = |d: &Door| (d.jambs[0].position - d.jambs[1].position).norm();
         self.candidates
-            .sort_unstable_by(|a, b| a.width_m.total_cmp(&b.width_m));
+            .sort_unstable_by(|a, b| span(a).total_cmp(&span(b)));
         for k in 0..self.candidates.len() {
             let d = self.candidates[k];
             let dup = out.doors.iter().any(|o: &Door| {
@@ -497,6 +507,9 @@ impl DoorPattern {
     /// (`casing_top_min_m`), or the lone edge ends well below both, both pairings are kept as
     /// a two-component mixture, moment-matched.
     fn resolve_edges(&self, d: Door) -> Door {
+        if d.edges == DoorEdges::Casing {
+            return d;
+        }
         let [right, left] = d.jambs;
         let along = (left.position - right.position).normalize();
         let normal = Vector2::new(d.pose.theta.cos(), d.pose.theta.sin());
@@ -634,6 +647,7 @@ impl DoorPattern {
         let plane_var = (normal.transpose() * (a.covariance + b.covariance) * normal)[0] * 0.25
             + self.cfg.plane_sigma_m.powi(2);
         self.intervals.clear();
+        self.heights.clear();
         let (mut zs, mut n) = (0.0, 0.0);
         for (i, li) in self.lines.iter().enumerate() {
             if !height_ok(li.z) {
@@ -655,6 +669,7 @@ impl DoorPattern {
                 let (lo, hi) = (li.s0.max(lj.s0), li.s1.min(lj.s1));
                 if hi > lo {
                     self.intervals.push((lo, hi));
+                    self.heights.push((0.5 * (li.z + lj.z), lo, hi));
                     zs += 0.5 * (li.z + lj.z);
                     n += 1.0;
                 }
@@ -662,6 +677,43 @@ impl DoorPattern {
         }
         let coverage = union_coverage(&mut self.intervals, w) / w;
         (coverage, if n > 0.0 { zs / n } else { f64::NAN })
+    }
+
+    /// The head of a door frame seen between its casing's outer edges, from the lintel
+    /// support of the pair (`w` apart): the casing's top, a line across the whole width, and
+    /// the opening's top below it by the casing width (a casing is as wide over the opening as
+    /// beside it), a line that stops a casing width short of each edge. Returns the casing's
+    /// top height and the casing width; `None` when the support does not show that head (a
+    /// pair of the opening's edges shows its lower line across the whole width, a wall's
+    /// plain edges no second line).
+    fn casing_head(&self, w: f64) -> Option<(f64, f64)> {
+        let top = self.heights.iter().map(|h| h.0).fold(f64::MIN, f64::max);
+        let opening = self
+            .heights
+            .iter()
+            .filter(|h| top - h.0 >= CASING_MIN_M)
+            .map(|h| h.0)
+            .fold(f64::MAX, f64::min);
+        let casing_m = top - opening;
+        if !(CASING_MIN_M..=self.cfg.casing_max_m).contains(&casing_m) {
+            return None;
+        }
+        // Heights within a centimetre or two of each line belong to it.
+        let near = |z: f64, line: f64| (z - line).abs() < 0.5 * casing_m;
+        let extent = |line: f64| {
+            self.heights
+                .iter()
+                .filter(|h| near(h.0, line))
+                .fold((f64::MAX, f64::MIN), |(lo, hi), h| {
+                    (lo.min(h.1), hi.max(h.2))
+                })
+        };
+        let (top_lo, top_hi) = extent(top);
+        let (open_lo, open_hi) = extent(opening);
+        let margin = 0.5 * casing_m;
+        let full = top_hi - top_lo >= self.cfg.lintel_min_coverage * w;
+        let inside = open_lo >= margin && open_hi <= w - margin;
+        (full && inside).then_some((top, casing_m))
     }
 
     fn door(
@@ -675,12 +727,21 @@ impl DoorPattern {
         let cov_sum = a.covariance + b.covariance;
         let sw = (along.transpose() * cov_sum * along)[0].max(0.0).sqrt();
         let g1 = self.gates.chi2_1.sqrt();
-        if w - g1 * sw > cfg.width_max_m || w + g1 * sw < cfg.width_min_m {
-            return Err(Rejection::Width {
-                width_m: w,
-                min_m: cfg.width_min_m,
-                max_m: cfg.width_max_m,
-            });
+        let in_interval = |w: f64| w - g1 * sw <= cfg.width_max_m && w + g1 * sw >= cfg.width_min_m;
+        let width_error = Rejection::Width {
+            width_m: w,
+            min_m: cfg.width_min_m,
+            max_m: cfg.width_max_m,
+        };
+        // The width interval is the opening's. A pair wider than it may be the casing's two
+        // outer edges (the opening's edges unseen), up to two casing widths wider: that
+        // hypothesis is tested on the lintel below.
+        let casing_pair = !in_interval(w);
+        if casing_pair && !in_interval(w - 2.0 * cfg.casing_max_m.min(0.5 * w)) {
+            return Err(width_error);
+        }
+        if casing_pair && w < cfg.width_min_m {
+            return Err(width_error);
         }
         let view = normal.dot(&centre.normalize()).clamp(-1.0, 1.0).acos();
         if view > cfg.max_view_angle_deg.to_radians() {
@@ -695,6 +756,17 @@ impl DoorPattern {
         if coverage < cfg.lintel_min_coverage {
             return Err(Rejection::NoLintel { coverage });
         }
+        let (lintel_z, edges, opening_w) = if casing_pair {
+            let Some((top, casing_m)) = self.casing_head(w) else {
+                return Err(width_error);
+            };
+            if !in_interval(w - 2.0 * casing_m) {
+                return Err(width_error);
+            }
+            (top, DoorEdges::Casing, w - 2.0 * casing_m)
+        } else {
+            (lintel_z, DoorEdges::Opening, w)
+        };
         let top_ok = |j: &Jamb| {
             j.z_max >= lintel_z - cfg.jamb_top_below_m && j.z_max <= lintel_z + cfg.jamb_top_above_m
         };
@@ -721,13 +793,13 @@ impl DoorPattern {
         Ok(Door {
             pose,
             covariance,
-            width_m: w,
+            width_m: opening_w,
             width_sigma_m: sw,
             lintel_height_m: lintel_z,
             lintel_coverage: coverage,
             bottom_coverage: bottom,
             state,
-            edges: DoorEdges::Opening,
+            edges,
             jambs: [right, left],
         })
     }

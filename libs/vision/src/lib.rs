@@ -22,10 +22,12 @@
 //! Measured with `robotctl vision-eval` on the `libs/sim` renderer (paper-room, 200 views):
 //! 98.8 % of the fully visible views detected (100 % within 5 m), 0.5 % false doors, median
 //! depth / lateral error 1 mm / below 1 mm within 5 m, mean NEES of `P0` 3.0 within 5 m and
-//! 3.5 at 5-8 m. On the other worlds of `deploy/worlds/` the mean NEES is dominated by a few
-//! views pairing the opening's edge of one side with the casing's of the other (a 3.5 cm
-//! centre error against a millimetre `P0`). `cargo bench -p vision`: full detection 7.9 ms
-//! median, 12 ms p99 per rendered paper-room triplet, on one (shared) core.
+//! 3.6 at 5-8 m. On the other worlds of `deploy/worlds/` (100 views each) detection is 60-100 %
+//! (the lowest: u-trap-offset 60 %, long-corridor 79 %, pillar-hall 77 %, where far or oblique
+//! views merge or lose the 7 cm casing's two edges); the mean NEES there is dominated by a few
+//! views with centimetre errors against a millimetre `P0` (medians 2-5.5). `cargo bench -p
+//! vision`: full detection 8.3 ms median, 15 ms p99 per rendered paper-room triplet, on one
+//! (shared) core.
 //!
 //! Pure: no I/O, no clock, no iceoryx2. Images of the wrong size are an error, never a panic;
 //! each call is independent, so a missed frame is simply no observation.

@@ -16,7 +16,12 @@
 //!    the predicted line at both ends of the overlap. The best-verified `(b, c)` wins.
 //!    When candidates of different 3D lines pass (the third camera cannot tell them apart,
 //!    e.g. a horizontal line cut by the image borders, level cameras side by side), the
-//!    segment is dropped rather than guessed.
+//!    segment is dropped rather than guessed. Otherwise every other candidate on the same 3D
+//!    line whose third-camera residual is *consistent* (within the chi-square gate of the
+//!    three lines' propagated uncertainty, not just `verify_distance_px`) and that covers a
+//!    part of `a` no better one took is a piece of the same 3D segment: a low-contrast jamb
+//!    edge breaks into fragments that differ from camera to camera (what is seen behind it
+//!    changes), and keeping only the best fragment left 3D jambs too short to count.
 //! 4. The triple is triangulated again with its most transverse pair (of all three), and the
 //!    endpoints' joint 6x6 covariance is propagated from the two lines' offset and angle
 //!    variances and the endpoints' along-line uncertainty (Jacobian by central differences).
@@ -85,9 +90,21 @@ const ANGLE_BINS: usize = 36;
 const AMBIGUITY_M: f64 = 0.03;
 const AMBIGUITY_PER_M: f64 = 0.01;
 
+/// The verification residual's consistency gate (a fragment is a piece of the best's 3D
+/// segment): chi-square, 1 dof, 0.99, on the three lines' perpendicular variances carried into
+/// the third camera ...
+const VERIFY_CHI2_1: f64 = 6.635;
+/// ... plus this model part (rendering and calibration), px.
+const VERIFY_MODEL_SIGMA_PX: f64 = 0.25;
+
 fn angle_bin(d: &Vector2<f64>) -> usize {
     let a = d.y.atan2(d.x).rem_euclid(std::f64::consts::TAU);
     ((a / std::f64::consts::TAU * ANGLE_BINS as f64) as usize).min(ANGLE_BINS - 1)
+}
+
+/// A segment's perpendicular variance at its ends, px^2 (the worst along it).
+fn line_variance(s: &Segment2) -> f64 {
+    s.perpendicular_variance(s.t_start.abs().max(s.t_end.abs()))
 }
 
 /// Intersection of the ray `origin + lambda * dir` with the plane through `point` with
@@ -107,7 +124,7 @@ fn ray_plane(
 }
 
 /// A line in one image, perturbed: `centre + t d + (offset + t angle) n` for the Jacobians.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 struct LineParams {
     offset: f64,
     angle: f64,
@@ -134,7 +151,9 @@ pub struct TrinocularMatcher {
     covariance_scale: f64,
     planes: [Vec<Plane>; RIG_CAMERAS],
     bins: [Vec<Vec<u32>>; RIG_CAMERAS],
-    verified: Vec<(f64, usize, usize, Pairing)>,
+    verified: Vec<(f64, usize, usize, Pairing, bool)>,
+    /// Parts of the current camera-0 segment already reconstructed (its line coordinate).
+    taken: Vec<(f64, f64)>,
     out: Vec<Segment3>,
 }
 
@@ -191,6 +210,7 @@ impl TrinocularMatcher {
             planes: std::array::from_fn(|_| Vec::with_capacity(512)),
             bins: std::array::from_fn(|_| vec![Vec::new(); ANGLE_BINS]),
             verified: Vec::with_capacity(16),
+            taken: Vec::with_capacity(8),
             out: Vec::with_capacity(256),
         }
     }
@@ -228,10 +248,12 @@ impl TrinocularMatcher {
                     continue;
                 };
                 if let Some((score, ic)) = self.verify(&pair, k, segs[k], cos_verify) {
-                    self.verified.push((score, ib, ic, pair));
+                    let c = &segs[k][ic];
+                    let consistent = self.consistent(&pair, (a, p, b), (k, c));
+                    self.verified.push((score, ib, ic, pair, consistent));
                 }
             }
-            let Some(&(score, ib, ic, best)) =
+            let Some(&(score, ib, ic, best, _)) =
                 self.verified.iter().min_by(|x, y| x.0.total_cmp(&y.0))
             else {
                 continue;
@@ -239,7 +261,7 @@ impl TrinocularMatcher {
             // Two different 3D lines pass: the third camera could not tell (a segment nearly
             // parallel to its baseline with the pair's), so neither is trusted.
             let dir = (best.end - best.start).normalize();
-            let ambiguous = self.verified.iter().any(|(_, _, _, other)| {
+            let ambiguous = self.verified.iter().any(|(_, _, _, other, _)| {
                 let mid = 0.5 * (other.start + other.end);
                 let off = (mid - best.start).cross(&dir).norm();
                 off > AMBIGUITY_M + AMBIGUITY_PER_M * mid.norm()
@@ -247,12 +269,36 @@ impl TrinocularMatcher {
             if ambiguous {
                 continue;
             }
-            let mut idx = [0usize; RIG_CAMERAS];
-            idx[0] = ia;
-            idx[p] = ib;
-            idx[k] = ic;
-            if let Some(s3) = self.reconstruct(segs, idx, score) {
-                self.out.push(s3);
+            // The partner camera may see the edge in fragments (its contrast changes with
+            // what is behind it): every confirmed fragment on the best's 3D line, over a part
+            // of `a` no better one took, is a piece of the 3D segment (the door pattern merges
+            // collinear pieces).
+            self.verified.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
+            self.taken.clear();
+            for &(s, jb, jc, other, consistent) in &self.verified {
+                let mid = 0.5 * (other.start + other.end);
+                let off = (mid - best.start).cross(&dir).norm();
+                let same_line = off <= AMBIGUITY_M + AMBIGUITY_PER_M * mid.norm();
+                let first = jb == ib && jc == ic;
+                let piece = first || (same_line && consistent);
+                if !piece {
+                    continue;
+                }
+                let free = self
+                    .taken
+                    .iter()
+                    .all(|&(t0, t1)| other.t1 <= t0 || other.t0 >= t1);
+                if !free {
+                    continue;
+                }
+                self.taken.push((other.t0, other.t1));
+                let mut idx = [0usize; RIG_CAMERAS];
+                idx[0] = ia;
+                idx[p] = jb;
+                idx[k] = jc;
+                if let Some(s3) = self.reconstruct(segs, idx, s.max(score)) {
+                    self.out.push(s3);
+                }
             }
         }
         &self.out
@@ -321,6 +367,51 @@ impl TrinocularMatcher {
             end: on_y(t1)?,
             t0,
             t1,
+        })
+    }
+
+    /// Whether segment `c` of camera `k` lies on the projection of `pair` (from segment `a` of
+    /// camera 0 and `b` of camera `p`) within the chi-square gate of the three lines'
+    /// perpendicular uncertainty, at both ends of the projection. How much `a`'s and `b`'s
+    /// uncertainty moves the projected line depends on where `k` sits with respect to the
+    /// pair (half of each for a camera midway, twice for one beyond): its coefficients are
+    /// measured by moving each line by a pixel across itself.
+    fn consistent(
+        &self,
+        pair: &Pairing,
+        (a, p, b): (&Segment2, usize, &Segment2),
+        (k, c): (usize, &Segment2),
+    ) -> bool {
+        let cam = &self.cameras[k];
+        let distances = |q: &Pairing| -> Option<[f64; 2]> {
+            let d = |x: &Vector3<f64>| cam.project(x).map(|uv| c.signed_distance(&uv));
+            Some([d(&q.start)?, d(&q.end)?])
+        };
+        let plane = |cam: usize, s: &Segment2| Plane {
+            normal: plane_normal(&self.cameras[cam], s, LineParams::default()),
+            psi: [[0.0; 2]; RIG_CAMERAS],
+        };
+        let moved = |s: &Segment2| Segment2 {
+            centre: s.centre + s.normal(),
+            ..*s
+        };
+        let (a1, b1) = (moved(a), moved(b));
+        let (Some(r), Some(ra), Some(rb)) = (
+            distances(pair),
+            self.pair(0, &a1, &plane(0, &a1), p, b, &plane(p, b))
+                .and_then(|q| distances(&q)),
+            self.pair(0, a, &plane(0, a), p, &b1, &plane(p, &b1))
+                .and_then(|q| distances(&q)),
+        ) else {
+            return false;
+        };
+        let (va, vb, vc) = (line_variance(a), line_variance(b), line_variance(c));
+        (0..2).all(|i| {
+            let var = (ra[i] - r[i]).powi(2) * va
+                + (rb[i] - r[i]).powi(2) * vb
+                + vc
+                + VERIFY_MODEL_SIGMA_PX.powi(2);
+            r[i] * r[i] <= VERIFY_CHI2_1 * var
         })
     }
 

@@ -474,3 +474,170 @@ fn evaluation() {
         nees / found as f64
     );
 }
+
+/// The frame of a 1.0 m door at x = 5 (opening y = -0.5..0.5, top 2.0) with a 7 cm casing
+/// (outer edges at y = -0.57, 0.57, top 2.07), as the renderer draws it: the casing's top is
+/// a line across the whole casing width, the opening's top stops a casing width short of
+/// each outer edge.
+fn casing_head_lines() -> Vec<(Vector3<f64>, Vector3<f64>)> {
+    vec![
+        (v(5.0, -0.56, 2.07), v(5.0, 0.56, 2.07)),
+        (v(5.0, -0.49, 2.0), v(5.0, 0.49, 2.0)),
+    ]
+}
+
+#[test]
+fn a_casing_pair_wider_than_the_interval_is_the_door_of_its_opening() {
+    // Only the casing's outer edges are seen (1.14 m apart, above width_max_m): the two head
+    // lines give the casing width, the opening is 1.0 m, the pose is the frame's centre.
+    let mut lines = vec![
+        (v(5.0, -0.57, 0.05), v(5.0, -0.57, 2.07)),
+        (v(5.0, 0.57, 0.05), v(5.0, 0.57, 2.07)),
+    ];
+    lines.extend(casing_head_lines());
+    let r = find(&crafted(&lines));
+    assert_eq!(r.doors.len(), 1, "{:?}", r.rejected);
+    let d = r.doors[0];
+    assert_eq!(d.edges, DoorEdges::Casing);
+    assert!((d.width_m - 1.0).abs() < 0.01, "{}", d.width_m);
+    assert!((d.pose.x - 5.0).abs() < 1e-6 && d.pose.y.abs() < 1e-6);
+    assert!((d.lintel_height_m - 2.07).abs() < 0.01);
+}
+
+#[test]
+fn an_opening_wider_than_the_interval_is_not_taken_for_a_casing_pair() {
+    // A 1.14 m opening with its own 7 cm casing: its opening top runs the whole width between
+    // the edges, so the pair is its opening and too wide.
+    let lines = vec![
+        (v(5.0, -0.57, 0.05), v(5.0, -0.57, 1.98)),
+        (v(5.0, 0.57, 0.05), v(5.0, 0.57, 1.98)),
+        (v(5.0, -0.56, 2.0), v(5.0, 0.56, 2.0)),
+        (v(5.0, -0.63, 2.07), v(5.0, 0.63, 2.07)),
+    ];
+    let r = find(&crafted(&lines));
+    assert!(r.doors.is_empty(), "{:?}", r.doors);
+    assert!(
+        r.rejected
+            .iter()
+            .any(|x| matches!(x.reason, Rejection::Width { .. })),
+        "{:?}",
+        r.rejected
+    );
+}
+
+#[test]
+fn a_lone_casing_edge_is_paired_with_the_other_sides_casing_edge() {
+    // Right side: opening edge (top 2.0) and casing edge 7 cm outside (top 2.07); left side:
+    // only the casing edge (its opening edge lost against the background). The narrowest
+    // pair (0.5 + 0.57) would put the centre 3.5 cm off; the lone edge's top says casing.
+    let mut lines = vec![
+        (v(5.0, -0.5, 0.05), v(5.0, -0.5, 2.0)),
+        (v(5.0, -0.57, 0.05), v(5.0, -0.57, 2.07)),
+        (v(5.0, 0.57, 0.05), v(5.0, 0.57, 2.07)),
+    ];
+    lines.extend(casing_head_lines());
+    let r = find(&crafted(&lines));
+    let d = r
+        .doors
+        .first()
+        .unwrap_or_else(|| panic!("{:?}", r.rejected));
+    assert_eq!(d.edges, DoorEdges::Casing);
+    assert!(d.pose.y.abs() < 1e-6, "centre {}", d.pose.y);
+    assert!((d.width_m - 1.0).abs() < 0.01, "{}", d.width_m);
+}
+
+#[test]
+fn a_lone_opening_edge_is_paired_with_the_other_sides_opening_edge() {
+    // Right side: opening and casing edges; left side: only the opening edge (top 2.0).
+    let mut lines = vec![
+        (v(5.0, -0.5, 0.05), v(5.0, -0.5, 2.0)),
+        (v(5.0, -0.57, 0.05), v(5.0, -0.57, 2.07)),
+        (v(5.0, 0.5, 0.05), v(5.0, 0.5, 2.0)),
+    ];
+    lines.extend(casing_head_lines());
+    let r = find(&crafted(&lines));
+    let d = r
+        .doors
+        .first()
+        .unwrap_or_else(|| panic!("{:?}", r.rejected));
+    assert_eq!(d.edges, DoorEdges::Opening);
+    assert!(d.pose.y.abs() < 1e-6 && (d.width_m - 1.0).abs() < 1e-6);
+}
+
+#[test]
+fn a_lone_edge_of_unknown_kind_widens_p0_by_the_two_pairings() {
+    // Left side: one edge ending well below both tops (cut): opening or casing cannot be
+    // told; the pose is the mixture, P0 covers both centres.
+    let mut lines = vec![
+        (v(5.0, -0.5, 0.05), v(5.0, -0.5, 2.0)),
+        (v(5.0, -0.57, 0.05), v(5.0, -0.57, 2.07)),
+        (v(5.0, 0.57, 0.05), v(5.0, 0.57, 1.6)),
+    ];
+    lines.extend(casing_head_lines());
+    let r = find(&crafted(&lines));
+    let d = r
+        .doors
+        .first()
+        .unwrap_or_else(|| panic!("{:?}", r.rejected));
+    assert_eq!(d.edges, DoorEdges::Ambiguous);
+    // Centres: 0.035 (opening right, casing left) and 0 (both casings): halfway, and the
+    // lateral sigma at least half their distance.
+    assert!((d.pose.y - 0.0175).abs() < 1e-3, "{}", d.pose.y);
+    assert!(d.covariance[(1, 1)].sqrt() >= 0.0175 * 0.99);
+}
+
+#[test]
+fn the_door_ahead_is_selected_over_a_nearer_side_doorway() {
+    // The exit 6 m ahead, slightly left; a side doorway at 3.4 m in a wall parallel to the
+    // robot's course (seen 63 degrees off its normal), nearer and just as open.
+    let lines = vec![
+        (v(6.0, -0.15, 0.05), v(6.0, -0.15, 1.95)),
+        (v(6.0, 0.75, 0.05), v(6.0, 0.75, 1.95)),
+        (v(6.0, -0.13, 2.0), v(6.0, 0.73, 2.0)),
+        (v(2.55, -1.5, 0.05), v(2.55, -1.5, 1.95)),
+        (v(3.45, -1.5, 0.05), v(3.45, -1.5, 1.95)),
+        (v(2.57, -1.5, 2.0), v(3.43, -1.5, 2.0)),
+    ];
+    let r = find(&crafted(&lines));
+    assert_eq!(r.doors.len(), 2, "{:?}", r.rejected);
+    let (ahead, side) = (r.doors[0], r.doors[1]);
+    assert!((ahead.pose.x - 6.0).abs() < 1e-6, "{:?}", ahead.pose);
+    assert!((side.pose.y + 1.5).abs() < 1e-6, "{:?}", side.pose);
+    // |bearing| + |view| / 2: 0.05 + 0.025 ahead, 0.46 + 0.55 for the side doorway.
+    let bearing = 0.3f64.atan2(6.0);
+    assert!((ahead.selection_cost_rad() - 1.5 * bearing).abs() < 1e-6);
+    let b_side = (1.5f64).atan2(3.0);
+    let view = std::f64::consts::FRAC_PI_2 - b_side;
+    assert!((side.selection_cost_rad() - (b_side + 0.5 * view)).abs() < 1e-6);
+}
+
+#[test]
+fn of_two_doors_at_the_same_bearing_the_one_seen_more_squarely_wins() {
+    // Mirror images about the course: same |bearing|; the right one faces the robot, the
+    // left one is turned 30 degrees away.
+    let (c, s) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
+    let (lx, ly) = (5.0, 1.0);
+    let jl = [
+        (lx - 0.45 * s, ly + 0.45 * c),
+        (lx + 0.45 * s, ly - 0.45 * c),
+    ];
+    let jl_top = [
+        (lx - 0.43 * s, ly + 0.43 * c),
+        (lx + 0.43 * s, ly - 0.43 * c),
+    ];
+    let lines = vec![
+        (v(5.0, -1.45, 0.05), v(5.0, -1.45, 1.95)),
+        (v(5.0, -0.55, 0.05), v(5.0, -0.55, 1.95)),
+        (v(5.0, -1.43, 2.0), v(5.0, -0.57, 2.0)),
+        (v(jl[0].0, jl[0].1, 0.05), v(jl[0].0, jl[0].1, 1.95)),
+        (v(jl[1].0, jl[1].1, 0.05), v(jl[1].0, jl[1].1, 1.95)),
+        (
+            v(jl_top[0].0, jl_top[0].1, 2.0),
+            v(jl_top[1].0, jl_top[1].1, 2.0),
+        ),
+    ];
+    let r = find(&crafted(&lines));
+    assert_eq!(r.doors.len(), 2, "{:?}", r.rejected);
+    assert!(r.doors[0].pose.y < 0.0, "{:?}", r.doors[0].pose);
+    assert!(r.doors[0].selection_cost_rad() < r.doors[1].selection_cost_rad());
+}
