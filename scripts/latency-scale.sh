@@ -46,8 +46,12 @@ stop() {
 }
 trap stop EXIT
 
-# The loop runs once commands are applied.
-"$bin/robotctl" --namespace "$ns" echo motor/applied --count 1 --quiet --timeout 60 >/dev/null
+# The loop runs once commands are applied (the topic exists once motor-command has started).
+for _ in $(seq 1 60); do
+  "$bin/robotctl" --namespace "$ns" echo motor/applied --count 1 --quiet --timeout 60 \
+    >/dev/null 2>&1 && break
+  sleep 1
+done
 # Every topic the pipeline has opened (`robotctl list` prints NS/TOPIC PUBLISHERS SUBSCRIBERS).
 topics=$("$bin/robotctl" --namespace "$ns" list | awk -v p="$ns/" 'NR > 1 && $2 != "-" { sub(p, "", $1); print $1 }')
 
@@ -72,8 +76,9 @@ echo "| extra subscribers per topic | chain samples | p50 (us) | p90 (us) | p99 
 echo "|---|---|---|---|---|---|---|"
 for n in 0 2 5; do
   jq -s --arg n "$n" '
+    def r: . * 10 | round / 10;
     [ .[] | .rows[] | select(.kind == "chain" and (.name | endswith("motor-command written"))) ] as $c
-    | "| \($n) | \($c | map(.count) | add) | \($c | map(.p50_us) | sort | .[length/2|floor]) | \($c | map(.p90_us) | max) | \($c | map(.p99_us) | max) | \($c | map(.p999_us) | max) | \($c | map(.max_us) | max) |"
+    | "| \($n) | \($c | map(.count) | add) | \($c | map(.p50_us) | sort | .[length/2|floor] | r) | \($c | map(.p90_us) | max | r) | \($c | map(.p99_us) | max | r) | \($c | map(.p999_us) | max | r) | \($c | map(.max_us) | max | r) |"
   ' -r "$out"/latency-"$n"-*.json
 done
 echo
