@@ -1,6 +1,7 @@
 //! Config loading in two steps (STYLE.md): a TOML file into serde structs with
 //! `deny_unknown_fields`, then the crate's own `validate()` with no I/O. Errors name the file.
 
+use geometry::camera::{Rig, RigConfig};
 use serde::de::DeserializeOwned;
 use std::path::{Path, PathBuf};
 
@@ -32,6 +33,20 @@ pub fn parse<T: DeserializeOwned>(text: &str, path: &Path) -> Result<T, ConfigEr
     toml::from_str(text).map_err(|e| ConfigError::Parse {
         path: path.to_owned(),
         reason: e.to_string().trim_end().replace('\n', " "),
+    })
+}
+
+/// The camera rig of `path` (deploy/config/cameras.toml), or the shipped rig
+/// ([`RigConfig::standard`]) without one; validated. Every process that renders or reconstructs
+/// images loads it here, so they all read the rig the same way.
+pub fn load_rig(path: Option<&Path>) -> Result<Rig, ConfigError> {
+    let cfg: RigConfig = match path {
+        Some(p) => load(p)?,
+        None => RigConfig::standard(),
+    };
+    cfg.validate().map_err(|e| ConfigError::Invalid {
+        path: path.map_or_else(|| PathBuf::from("<standard rig>"), Path::to_owned),
+        reason: e.to_string(),
     })
 }
 

@@ -21,14 +21,13 @@
 #![forbid(unsafe_code)]
 
 use anyhow::anyhow;
-use geometry::camera::{Rig, RigConfig};
+use geometry::camera::Rig;
 use ipc_types::{
     DoorObservation, DoorSource, DoorState, Pose, ProcessState, Stage, Topic, TraceEvent,
     TrinocularFrame,
 };
 use runtime::{Context, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once};
 use serde::{Deserialize, Serialize};
-use std::path::Path;
 use std::time::Duration;
 use vision::{Detection, DoorDetector, Rejection, VisionConfig};
 
@@ -77,17 +76,6 @@ impl Config {
     pub fn frame_deadline(&self) -> Duration {
         Duration::from_millis(self.frame_deadline_ms)
     }
-}
-
-/// The rig of `--cameras`, or the shipped one.
-pub fn load_rig(path: Option<&Path>) -> anyhow::Result<Rig> {
-    let cfg: RigConfig = match path {
-        Some(p) => runtime::config::load(p)?,
-        None => RigConfig::standard(),
-    };
-    let shown = path.map_or_else(|| "<standard rig>".to_owned(), |p| p.display().to_string());
-    cfg.validate()
-        .map_err(|e| anyhow!("camera rig {shown}: {e}"))
 }
 
 /// Writes one frame's outcome into a loaned `door/vision` sample.

@@ -24,7 +24,7 @@ fn main() -> ExitCode {
     let cameras = cli.cameras.as_deref();
     // The rig is checked with the config, so --check-config and a bad file both exit 2.
     let validate = |cfg: door_vision::Config| -> Result<_, String> {
-        door_vision::load_rig(cameras).map_err(|e| format!("{e:#}"))?;
+        runtime::config::load_rig(cameras).map_err(|e| e.to_string())?;
         cfg.validate().map_err(|e| e.to_string())
     };
     runtime::process::run_with_config(
@@ -33,7 +33,7 @@ fn main() -> ExitCode {
         &cli.config,
         validate,
         |cfg, shutdown| {
-            let rig = door_vision::load_rig(cameras)?;
+            let rig = runtime::config::load_rig(cameras)?;
             door_vision::run(cfg, rig, cli.common.namespace.clone(), shutdown)
         },
     )

@@ -26,7 +26,6 @@ mod pty;
 use anyhow::{Context as _, Result, bail};
 use faults::{Device, LineNoise, Unplug, parse_rate};
 use geometry::Pose2;
-use geometry::camera::{Rig, RigConfig};
 use grabber::Grabber;
 use ipc_types::{
     DoorObservation, DoorSource, DoorState, GrabbedFrame, GroundTruth, Stage, topics::Pose,
@@ -147,7 +146,7 @@ pub fn run(args: &Args, shutdown: Shutdown) -> Result<Outcome> {
         None
     };
     let mut grabber = if args.frame_rate > 0.0 {
-        let rig = load_rig(args.cameras.as_deref())?;
+        let rig = runtime::config::load_rig(args.cameras.as_deref())?;
         let rng = Sim::auxiliary_rng(args.seed, GRABBER_STREAM);
         let g = Grabber::start(&args.world, rig, sim.world().render_config().clone(), rng)?;
         Some((g, Publisher::<GrabbedFrame>::new(&ctx)?))
@@ -365,17 +364,6 @@ pub fn exit_code(outcome: &Result<Outcome>) -> u8 {
         Ok(Outcome::Collision { .. }) => 3,
         Err(_) => 1,
     }
-}
-
-/// The rig of `--cameras`, or the shipped one.
-fn load_rig(path: Option<&std::path::Path>) -> Result<Rig> {
-    let cfg: RigConfig = match path {
-        Some(p) => runtime::config::load(p)?,
-        None => RigConfig::standard(),
-    };
-    let shown = path.map_or_else(|| "<standard rig>".to_owned(), |p| p.display().to_string());
-    cfg.validate()
-        .map_err(|e| anyhow::anyhow!("camera rig {shown}: {e}"))
 }
 
 /// Rejects arguments that parse but cannot work.

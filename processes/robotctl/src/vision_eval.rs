@@ -18,7 +18,7 @@
 //! renderer and detector; results in pose order.
 
 use anyhow::{Context as _, Result, bail};
-use geometry::camera::{Rig, RigConfig};
+use geometry::camera::Rig;
 use geometry::{Matrix3, Pose2, Vector2, Vector3, wrap_angle};
 use rand::Rng;
 use serde::Serialize;
@@ -149,22 +149,6 @@ pub fn summarize<'a>(records: impl IntoIterator<Item = &'a ViewRecord>) -> BandS
             detected.iter().map(|r| r.nees).sum::<f64>() / detected.len() as f64
         },
     }
-}
-
-/// The rig of `--cameras`, or the shipped one.
-pub fn load_rig(path: Option<&Path>) -> Result<Rig> {
-    let cfg: RigConfig = match path {
-        Some(p) => runtime::config::load(p)?,
-        None => RigConfig::standard(),
-    };
-    cfg.validate()
-        .map_err(|e| anyhow::anyhow!("{e}"))
-        .with_context(|| {
-            format!(
-                "camera rig {}",
-                path.map_or("<standard>".into(), |p| p.display().to_string())
-            )
-        })
 }
 
 /// The detector's config of `--vision-config`, or the defaults.
@@ -479,7 +463,7 @@ pub fn run(args: &VisionEvalArgs) -> Result<()> {
         bail!("--poses must be at least 1");
     }
     let world = World::load(&args.world).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let rig = load_rig(args.cameras.as_deref())?;
+    let rig = runtime::config::load_rig(args.cameras.as_deref())?;
     let cfg = load_vision_config(args.vision_config.as_deref())?;
     if let Some(dir) = &args.save {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;

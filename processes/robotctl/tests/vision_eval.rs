@@ -19,7 +19,7 @@ fn world_path() -> PathBuf {
 #[test]
 fn paper_room_views_meet_the_detection_thresholds() {
     let world = sim::World::load(world_path()).unwrap();
-    let rig = robotctl::vision_eval::load_rig(None).unwrap();
+    let rig = runtime::config::load_rig(None).unwrap();
     let cfg = robotctl::vision_eval::load_vision_config(None).unwrap();
     let records = robotctl::vision_eval::evaluate(&world, &rig, &cfg, 3, 30, None).unwrap();
     assert_eq!(records.len(), 30);
