@@ -91,6 +91,18 @@ fn manifests_are_valid_and_their_configs_exist() {
             }
         }
     }
+    // The simulated loop runs with the robot's real-time settings, best-effort (sim.toml says
+    // why); nothing else in either manifest has any.
+    for p in &sim.processes {
+        let mut expected = robot
+            .get(&p.name)
+            .map(|r| r.realtime.clone())
+            .unwrap_or_default();
+        if !expected.is_empty() {
+            expected.mode = runtime::realtime::Mode::BestEffort;
+        }
+        assert_eq!(p.realtime, expected, "{}: sim.toml vs robot.toml", p.name);
+    }
     assert!(
         robot
             .get("lidar-stream")
