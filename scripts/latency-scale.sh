@@ -28,7 +28,8 @@ ns="scale-$$"
 mkdir -p "$out"
 out=$(cd "$out" && pwd)
 run=$(mktemp -d)
-export ROBOT_STATE_DIR="$run/state"
+# A fresh state folder, in memory like the default (libs/runtime/src/state.rs says why).
+export ROBOT_STATE_DIR=$(mktemp -d -p /dev/shm robot-state.XXXXXX)
 "$bin/supervisor" --manifest deploy/sim.toml --namespace "$ns" --run-dir "$run" \
   > "$out/supervisor.log" 2>&1 &
 supervisor=$!
@@ -42,7 +43,7 @@ stop() {
   stop_extra
   kill -TERM "$supervisor" 2>/dev/null || true
   wait "$supervisor" 2>/dev/null || true
-  rm -rf "$run"
+  rm -rf "$run" "$ROBOT_STATE_DIR"
 }
 trap stop EXIT
 

@@ -28,7 +28,8 @@ ns="sim-$$"
 mkdir -p "$out"
 out=$(cd "$out" && pwd)
 run=$(mktemp -d)
-export ROBOT_STATE_DIR="$run/state"
+# A fresh state folder, in memory like the default (libs/runtime/src/state.rs says why).
+export ROBOT_STATE_DIR=$(mktemp -d -p /dev/shm robot-state.XXXXXX)
 
 echo "== starting the pipeline: namespace $ns, logs in $out/supervisor.log"
 "$bin/supervisor" --manifest deploy/sim.toml --namespace "$ns" --run-dir "$run" \
@@ -39,7 +40,7 @@ stop() {
     kill -TERM "$supervisor" 2>/dev/null || true
     wait "$supervisor" 2>/dev/null || true
   fi
-  rm -rf "$run"
+  rm -rf "$run" "$ROBOT_STATE_DIR"
 }
 trap stop EXIT
 

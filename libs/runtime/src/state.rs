@@ -1,14 +1,21 @@
 //! Small state files that must survive a process restart (a SIGKILL included).
 //!
-//! They live under `$ROBOT_STATE_DIR` (default `/tmp/robot-state`; the systemd units point it to
-//! the service's `StateDirectory`), one folder per namespace and process. Writes are atomic
+//! They live under `$ROBOT_STATE_DIR`, one folder per namespace and process. Writes are atomic
 //! (write a temporary file, then rename), so a kill mid-write leaves the previous state.
+//!
+//! The state outlives a process, not the machine: sequence numbers continue after a restart, a
+//! door estimate is relative to odometry that starts again at boot. So it belongs in memory
+//! (tmpfs): the default is `/dev/shm/robot-state`, and the systemd units point it to the
+//! service's `RuntimeDirectory` (`/run/robot`, kept across restarts). On a disk the rename
+//! makes ext4 flush the file: door-relocation's save, in its loop, then took 3.2 ms on average
+//! and 120 ms at worst, against 0.1 ms and 0.6 ms in `/dev/shm` (120 s runs of the simulated
+//! pipeline, `max_save_us` in its stop line).
 
 use crate::Namespace;
 use std::path::{Path, PathBuf};
 
 pub const ENV: &str = "ROBOT_STATE_DIR";
-const DEFAULT_DIR: &str = "/tmp/robot-state";
+const DEFAULT_DIR: &str = "/dev/shm/robot-state";
 
 /// The state folder of one process.
 #[derive(Debug, Clone)]

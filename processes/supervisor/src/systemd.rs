@@ -35,8 +35,9 @@ pub struct SystemdArgs {
 
 /// `{run_dir}` on the robot: the service's `RuntimeDirectory`.
 pub const RUN_DIR: &str = "/run/robot";
-/// `ROBOT_STATE_DIR`: the service's `StateDirectory`.
-pub const STATE_DIR: &str = "/var/lib/robot";
+/// `ROBOT_STATE_DIR`: in the service's `RuntimeDirectory` (tmpfs, kept across restarts by
+/// `RuntimeDirectoryPreserve=yes`; see `runtime::state` why not on disk).
+pub const STATE_DIR: &str = "/run/robot/state";
 pub const TARGET: &str = "robot.target";
 
 pub fn run(args: &SystemdArgs) -> Result<()> {
@@ -184,8 +185,6 @@ fn unit(m: &Manifest, p: &Process) -> (String, String) {
             let _ = writeln!(u, "Environment={}", quote(&format!("{k}={v}")));
         }
     }
-    let _ = writeln!(u, "StateDirectory=robot");
-    let _ = writeln!(u, "StateDirectoryMode=0750");
     let _ = writeln!(u, "RuntimeDirectory=robot");
     let _ = writeln!(u, "RuntimeDirectoryPreserve=yes");
     let _ = writeln!(u, "User=robot");
