@@ -23,16 +23,11 @@ while [ $# -gt 0 ]; do
 done
 
 cargo build --release --locked --workspace --bins
-bin=target/release
+. scripts/lib/sim-pipeline.sh
+bin=$SIM_BIN
 ns="scale-$$"
 mkdir -p "$out"
 out=$(cd "$out" && pwd)
-run=$(mktemp -d)
-# A fresh state folder, in memory like the default (libs/runtime/src/state.rs says why).
-export ROBOT_STATE_DIR=$(mktemp -d -p /dev/shm robot-state.XXXXXX)
-"$bin/supervisor" --manifest deploy/sim.toml --namespace "$ns" --run-dir "$run" \
-  > "$out/supervisor.log" 2>&1 &
-supervisor=$!
 extra=()
 stop_extra() {
   for p in "${extra[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
@@ -41,18 +36,11 @@ stop_extra() {
 }
 stop() {
   stop_extra
-  kill -TERM "$supervisor" 2>/dev/null || true
-  wait "$supervisor" 2>/dev/null || true
-  rm -rf "$run" "$ROBOT_STATE_DIR"
+  sim_stop
 }
 trap stop EXIT
-
-# The loop runs once commands are applied (the topic exists once motor-command has started).
-for _ in $(seq 1 60); do
-  "$bin/robotctl" --namespace "$ns" echo motor/applied --count 1 --quiet --timeout 60 \
-    >/dev/null 2>&1 && break
-  sleep 1
-done
+sim_start "$ns" "$out/supervisor.log"
+sim_wait_loop "$ns"
 # Every topic the pipeline has opened (`robotctl list` prints NS/TOPIC PUBLISHERS SUBSCRIBERS).
 topics=$("$bin/robotctl" --namespace "$ns" list | awk -v p="$ns/" 'NR > 1 && $2 != "-" { sub(p, "", $1); print $1 }')
 

@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # The main job: builds the workspace (release), runs the whole pipeline against the simulator
-# under the supervisor (deploy/sim.toml: robot-sim on paper-room, lidar-stream, motor-command,
-# scan-correction, door-relocation, navigator, each its own process over iceoryx2), streams a
-# progress log, and ends with the run's summary, also written as JSON. Exit 0 only when the
-# robot passed the door and reached the goal beyond it.
+# under the supervisor (deploy/sim.toml: robot-sim on paper-room, camera-capture, door-vision,
+# lidar-stream, motor-command, scan-correction, door-relocation, navigator, each its own process
+# over iceoryx2), streams a progress log, and ends with the run's summary, also written as JSON.
+# Exit 0 only when the robot passed the door and reached the goal beyond it.
 #
 #   scripts/run-sim.sh [--timeout SECONDS] [--out DIR]
 set -euo pipefail
@@ -23,27 +23,15 @@ done
 echo "== building (release)"
 cargo build --release --locked --workspace --bins
 
-bin=target/release
+. scripts/lib/sim-pipeline.sh
 ns="sim-$$"
 mkdir -p "$out"
 out=$(cd "$out" && pwd)
-run=$(mktemp -d)
-# A fresh state folder, in memory like the default (libs/runtime/src/state.rs says why).
-export ROBOT_STATE_DIR=$(mktemp -d -p /dev/shm robot-state.XXXXXX)
 
 echo "== starting the pipeline: namespace $ns, logs in $out/supervisor.log"
-"$bin/supervisor" --manifest deploy/sim.toml --namespace "$ns" --run-dir "$run" \
-  > "$out/supervisor.log" 2>&1 &
-supervisor=$!
-stop() {
-  if kill -0 "$supervisor" 2>/dev/null; then
-    kill -TERM "$supervisor" 2>/dev/null || true
-    wait "$supervisor" 2>/dev/null || true
-  fi
-  rm -rf "$run" "$ROBOT_STATE_DIR"
-}
-trap stop EXIT
+trap sim_stop EXIT
+sim_start "$ns" "$out/supervisor.log"
 
 rc=0
-"$bin/robotctl" --namespace "$ns" mission --timeout "$timeout" --json "$out/summary.json" || rc=$?
+"$SIM_BIN/robotctl" --namespace "$ns" mission --timeout "$timeout" --json "$out/summary.json" || rc=$?
 exit "$rc"

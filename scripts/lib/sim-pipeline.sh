@@ -1,0 +1,43 @@
+# The simulated pipeline for the scripts that run it (run-sim.sh, latency-*.sh); sourced, from
+# the repository root, after `cargo build --release`.
+#
+#   sim_start NS LOG   starts `supervisor --manifest deploy/sim.toml` (release build) in
+#                      namespace NS with a fresh run folder and state folder, output to LOG
+#   sim_wait_loop NS   waits until the base applies commands: the control loop runs
+#   sim_stop           stops it (SIGTERM, the supervisor stops the motors first) and removes the
+#                      folders; call it from the script's EXIT trap
+#
+# Sets SIM_BIN (the release binaries) and SIM_SUPERVISOR (its pid).
+
+SIM_BIN=target/release
+SIM_SUPERVISOR=
+
+sim_start() {
+  SIM_RUN=$(mktemp -d)
+  # A fresh state folder, in memory like the default (libs/runtime/src/state.rs says why).
+  ROBOT_STATE_DIR=$(mktemp -d -p /dev/shm robot-state.XXXXXX)
+  export ROBOT_STATE_DIR
+  "$SIM_BIN/supervisor" --manifest deploy/sim.toml --namespace "$1" --run-dir "$SIM_RUN" \
+    > "$2" 2>&1 &
+  SIM_SUPERVISOR=$!
+}
+
+sim_wait_loop() {
+  # The topic exists once motor-command has started; echo waits for its first sample.
+  for _ in $(seq 1 60); do
+    "$SIM_BIN/robotctl" --namespace "$1" echo motor/applied --count 1 --quiet --timeout 60 \
+      > /dev/null 2>&1 && return 0
+    kill -0 "$SIM_SUPERVISOR" 2>/dev/null || { echo "the pipeline stopped" >&2; return 1; }
+    sleep 1
+  done
+  echo "no motor command applied within a minute" >&2
+  return 1
+}
+
+sim_stop() {
+  if [ -n "$SIM_SUPERVISOR" ] && kill -0 "$SIM_SUPERVISOR" 2>/dev/null; then
+    kill -TERM "$SIM_SUPERVISOR" 2>/dev/null || true
+    wait "$SIM_SUPERVISOR" 2>/dev/null || true
+  fi
+  rm -rf "${SIM_RUN:-}" "${ROBOT_STATE_DIR:-}"
+}
