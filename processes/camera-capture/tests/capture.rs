@@ -14,47 +14,26 @@
 
 use ipc_types::*;
 use runtime::{Context, Namespace, Publisher, Shutdown, Subscriber, clock, topic_ports};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+use testkit::Proc;
 
 const WATCHDOG: Duration = Duration::from_secs(30);
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
 fn unique_namespace(tag: &str) -> Namespace {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .subsec_nanos();
-    Namespace::new(&format!("t-cc-{tag}-{}-{nanos}", std::process::id())).unwrap()
-}
-
-struct Proc(Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
+    testkit::unique_namespace("cc", tag)
 }
 
 fn command(ns: &Namespace, source: &str) -> Command {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_camera-capture"));
     cmd.args(["--namespace", ns.as_str(), "--source", source, "--config"])
-        .arg(repo().join("deploy/config/camera-capture.toml"))
+        .arg(testkit::repo().join("deploy/config/camera-capture.toml"))
         .stdin(Stdio::null());
     cmd
 }
 
-fn wait_for(what: &str, mut done: impl FnMut() -> bool) {
-    let start = Instant::now();
-    while !done() {
-        assert!(start.elapsed() < WATCHDOG, "watchdog: {what}");
-        std::thread::sleep(Duration::from_millis(5));
-    }
+fn wait_for(what: &str, done: impl FnMut() -> bool) {
+    testkit::wait_for(what, WATCHDOG, done)
 }
 
 fn pixel(p: usize, camera: usize, k: u64) -> u8 {

@@ -25,38 +25,22 @@ use rand_distr::{Distribution, Normal};
 use runtime::{Context, Namespace, Publisher, Shutdown, Subscriber, clock, topic_ports};
 use sim::{Sim, SimConfig, World};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
+use testkit::Proc;
 
 const WATCHDOG: Duration = Duration::from_secs(30);
 const SEED: u64 = 3;
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
 fn unique_namespace(tag: &str) -> Namespace {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .subsec_nanos();
-    Namespace::new(&format!("t-dr-{tag}-{}-{nanos}", std::process::id())).unwrap()
-}
-
-struct Proc(Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
+    testkit::unique_namespace("dr", tag)
 }
 
 fn spawn(ns: &Namespace, state: &Path, extra: &[&str]) -> Proc {
     Proc(
         Command::new(env!("CARGO_BIN_EXE_door-relocation"))
             .args(["--namespace", ns.as_str(), "--config"])
-            .arg(repo().join("deploy/config/door-relocation.toml"))
+            .arg(testkit::repo().join("deploy/config/door-relocation.toml"))
             .args(extra)
             .env(runtime::state::ENV, state)
             .stdin(Stdio::null())
@@ -66,12 +50,8 @@ fn spawn(ns: &Namespace, state: &Path, extra: &[&str]) -> Proc {
     )
 }
 
-fn wait_for(what: &str, mut done: impl FnMut() -> bool) {
-    let start = Instant::now();
-    while !done() {
-        assert!(start.elapsed() < WATCHDOG, "watchdog: {what}");
-        std::thread::sleep(Duration::from_millis(1));
-    }
+fn wait_for(what: &str, done: impl FnMut() -> bool) {
+    testkit::wait_for(what, WATCHDOG, done)
 }
 
 /// Waits until the process has subscribed to its three inputs.
@@ -125,7 +105,7 @@ struct Cycle {
 
 impl Rig {
     fn new(ns: &Namespace) -> Rig {
-        let world = World::load(repo().join("deploy/worlds/paper-room.toml")).unwrap();
+        let world = World::load(testkit::repo().join("deploy/worlds/paper-room.toml")).unwrap();
         let cfg = SimConfig::from_world(&world);
         let sim = Sim::new(world, SEED, &cfg).unwrap();
         let ctx = |name: &str, stage: Stage| {
@@ -504,23 +484,11 @@ fn bad_input_is_counted_and_sigterm_exits_zero() {
 #[test]
 fn check_config_accepts_the_deploy_file_and_rejects_bad_ones() {
     let bin = env!("CARGO_BIN_EXE_door-relocation");
-    let file = repo().join("deploy/config/door-relocation.toml");
-    let out = Command::new(bin)
-        .arg("--config")
-        .arg(&file)
-        .arg("--check-config")
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    testkit::check_config_accepts_the_deploy_file::<door_relocation::Config>(
+        bin,
+        "door-relocation.toml",
     );
-    let printed: door_relocation::Config =
-        toml::from_str(&String::from_utf8(out.stdout).unwrap()).unwrap();
-    let from_file: door_relocation::Config =
-        toml::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
-    assert_eq!(printed, from_file);
+    let file = testkit::deploy("config/door-relocation.toml");
     let out = Command::new(bin)
         .arg("--config")
         .arg(&file)
@@ -532,25 +500,12 @@ fn check_config_accepts_the_deploy_file_and_rejects_bad_ones() {
             .unwrap()
             .contains("no_relocation = true")
     );
-
-    let dir = tempfile::tempdir().unwrap();
     for (text, needle) in [
         ("[relocation]\ngate_probability = 0.5\n", "gate_probability"),
         ("save_perod_ms = 3\n", "unknown field"),
         ("odometry_deadline_ms = 0\n", "odometry_deadline_ms"),
     ] {
-        let bad = dir.path().join("bad.toml");
-        std::fs::write(&bad, text).unwrap();
-        let out = Command::new(bin)
-            .arg("--config")
-            .arg(&bad)
-            .arg("--check-config")
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success());
-        assert_eq!(err.trim().lines().count(), 1, "{err}");
-        assert!(err.contains(needle) && err.contains("bad.toml"), "{err}");
+        testkit::bad_config_is_one_line(bin, text, &[needle, "bad.toml"]);
     }
 }
 

@@ -17,48 +17,23 @@ use geometry::Pose2;
 use geometry::camera::RigConfig;
 use ipc_types::*;
 use runtime::{Context, Namespace, Publisher, Shutdown, Subscriber, clock, topic_ports};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+use testkit::Proc;
 
 const WATCHDOG: Duration = Duration::from_secs(60);
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
 fn unique_namespace(tag: &str) -> Namespace {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .subsec_nanos();
-    Namespace::new(&format!("t-dv-{tag}-{}-{nanos}", std::process::id())).unwrap()
+    testkit::unique_namespace("dv", tag)
 }
 
-struct Proc(Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn wait_for(what: &str, mut done: impl FnMut() -> bool) {
-    let start = Instant::now();
-    while !done() {
-        assert!(start.elapsed() < WATCHDOG, "watchdog: {what}");
-        std::thread::sleep(Duration::from_millis(5));
-    }
-}
-
-fn deploy(path: &str) -> PathBuf {
-    repo().join("deploy").join(path)
+fn wait_for(what: &str, done: impl FnMut() -> bool) {
+    testkit::wait_for(what, WATCHDOG, done)
 }
 
 /// Renders paper-room from `robot` into a loaned `camera/trinocular` sample.
 fn publish_view(frames: &mut Publisher<TrinocularFrame>, robot: Pose2, stamp_ns: u64) {
-    let world = sim::World::load(deploy("worlds/paper-room.toml")).unwrap();
+    let world = sim::World::load(testkit::deploy("worlds/paper-room.toml")).unwrap();
     let rig = RigConfig::standard().validate().unwrap();
     let mut renderer = sim::Renderer::new(&world, &rig, world.render_config()).unwrap();
     let mut rng = sim::Sim::auxiliary_rng(5, 0);
@@ -101,9 +76,9 @@ fn frames_give_the_door_or_none() {
     let _vision = Proc(
         Command::new(env!("CARGO_BIN_EXE_door-vision"))
             .args(["--namespace", ns.as_str(), "--config"])
-            .arg(deploy("config/door-vision.toml"))
+            .arg(testkit::deploy("config/door-vision.toml"))
             .arg("--cameras")
-            .arg(deploy("config/cameras.toml"))
+            .arg(testkit::deploy("config/cameras.toml"))
             .stdin(Stdio::null())
             .spawn()
             .unwrap(),
@@ -116,7 +91,7 @@ fn frames_give_the_door_or_none() {
 
     // 4 m in front of the exit door (at x = 9, y = 2.5), facing it.
     let robot = Pose2::new(5.0, 2.4, 0.05);
-    let world = sim::World::load(deploy("worlds/paper-room.toml")).unwrap();
+    let world = sim::World::load(testkit::deploy("worlds/paper-room.toml")).unwrap();
     let truth = robot.relative(&world.target().pose);
     let stamp_ns = clock::now_ns();
     publish_view(&mut frames, robot, stamp_ns);
@@ -166,9 +141,9 @@ fn frames_give_the_door_or_none() {
 fn check_config_accepts_the_deploy_files_and_rejects_a_bad_rig() {
     let out = Command::new(env!("CARGO_BIN_EXE_door-vision"))
         .arg("--config")
-        .arg(deploy("config/door-vision.toml"))
+        .arg(testkit::deploy("config/door-vision.toml"))
         .arg("--cameras")
-        .arg(deploy("config/cameras.toml"))
+        .arg(testkit::deploy("config/cameras.toml"))
         .arg("--check-config")
         .output()
         .unwrap();
@@ -179,7 +154,7 @@ fn check_config_accepts_the_deploy_files_and_rejects_a_bad_rig() {
     );
     let dir = tempfile::tempdir().unwrap();
     let bad = dir.path().join("cameras.toml");
-    let two = std::fs::read_to_string(deploy("config/cameras.toml")).unwrap();
+    let two = std::fs::read_to_string(testkit::deploy("config/cameras.toml")).unwrap();
     let two = &two[..two.rfind("[[camera]]").unwrap()];
     std::fs::write(&bad, two).unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_door-vision"))
@@ -199,7 +174,7 @@ fn check_config_accepts_the_deploy_files_and_rejects_a_bad_rig() {
 
 #[test]
 fn the_deployed_rig_is_the_standard_rig() {
-    let text = std::fs::read_to_string(deploy("config/cameras.toml")).unwrap();
+    let text = std::fs::read_to_string(testkit::deploy("config/cameras.toml")).unwrap();
     let file: RigConfig = toml::from_str(&text).unwrap();
     assert_eq!(file, RigConfig::standard());
 }

@@ -5,18 +5,14 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use ipc_types::*;
-use runtime::{Context, Namespace, Publisher, Shutdown, Subscriber, clock};
+use runtime::{Context, Publisher, Shutdown, Subscriber, clock};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 const WATCHDOG: Duration = Duration::from_secs(30);
 
 fn context(tag: &str) -> Context {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .subsec_nanos();
-    let ns = Namespace::new(&format!("t-{tag}-{}-{nanos}", std::process::id())).unwrap();
+    let ns = testkit::unique_namespace("nav", tag);
     Context::new(ns, "test", None, Shutdown::manual()).unwrap()
 }
 
@@ -180,29 +176,7 @@ fn no_door_no_motion() {
 /// The deployed config passes `--check-config`; a broken one fails with one line.
 #[test]
 fn check_config() {
-    let dir = env!("CARGO_MANIFEST_DIR");
-    let ok = Command::new(env!("CARGO_BIN_EXE_navigator"))
-        .args([
-            "--check-config",
-            "--config",
-            &format!("{dir}/../../deploy/config/navigator.toml"),
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        ok.status.success(),
-        "{}",
-        String::from_utf8_lossy(&ok.stderr)
-    );
-    let tmp = std::env::temp_dir().join(format!("nav-bad-{}.toml", std::process::id()));
-    std::fs::write(&tmp, "[nav]\nv_max_mps = -1.0\n").unwrap();
-    let bad = Command::new(env!("CARGO_BIN_EXE_navigator"))
-        .args(["--check-config", "--config", tmp.to_str().unwrap()])
-        .output()
-        .unwrap();
-    let _ = std::fs::remove_file(&tmp);
-    assert_eq!(bad.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&bad.stderr);
-    assert_eq!(err.trim().lines().count(), 1, "{err}");
-    assert!(err.contains("v_max_mps"), "{err}");
+    let bin = env!("CARGO_BIN_EXE_navigator");
+    testkit::check_config_accepts_the_deploy_file::<navigator::Config>(bin, "navigator.toml");
+    testkit::bad_config_is_one_line(bin, "[nav]\nv_max_mps = -1.0\n", &["v_max_mps", "bad.toml"]);
 }

@@ -189,11 +189,7 @@ impl Known for GroundTruth {
 }
 
 fn unique_namespace(tag: &str) -> Namespace {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .subsec_nanos();
-    Namespace::new(&format!("t-{tag}-{}-{nanos}", std::process::id())).unwrap()
+    testkit::unique_namespace("rc-echo", tag)
 }
 
 fn round_trip<T: Known>(ctx: &Context) {

@@ -19,11 +19,7 @@ const US: u64 = 1_000;
 const SAMPLES: u64 = 5;
 
 fn unique_namespace(tag: &str) -> Namespace {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .subsec_nanos();
-    Namespace::new(&format!("t-{tag}-{}-{nanos}", std::process::id())).unwrap()
+    testkit::unique_namespace("rc-latency", tag)
 }
 
 /// Sample `k`: scans 100 ms apart, except the fourth 104 ms after the third; navigator 2 ms

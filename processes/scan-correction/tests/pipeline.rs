@@ -20,22 +20,13 @@ use geometry::{Pose2, Vector2};
 use ipc_types::*;
 use runtime::{Context, Namespace, Publisher, Shutdown, Subscriber, clock, topic_ports};
 use sim::{OdometryConfig, Sim, SimConfig, World, point_segment_distance_sq};
-use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 const WATCHDOG: Duration = Duration::from_secs(30);
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
 fn unique_namespace(tag: &str) -> Namespace {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .subsec_nanos();
-    Namespace::new(&format!("t-sc-{tag}-{}-{nanos}", std::process::id())).unwrap()
+    testkit::unique_namespace("sc", tag)
 }
 
 struct Proc {
@@ -52,7 +43,7 @@ impl Drop for Proc {
 
 fn spawn(ns: &Namespace) -> Proc {
     let state = tempfile::tempdir().unwrap();
-    let config = repo().join("deploy/config/scan-correction.toml");
+    let config = testkit::repo().join("deploy/config/scan-correction.toml");
     let child = Command::new(env!("CARGO_BIN_EXE_scan-correction"))
         .args(["--namespace", ns.as_str(), "--config"])
         .arg(&config)
@@ -67,12 +58,8 @@ fn spawn(ns: &Namespace) -> Proc {
     }
 }
 
-fn wait_for(what: &str, mut done: impl FnMut() -> bool) {
-    let start = Instant::now();
-    while !done() {
-        assert!(start.elapsed() < WATCHDOG, "watchdog: {what}");
-        std::thread::sleep(Duration::from_millis(2));
-    }
+fn wait_for(what: &str, done: impl FnMut() -> bool) {
+    testkit::wait_for(what, WATCHDOG, done)
 }
 
 fn wait_subscribed<T: Topic>(ctx: &Context) {
@@ -98,7 +85,7 @@ struct Rig {
 
 impl Rig {
     fn new(ns: &Namespace) -> Rig {
-        let world = World::load(repo().join("deploy/worlds/paper-room.toml")).unwrap();
+        let world = World::load(testkit::repo().join("deploy/worlds/paper-room.toml")).unwrap();
         let mut cfg = SimConfig::from_world(&world);
         // Exact odometry and no spurious returns, so the geometry check can be tight: what it
         // tests is the correction, not the simulator's noise.
@@ -402,26 +389,10 @@ fn no_odometry_no_output_and_degraded() {
 #[test]
 fn check_config_accepts_the_deploy_file_and_rejects_bad_ones() {
     let bin = env!("CARGO_BIN_EXE_scan-correction");
-    let file = repo().join("deploy/config/scan-correction.toml");
-    let out = Command::new(bin)
-        .arg("--config")
-        .arg(&file)
-        .arg("--check-config")
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    testkit::check_config_accepts_the_deploy_file::<scan_correction::Config>(
+        bin,
+        "scan-correction.toml",
     );
-    let printed: scan_correction::Config =
-        toml::from_str(&String::from_utf8(out.stdout).unwrap()).unwrap();
-    let from_file: scan_correction::Config =
-        toml::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
-    assert_eq!(printed, from_file);
-    assert_eq!(printed, scan_correction::Config::default());
-
-    let dir = tempfile::tempdir().unwrap();
     for (text, needle) in [
         ("planar_every = 0\n", "planar_every"),
         ("planar_evry = 3\n", "unknown field"),
@@ -430,18 +401,7 @@ fn check_config_accepts_the_deploy_file_and_rejects_bad_ones() {
             "integration.sectors",
         ),
     ] {
-        let bad = dir.path().join("bad.toml");
-        std::fs::write(&bad, text).unwrap();
-        let out = Command::new(bin)
-            .arg("--config")
-            .arg(&bad)
-            .arg("--check-config")
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success());
-        assert_eq!(err.trim().lines().count(), 1, "{err}");
-        assert!(err.contains(needle) && err.contains("bad.toml"), "{err}");
+        testkit::bad_config_is_one_line(bin, text, &[needle, "bad.toml"]);
     }
 }
 

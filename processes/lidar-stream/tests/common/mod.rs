@@ -13,21 +13,15 @@ use std::time::{Duration, Instant};
 /// Every wait is bounded by this generous watchdog, never asserted as a maximum.
 pub const WATCHDOG: Duration = Duration::from_secs(30);
 
-pub fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+pub use testkit::repo;
 
 pub fn unique_namespace(tag: &str) -> Namespace {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .subsec_nanos();
     // "ls" for lidar-stream, "mc" for motor-command: the crate whose test this is.
     let krate: String = env!("CARGO_PKG_NAME")
         .split('-')
         .filter_map(|w| w.chars().next())
         .collect();
-    Namespace::new(&format!("t-{krate}-{tag}-{}-{nanos}", std::process::id())).unwrap()
+    testkit::unique_namespace(&krate, tag)
 }
 
 /// robot-sim, built by `cargo test --workspace` (or `cargo build -p robot-sim`) next to this
@@ -142,12 +136,8 @@ impl SimRig {
     }
 }
 
-pub fn wait_for(what: &str, mut done: impl FnMut() -> bool) {
-    let start = Instant::now();
-    while !done() {
-        assert!(start.elapsed() < WATCHDOG, "watchdog: {what}");
-        std::thread::sleep(Duration::from_millis(2));
-    }
+pub fn wait_for(what: &str, done: impl FnMut() -> bool) {
+    testkit::wait_for(what, WATCHDOG, done)
 }
 
 pub fn probe(ns: &Namespace) -> Context {
