@@ -201,6 +201,16 @@ pub struct DoorConfig {
     /// consistent there; 0.01 m made the near NEES 0.01-0.1). Which edge of the frame a jamb
     /// is, is resolved (or its ambiguity added to `P0`) by the casing logic, not by this.
     pub jamb_model_sigma_m: f64,
+    /// Bias sigma of a vertical's image line when another vertical edge runs within 3 px of it
+    /// in that image (default 0.35 px), falling by a factor e per 0.67 px more separation and
+    /// zero from 5 px: the sub-pixel fit's profile window (`+-(fit_half_window_px + 1)` px)
+    /// then takes in part of the other edge's step (a 7 cm casing far away or seen
+    /// obliquely). Added to the jamb's covariance through its two image columns, correlated
+    /// 0.9 between the cameras. Measured with `robotctl vision-eval` over the 20 worlds of
+    /// `deploy/worlds/` (robust sigma of the lateral error: 0.35 px at 2.5-3.5 px separation,
+    /// 0.17 at 3.5, 0.08 at 4, 0.03 at 4.5, the propagated 0.01-0.02 px from 5 px on). 0
+    /// turns the term off.
+    pub close_edge_sigma_px: f64,
     /// Doors whose normal is more than this from the line of sight are not accepted (default
     /// 75 deg): the far jamb is then hidden by the near one.
     pub max_view_angle_deg: f64,
@@ -235,6 +245,7 @@ impl Default for DoorConfig {
             bottom_max_height_m: 0.25,
             bottom_min_coverage: 0.5,
             jamb_model_sigma_m: 0.0,
+            close_edge_sigma_px: 0.35,
             max_view_angle_deg: 75.0,
             same_door_m: 0.3,
             casing_max_m: 0.2,
@@ -350,6 +361,12 @@ impl VisionConfig {
         check(
             g.jamb_model_sigma_m >= 0.0,
             "door.jamb_model_sigma_m",
+            "must be >= 0",
+        )?;
+        finite("door.close_edge_sigma_px", g.close_edge_sigma_px)?;
+        check(
+            g.close_edge_sigma_px >= 0.0,
+            "door.close_edge_sigma_px",
             "must be >= 0",
         )?;
         let v = positive("door.max_view_angle_deg", g.max_view_angle_deg)?;

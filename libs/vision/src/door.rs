@@ -6,7 +6,10 @@
 //!    the tilt below `max_tilt_deg`. The floor position of a jamb is the generalised
 //!    least-squares common `(x, y)` of its two endpoints, with its 2x2 covariance, plus
 //!    `jamb_model_sigma_m`. Collinear fragments (same position within the gate) are merged
-//!    first (the longest keeps its position, the heights are united), then the length test.
+//!    first (by information when they come from different image segments; sharing one, the
+//!    more precise is kept), the heights united; a line with another edge close beside it
+//!    in an image gets the sub-pixel fit's bias (`close_edge_sigma_px`); then the length
+//!    test.
 //! 2. Pairs of jambs: the width must be compatible with `width_min_m..width_max_m` (1 dof gate
 //!    on the width's sigma), the door's normal within `max_view_angle_deg` of the line of sight.
 //!    The interval is the opening's. A pair up to two `casing_max_m` wider may be the casing's
@@ -30,7 +33,9 @@
 //! 5. Pose: centre between the jambs on the floor, `theta` the normal of the jamb line pointing
 //!    away from the robot; `P0 = J diag(C1, C2) J^T` with `J` the Jacobian of the pose with
 //!    respect to the two jamb positions. Candidates closer than `same_door_m` are one door
-//!    (inner and outer trim edges): the narrowest pair stands.
+//!    (inner and outer trim edges): the narrowest pair stands. A side whose edge's kind
+//!    (opening or casing) is not known is classified by its top against the lintel's lines;
+//!    the pose and `P0` are the moment-matched mixture of the pairings by their probability.
 
 use crate::config::{DoorConfig, Gates};
 use crate::segments::Segment2;
@@ -50,6 +55,8 @@ pub struct Jamb {
     /// Heights of the segment's ends, m.
     pub z_min: f64,
     pub z_max: f64,
+    /// Standard deviation of `z_max` from the reconstruction, m.
+    pub z_max_sigma_m: f64,
     /// Index of the (longest) 3D segment that made it.
     pub segment: usize,
 }
@@ -74,6 +81,11 @@ pub struct Door {
     pub width_sigma_m: f64,
     /// Mean height of the lintel segments, m.
     pub lintel_height_m: f64,
+    /// Height of the lintel's highest line (the casing's top, when the lintel shows it), m.
+    pub head_top_m: f64,
+    /// The casing's width over the opening (the lintel's highest line less its lowest), when
+    /// the lintel shows both lines, m.
+    pub head_casing_m: Option<f64>,
     /// Fraction of the width covered by the lintel segments.
     pub lintel_coverage: f64,
     /// Fraction of the width covered by bottom segments (closed when large).
@@ -230,6 +242,42 @@ const HEIGHT_PAIR_MIN_SINE: f64 = 0.5;
 /// Two parallel edges closer than this along the door line are one edge, not a casing's two.
 const CASING_MIN_M: f64 = 0.02;
 
+/// A jamb's visible top, when not cut, ends at the frame's edge within its reconstruction
+/// sigma plus this (vision-eval, 20 worlds: uncut tops end 0.4-1 cm short, spread 0.4-0.8 cm,
+/// from the fit's margin at the ends).
+const TOP_MODEL_SIGMA_M: f64 = 0.01;
+
+/// Probability that a jamb's visible top is cut below the frame's edge (vision-eval, 20
+/// worlds, 2-6 m: 7 % of the casing edges and 28 % of the opening edges end more than 2 cm
+/// short; under 2 m, where the image's top cuts them, 70 % and 50 %).
+const TOP_CUT_PROBABILITY: f64 = 0.3;
+
+/// The close-edge bias model (see [`DoorConfig::close_edge_sigma_px`]): the sigma is
+/// `close_edge_sigma_px` at this separation or less ...
+const CLOSE_EDGE_REF_PX: f64 = 3.0;
+/// ... and falls by a factor e every this much more ...
+const CLOSE_EDGE_DECAY_PX: f64 = 0.67;
+/// ... to nothing from this separation on (vision-eval, 20 worlds: lines 5 px or more from
+/// their neighbour are as accurate as their propagated sigma).
+const CLOSE_EDGE_REACH_PX: f64 = 5.0;
+/// Image segments within this angle of a vertical's line, overlapping it along by this much,
+/// are edges beside it.
+const CLOSE_EDGE_MAX_ANGLE_DEG: f64 = 10.0;
+const CLOSE_EDGE_MIN_OVERLAP_PX: f64 = 5.0;
+/// The bias is nearly the same in the two cameras of a pair (they see the edges at nearly the
+/// same separation): the disparity error is about 0.4 times the lateral one, a correlation of
+/// about 0.92.
+const CLOSE_EDGE_CORRELATION: f64 = 0.9;
+
+/// Vertical segments seen up to the image's top end about this far below it (the fit's margin).
+const IMAGE_TOP_MARGIN_PX: f64 = 4.0;
+
+/// A mixture component lighter than this is dropped (the other pairing is certain) ...
+const MIXTURE_MIN_WEIGHT: f64 = 0.001;
+/// ... and one lighter than this does not make the edges [`DoorEdges::Ambiguous`] (the pose
+/// and `P0` are still the mixture's).
+const LABEL_MIN_WEIGHT: f64 = 0.05;
+
 /// Vertical 3D segments shorter than this are not even jamb fragments.
 const MIN_FRAGMENT_M: f64 = 0.15;
 
@@ -240,6 +288,8 @@ pub struct DoorPattern {
     gates: Gates,
     cameras: [Camera; RIG_CAMERAS],
     verticals: Vec<Jamb>,
+    /// The 3D segments merged into each vertical: `(vertical, segment)`.
+    members: Vec<(usize, usize)>,
     lines: Vec<PlaneLine>,
     intervals: Vec<(f64, f64)>,
     /// The supporting pairs of the last [`Self::support`]: `(height, from, to)`.
@@ -277,6 +327,7 @@ impl DoorPattern {
             gates,
             cameras: rig.cameras,
             verticals: Vec::with_capacity(64),
+            members: Vec::with_capacity(128),
             lines: Vec::with_capacity(64),
             intervals: Vec::with_capacity(64),
             heights: Vec::with_capacity(64),
@@ -342,6 +393,7 @@ impl DoorPattern {
             covariance: cov,
             z_min: lo.z,
             z_max: hi.z,
+            z_max_sigma_m: chi[(2, 2)].max(0.0).sqrt(),
             segment: index,
         })
     }
@@ -355,15 +407,17 @@ impl DoorPattern {
     ) -> PatternResult {
         let mut out = PatternResult::default();
         self.verticals.clear();
+        self.members.clear();
         self.candidates.clear();
         let mut order: Vec<usize> = (0..segments.len()).collect();
         order.sort_unstable_by(|&a, &b| segments[b].length().total_cmp(&segments[a].length()));
         for &i in &order {
             let s = &segments[i];
             if let Some(j) = self.jamb(s, i) {
-                self.add_vertical(j);
+                self.add_vertical(j, segments);
             }
         }
+        self.close_edges(segments, images);
         let min_len = self.cfg.min_jamb_length_m;
         self.verticals.retain(|j| j.z_max - j.z_min >= min_len);
         let model = Matrix2::identity() * self.cfg.jamb_model_sigma_m.powi(2);
@@ -416,6 +470,78 @@ impl DoorPattern {
         out
     }
 
+    /// Adds to each vertical the bias of its image lines from a parallel edge close beside it
+    /// (see [`DoorConfig::close_edge_sigma_px`]): in each camera of the pair that triangulated
+    /// it, the nearest other image segment running beside its line (within
+    /// [`CLOSE_EDGE_MAX_ANGLE_DEG`], overlapping it along) gives the separation, hence the
+    /// line's bias sigma; the two cameras' biases are correlated by
+    /// [`CLOSE_EDGE_CORRELATION`]; propagated to the floor position through the Jacobian of
+    /// the two image columns.
+    fn close_edges(&mut self, segments: &[Segment3], images: [&[Segment2]; RIG_CAMERAS]) {
+        let sigma0 = self.cfg.close_edge_sigma_px;
+        if sigma0 <= 0.0 {
+            return;
+        }
+        let bias = |sep: f64| {
+            if sep < CLOSE_EDGE_REACH_PX {
+                sigma0 * (-(sep - CLOSE_EDGE_REF_PX).max(0.0) / CLOSE_EDGE_DECAY_PX).exp()
+            } else {
+                0.0
+            }
+        };
+        let cos_max = CLOSE_EDGE_MAX_ANGLE_DEG.to_radians().cos();
+        for j in self.verticals.iter_mut() {
+            let Some(s) = segments.get(j.segment) else {
+                continue;
+            };
+            let mut rows = [Vector2::zeros(); 2];
+            let mut sigmas = [0.0; 2];
+            let mut ok = true;
+            for (c, &cam_index) in s.pair.iter().enumerate() {
+                let cam = &self.cameras[cam_index];
+                let segs = images[cam_index];
+                let at = Vector3::new(j.position.x, j.position.y, cam.position.z);
+                let (Some((_, d)), Some(line)) = (
+                    cam.project_with_jacobian(&at),
+                    segs.get(s.image_segments[cam_index]),
+                ) else {
+                    ok = false;
+                    break;
+                };
+                rows[c] = Vector2::new(d[(0, 0)], d[(0, 1)]);
+                let sep = segs
+                    .iter()
+                    .enumerate()
+                    .filter(|&(k, o)| {
+                        k != s.image_segments[cam_index]
+                            && o.direction.dot(&line.direction).abs() >= cos_max
+                    })
+                    .filter_map(|(_, o)| {
+                        let (t0, t1) = (line.along(&o.start()), line.along(&o.end()));
+                        let lo = t0.min(t1).max(line.t_start);
+                        let hi = t0.max(t1).min(line.t_end);
+                        (hi - lo >= CLOSE_EDGE_MIN_OVERLAP_PX).then(|| {
+                            line.signed_distance(&o.point(o.along(&line.point(0.5 * (lo + hi)))))
+                                .abs()
+                        })
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                sigmas[c] = bias(sep);
+            }
+            if !ok || sigmas == [0.0, 0.0] {
+                continue;
+            }
+            let a = Matrix2::new(rows[0].x, rows[0].y, rows[1].x, rows[1].y);
+            let Some(ai) = a.try_inverse() else {
+                continue;
+            };
+            let r = CLOSE_EDGE_CORRELATION * sigmas[0] * sigmas[1];
+            let su = Matrix2::new(sigmas[0].powi(2), r, r, sigmas[1].powi(2));
+            let cov = ai * su * ai.transpose();
+            j.covariance += (cov + cov.transpose()) * 0.5;
+        }
+    }
+
     fn reject(&self, out: &mut PatternResult, a: &Jamb, b: &Jamb, reason: Rejection) {
         out.stats.rejected += 1;
         if out.rejected.len() < self.cfg.max_rejections {
@@ -428,29 +554,55 @@ impl DoorPattern {
     }
 
     /// Merges a vertical into a kept one at the same place (fragments of one edge), or keeps
-    /// it. The fragments' noises are independent: the merged position is their
-    /// information-weighted mean (the gate allows the model tolerance on top).
-    fn add_vertical(&mut self, j: Jamb) {
+    /// it. Fragments triangulated from different image segments have independent noises: the
+    /// merged position is their information-weighted mean (the gate allows the model
+    /// tolerance on top). Fragments that share an image segment of their pairs (the matcher
+    /// pairs one long line of a camera with several pieces in another) share that line's
+    /// error, mostly the larger part: fusing them as independent made the jambs' NEES about
+    /// twice their fragments'. The more precise one (smaller determinant) is kept instead.
+    fn add_vertical(&mut self, j: Jamb, segments: &[Segment3]) {
         let model = Matrix2::identity() * (2.0 * self.cfg.jamb_model_sigma_m.powi(2));
-        for k in self.verticals.iter_mut() {
+        // `usize::MAX`: no image segment known (a 3D segment made elsewhere).
+        let lines = |s: &Segment3| s.pair.map(|c| (c, s.image_segments[c]));
+        let known = |l: &(usize, usize)| l.1 != usize::MAX;
+        let new_lines = segments.get(j.segment).map(lines);
+        for (index, k) in self.verticals.iter_mut().enumerate() {
             let d = j.position - k.position;
             let s = j.covariance + k.covariance + model;
             let same = s
                 .try_inverse()
                 .is_some_and(|i| (d.transpose() * i * d)[0] <= self.gates.chi2_2);
             if same {
-                if let (Some(ik), Some(ij)) =
+                let shared = new_lines.is_some_and(|new| {
+                    self.members.iter().any(|&(m, seg)| {
+                        m == index
+                            && segments.get(seg).is_some_and(|s| {
+                                lines(s).iter().any(|l| known(l) && new.contains(l))
+                            })
+                    })
+                });
+                if shared {
+                    if j.covariance.determinant() < k.covariance.determinant() {
+                        k.position = j.position;
+                        k.covariance = j.covariance;
+                    }
+                } else if let (Some(ik), Some(ij)) =
                     (k.covariance.try_inverse(), j.covariance.try_inverse())
                     && let Some(cov) = (ik + ij).try_inverse()
                 {
                     k.position = cov * (ik * k.position + ij * j.position);
                     k.covariance = (cov + cov.transpose()) * 0.5;
                 }
+                self.members.push((index, j.segment));
                 k.z_min = k.z_min.min(j.z_min);
-                k.z_max = k.z_max.max(j.z_max);
+                if j.z_max > k.z_max {
+                    k.z_max = j.z_max;
+                    k.z_max_sigma_m = j.z_max_sigma_m;
+                }
                 return;
             }
         }
+        self.members.push((self.verticals.len(), j.segment));
         self.verticals.push(j);
     }
 
@@ -472,26 +624,119 @@ impl DoorPattern {
             .map(|(_, v)| v)
     }
 
-    /// One edge per side: when their tops differ by `casing_top_min_m` or more, one is likely
-    /// the opening's and the other the casing's (whose top is higher by about the casing
-    /// width), and which side is which cannot be told apart from the pose's centre: the centre
-    /// is then uncertain along the door line by half the tops' difference, added to `P0`
-    /// (the mixture of "same kind" and "different kinds", moment-matched about the measured
-    /// centre).
+    /// Probability that `j` is a casing's outer edge rather than an opening's edge, from its
+    /// visible top: the opening's edge runs up to the opening's top `opening_top`, the casing's
+    /// to `casing_m` higher. Either top is seen where it is (within the reconstruction's sigma
+    /// and [`TOP_MODEL_SIGMA_M`]) or, with probability [`TOP_CUT_PROBABILITY`], cut anywhere
+    /// below it (what is seen behind the edge changes, the image ends). A top below both says
+    /// almost nothing (about 1/2).
+    fn casing_probability(&self, j: &Jamb, opening_top: f64, casing_m: f64) -> f64 {
+        let sigma = j.z_max_sigma_m.hypot(TOP_MODEL_SIGMA_M);
+        // Above the image's top an edge is cut whatever its kind: a top seen there is this
+        // limit's (both kinds alike when both tops lie above it).
+        let limit = self.image_top(j.position);
+        let q = TOP_CUT_PROBABILITY;
+        let log_seen = |top: f64| -0.5 * ((j.z_max - top) / sigma).powi(2);
+        let cut = |top: f64| {
+            if j.z_max <= top && top > 0.0 {
+                q / top
+            } else {
+                0.0
+            }
+        };
+        let norm = (1.0 - q) / (sigma * (2.0 * std::f64::consts::PI).sqrt());
+        let (opening_top, casing_top) =
+            (opening_top.min(limit), (opening_top + casing_m).min(limit));
+        let (cut_o, cut_c) = (cut(opening_top), cut(casing_top));
+        let (log_o, log_c) = (log_seen(opening_top), log_seen(casing_top));
+        let p = if cut_o + cut_c > 0.0 {
+            let lo = norm * log_o.exp() + cut_o;
+            let lc = norm * log_c.exp() + cut_c;
+            lc / (lo + lc)
+        } else {
+            // Above both tops, or far below: only the seen tops' ratio (stable form).
+            1.0 / (1.0 + (log_o - log_c).exp())
+        };
+        if !p.is_finite() {
+            0.5
+        } else if p < MIXTURE_MIN_WEIGHT {
+            0.0
+        } else if p > 1.0 - MIXTURE_MIN_WEIGHT {
+            1.0
+        } else {
+            p
+        }
+    }
+
+    /// The highest point of the vertical line at floor position `p` that every camera sees,
+    /// less [`IMAGE_TOP_MARGIN_PX`] (the segments' fits stop short of the image's border), m.
+    fn image_top(&self, p: Vector2<f64>) -> f64 {
+        self.cameras
+            .iter()
+            .filter_map(|cam| {
+                // Level cameras (the rig's): the row is linear in the height.
+                let row = |z: f64| cam.project(&Vector3::new(p.x, p.y, z)).map(|uv| uv.y);
+                let (v0, v1) = (row(0.0)?, row(1.0)?);
+                let dv = v1 - v0;
+                (dv < -1e-9).then(|| (IMAGE_TOP_MARGIN_PX - 0.5 - v0) / dv)
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// One edge per side, neither with a casing edge beside it: each may be the opening's or
+    /// the casing's (classified by its top against the lintel's two lines, see
+    /// [`Self::casing_probability`]). Two edges of the same kind give the same centre; an
+    /// opening edge with a casing edge shifts it by half the casing width along the door line.
+    /// The pose is the moment-matched mixture of the four pairings. Without the lintel's
+    /// casing line the casing width is unknown: when the tops differ by `casing_top_min_m` or
+    /// more, the centre is taken uncertain along the door line by half their difference.
     fn single_edges(&self, d: Door, along: Vector2<f64>) -> Door {
         let [right, left] = d.jambs;
-        let dz = (right.z_max - left.z_max).abs();
-        if dz < self.cfg.casing_top_min_m {
-            return d;
-        }
-        let half = 0.5 * dz.min(self.cfg.casing_max_m);
+        let Some(casing_m) = d.head_casing_m else {
+            let dz = (right.z_max - left.z_max).abs();
+            if dz < self.cfg.casing_top_min_m {
+                return d;
+            }
+            let half = 0.5 * dz.min(self.cfg.casing_max_m);
+            let mut covariance = d.covariance;
+            let extra = along * along.transpose() * half.powi(2);
+            let mut top = covariance.fixed_view_mut::<2, 2>(0, 0);
+            top += extra;
+            return Door {
+                covariance,
+                edges: DoorEdges::Ambiguous,
+                ..d
+            };
+        };
+        let opening_top = d.head_top_m - casing_m;
+        let pr = self.casing_probability(&right, opening_top, casing_m);
+        let pl = self.casing_probability(&left, opening_top, casing_m);
+        // A casing edge on the right lies `casing_m` right of (-along) the opening's: the
+        // pair's centre is off by -casing_m / 2 along, the correction is +casing_m / 2.
+        let half = 0.5 * casing_m;
+        let mean = half * (pr - pl);
+        let var = half * half * (pr * (1.0 - pr) + pl * (1.0 - pl));
+        let certain = 1.0 - LABEL_MIN_WEIGHT;
+        let edges = if (1.0 - pr) * (1.0 - pl) >= certain {
+            DoorEdges::Opening
+        } else if pr * pl >= certain {
+            DoorEdges::Casing
+        } else {
+            DoorEdges::Ambiguous
+        };
         let mut covariance = d.covariance;
-        let extra = along * along.transpose() * half.powi(2);
+        let extra = along * along.transpose() * var;
         let mut top = covariance.fixed_view_mut::<2, 2>(0, 0);
         top += extra;
         Door {
+            pose: Pose2::new(
+                d.pose.x + mean * along.x,
+                d.pose.y + mean * along.y,
+                d.pose.theta,
+            ),
             covariance,
-            edges: DoorEdges::Ambiguous,
+            width_m: d.width_m - casing_m * (pr + pl),
+            edges,
             ..d
         }
     }
@@ -501,11 +746,11 @@ impl DoorPattern {
     /// `d` is the narrowest pair at its place. If one side shows a casing edge outside its
     /// jamb and the other side a single edge, that edge is either the opening's (its casing
     /// edge unseen) or the casing's (its opening edge unseen). The casing's outer edge runs up
-    /// to the casing's top, above the opening's top: the lone edge is the casing's when its top
-    /// is nearer the other side's casing top than its opening top, the opening's when its top
-    /// is at the opening's. When the two tops on the other side are too close to tell
-    /// (`casing_top_min_m`), or the lone edge ends well below both, both pairings are kept as
-    /// a two-component mixture, moment-matched.
+    /// to the casing's top, the casing width above the opening's top; the lone edge's top
+    /// gives the probability of each
+    /// ([`Self::casing_probability`]; the other side's tops are no reference: an opening
+    /// edge's top is often cut). The pose is the moment-matched mixture of the two pairings
+    /// (one of them alone when the other's weight is negligible).
     fn resolve_edges(&self, d: Door) -> Door {
         if d.edges == DoorEdges::Casing {
             return d;
@@ -531,7 +776,7 @@ impl DoorPattern {
             }
         };
         let casing_m = (outer.position - inner.position).norm();
-        let with_casing = |door: Door| {
+        let c = {
             let (r, l) = pair(outer);
             let (pose, covariance) = door_pose(&r, &l);
             Door {
@@ -540,36 +785,45 @@ impl DoorPattern {
                 width_m: (l.position - r.position).norm() - 2.0 * casing_m,
                 edges: DoorEdges::Casing,
                 jambs: [r, l],
-                ..door
+                ..d
             }
         };
-        let gap = outer.z_max - inner.z_max;
-        if gap >= self.cfg.casing_top_min_m {
-            if lone.z_max > inner.z_max + 0.5 * gap {
-                return with_casing(d);
-            }
-            // A top well below the opening's says nothing: the edge may be cut (out of view,
-            // occluded, a background that matches the casing).
-            if lone.z_max >= inner.z_max - 0.25 * gap {
-                return d;
-            }
+        // The casing's top: tops are only ever cut short, so the highest of its lower bounds
+        // (the lintel's highest line, the outer edge's top, the inner edge's top plus the
+        // casing width; the lintel may lack the casing's line, either edge be cut).
+        let casing_top = d.head_top_m.max(outer.z_max).max(inner.z_max + casing_m);
+        let w = self.casing_probability(&lone, casing_top - casing_m, casing_m);
+        if w == 0.0 {
+            return d;
         }
-        let c = with_casing(d);
+        if w == 1.0 {
+            return c;
+        }
         let delta = Vector3::new(
             c.pose.x - d.pose.x,
             c.pose.y - d.pose.y,
             geometry::wrap_angle(c.pose.theta - d.pose.theta),
         );
-        let covariance = (d.covariance + c.covariance) * 0.5 + delta * delta.transpose() * 0.25;
+        let covariance = d.covariance * (1.0 - w)
+            + c.covariance * w
+            + delta * delta.transpose() * (w * (1.0 - w));
+        let edges = if w <= LABEL_MIN_WEIGHT {
+            d.edges
+        } else if w >= 1.0 - LABEL_MIN_WEIGHT {
+            DoorEdges::Casing
+        } else {
+            DoorEdges::Ambiguous
+        };
         Door {
             pose: Pose2::new(
-                d.pose.x + 0.5 * delta.x,
-                d.pose.y + 0.5 * delta.y,
-                geometry::wrap_angle(d.pose.theta + 0.5 * delta.z),
+                d.pose.x + w * delta.x,
+                d.pose.y + w * delta.y,
+                geometry::wrap_angle(d.pose.theta + w * delta.z),
             ),
             covariance,
-            width_m: 0.5 * (d.width_m + c.width_m),
-            edges: DoorEdges::Ambiguous,
+            width_m: (1.0 - w) * d.width_m + w * c.width_m,
+            edges,
+            jambs: if w >= 0.5 { c.jambs } else { d.jambs },
             ..d
         }
     }
@@ -716,6 +970,19 @@ impl DoorPattern {
         (full && inside).then_some((top, casing_m))
     }
 
+    /// The lintel lines of the last [`Self::support`] between a pair of opening edges: the
+    /// highest line's height and, when the lowest runs `CASING_MIN_M..casing_max_m` below it
+    /// (the casing's top and the opening's), their difference, the casing width.
+    fn head_lines(&self) -> (f64, Option<f64>) {
+        let low = self.heights.iter().map(|h| h.0).fold(f64::MAX, f64::min);
+        let top = self.heights.iter().map(|h| h.0).fold(f64::MIN, f64::max);
+        let casing_m = top - low;
+        let casing = (CASING_MIN_M..=self.cfg.casing_max_m)
+            .contains(&casing_m)
+            .then_some(casing_m);
+        (top, casing)
+    }
+
     fn door(
         &mut self,
         a: &Jamb,
@@ -756,16 +1023,18 @@ impl DoorPattern {
         if coverage < cfg.lintel_min_coverage {
             return Err(Rejection::NoLintel { coverage });
         }
-        let (lintel_z, edges, opening_w) = if casing_pair {
+        let (lintel_z, edges, opening_w, head_top, head_casing) = if casing_pair {
             let Some((top, casing_m)) = self.casing_head(w) else {
                 return Err(width_error);
             };
             if !in_interval(w - 2.0 * casing_m) {
                 return Err(width_error);
             }
-            (top, DoorEdges::Casing, w - 2.0 * casing_m)
+            let opening_w = w - 2.0 * casing_m;
+            (top, DoorEdges::Casing, opening_w, top, Some(casing_m))
         } else {
-            (lintel_z, DoorEdges::Opening, w)
+            let (head_top, head_casing) = self.head_lines();
+            (lintel_z, DoorEdges::Opening, w, head_top, head_casing)
         };
         let top_ok = |j: &Jamb| {
             j.z_max >= lintel_z - cfg.jamb_top_below_m && j.z_max <= lintel_z + cfg.jamb_top_above_m
@@ -796,6 +1065,8 @@ impl DoorPattern {
             width_m: opening_w,
             width_sigma_m: sw,
             lintel_height_m: lintel_z,
+            head_top_m: head_top,
+            head_casing_m: head_casing,
             lintel_coverage: coverage,
             bottom_coverage: bottom,
             state,

@@ -241,6 +241,8 @@ fn crafted(lines: &[(Vector3<f64>, Vector3<f64>)]) -> Crafted {
         let mut s3 = triangulate_pair(&rig, &cfg, 1.5, x, &segs[x], y, &segs[y]).unwrap();
         s3.start = *a;
         s3.end = *b;
+        // The image segments pushed below, one per camera.
+        s3.image_segments = [c.segments.len(); 3];
         c.segments.push(s3);
         for (i, s) in segs.into_iter().enumerate() {
             c.images[i].push(s);
@@ -299,6 +301,7 @@ fn door_pose_jacobian_matches_finite_differences() {
         covariance: Matrix2::identity() * 1e-4,
         z_min: 0.0,
         z_max: 2.0,
+        z_max_sigma_m: 0.01,
         segment: 0,
     };
     let (r, l) = (jamb(4.0, -0.3), jamb(4.3, 0.55));
@@ -542,7 +545,7 @@ fn a_lone_casing_edge_is_paired_with_the_other_sides_casing_edge() {
         .first()
         .unwrap_or_else(|| panic!("{:?}", r.rejected));
     assert_eq!(d.edges, DoorEdges::Casing);
-    assert!(d.pose.y.abs() < 1e-6, "centre {}", d.pose.y);
+    assert!(d.pose.y.abs() < 1e-3, "centre {}", d.pose.y);
     assert!((d.width_m - 1.0).abs() < 0.01, "{}", d.width_m);
 }
 
@@ -560,8 +563,63 @@ fn a_lone_opening_edge_is_paired_with_the_other_sides_opening_edge() {
         .doors
         .first()
         .unwrap_or_else(|| panic!("{:?}", r.rejected));
+    // The tops (2.0 and 2.07, 2 cm sigma at 5 m) leave the other pairing about 1 %: the
+    // mixture's centre is within a millimetre.
     assert_eq!(d.edges, DoorEdges::Opening);
-    assert!(d.pose.y.abs() < 1e-6 && (d.width_m - 1.0).abs() < 1e-6);
+    assert!(d.pose.y.abs() < 1e-3 && (d.width_m - 1.0).abs() < 2e-3);
+}
+
+#[test]
+fn a_lone_edge_is_classified_against_the_lintel_not_a_cut_opening_edge() {
+    // Right side: opening edge cut at 1.6 m (what is seen behind it changes) and the casing
+    // edge 7 cm outside (top 2.07); left side: only the opening edge, up to the opening's top
+    // at 2.0. Against the right opening edge's cut top, the lone edge's top looked like the
+    // casing's (the centre then 3.5 cm off under a millimetre P0); the lintel's lines put the
+    // opening's top at 2.0 and the casing's at 2.07: it is the opening's.
+    let mut lines = vec![
+        (v(5.0, -0.5, 0.05), v(5.0, -0.5, 1.6)),
+        (v(5.0, -0.57, 0.05), v(5.0, -0.57, 2.07)),
+        (v(5.0, 0.5, 0.05), v(5.0, 0.5, 2.0)),
+    ];
+    lines.extend(casing_head_lines());
+    let r = find(&crafted(&lines));
+    let d = r
+        .doors
+        .first()
+        .unwrap_or_else(|| panic!("{:?}", r.rejected));
+    assert_eq!(d.edges, DoorEdges::Opening);
+    assert!(d.pose.y.abs() < 1e-3, "centre {}", d.pose.y);
+    assert!((d.width_m - 1.0).abs() < 2e-3, "{}", d.width_m);
+}
+
+#[test]
+fn a_vertical_close_beside_another_in_the_images_gets_the_fits_bias() {
+    // Two verticals 3 cm apart at 5 m, 2.7 px in the images: each line's sub-pixel fit takes
+    // in the other's step. The jamb's sigma across the line of sight grows to about
+    // 5 m * close_edge_sigma_px / f, from well under a millimetre alone.
+    let lone = vec![(v(5.0, 0.45, 0.05), v(5.0, 0.45, 1.95))];
+    let mut pair = lone.clone();
+    pair.push((v(5.0, 0.48, 0.05), v(5.0, 0.48, 1.95)));
+    let lateral = |lines: &[(Vector3<f64>, Vector3<f64>)]| {
+        let c = crafted(lines);
+        let mut p = pattern();
+        p.find(&c.segments, [&c.images[0], &c.images[1], &c.images[2]]);
+        let j = p
+            .jambs()
+            .iter()
+            .find(|j| (j.position.y - 0.45).abs() < 1e-3)
+            .copied()
+            .unwrap();
+        let across = Vector2::new(-0.45, 5.0).normalize();
+        (across.transpose() * j.covariance * across)[0].sqrt()
+    };
+    let (alone, beside) = (lateral(&lone), lateral(&pair));
+    let expected = 5.0 * VisionConfig::default().door.close_edge_sigma_px / 450.0;
+    assert!(alone < 0.2 * expected, "{alone}");
+    assert!(
+        (beside / expected - 1.0).abs() < 0.25,
+        "{beside} vs {expected}"
+    );
 }
 
 #[test]
