@@ -19,15 +19,19 @@
 //! [`DoorEdges`] records which pair gave the pose: a lone edge on one side is classified by its
 //! top, or the ambiguity is added to `P0`. Fragments of one edge are fused by information.
 //!
-//! Measured with `robotctl vision-eval` on the `libs/sim` renderer (paper-room, 200 views):
-//! 98.8 % of the fully visible views detected (100 % within 5 m), 0.5 % false doors, median
-//! depth / lateral error 1 mm / below 1 mm within 5 m, mean NEES of `P0` 3.0 within 5 m and
-//! 3.6 at 5-8 m. On the other worlds of `deploy/worlds/` (100 views each) detection is 60-100 %
-//! (the lowest: u-trap-offset 60 %, long-corridor 79 %, pillar-hall 77 %, where far or oblique
-//! views merge or lose the 7 cm casing's two edges); the mean NEES there is dominated by a few
-//! views with centimetre errors against a millimetre `P0` (medians 2-5.5). `cargo bench -p
-//! vision`: full detection 8.3 ms median, 15 ms p99 per rendered paper-room triplet, on one
-//! (shared) core.
+//! Measured with `robotctl vision-eval` on the `libs/sim` renderer (seed 1). paper-room, 200
+//! views: 100 % of the fully visible views detected, no false door, median depth / lateral
+//! error 1 mm / below 1 mm within 5 m, mean NEES of `P0` 2.92 (2.98 within 5 m, 2.64 at
+//! 5-8 m). The 20 worlds of `deploy/worlds/`, 100 views each: detection 86-100 % (under 90 %:
+//! u-trap-offset 86 %, decoy-same-wall 88 %, pillar-hall 89 %; the misses left are far or
+//! oblique views where one side's edges are not reconstructed: the opening's edge against a
+//! background that matches the trim, the casing's outer edge occluded, or the casing's two
+//! edges merged in one camera); false doors 0-2 %, except decoy-same-wall (11 %: two equal
+//! doors in one wall, nothing to choose the exit by); median errors within 1.5 mm; median
+//! NEES 1.6-3.7 and mean NEES 2-4 on 9 worlds, 5-16 on 10 (a view or three with a jamb
+//! centimetres off under a millimetre `P0`), 52 on hall-door. `cargo bench -p vision`: full
+//! detection 8.3-8.8 ms median, 15 ms p99 per rendered paper-room triplet, on one (shared)
+//! core.
 //!
 //! Pure: no I/O, no clock, no iceoryx2. Images of the wrong size are an error, never a panic;
 //! each call is independent, so a missed frame is simply no observation.

@@ -9,6 +9,12 @@
 //! - No atan2 per pixel: the angle test is a dot product of unit gradients.
 //! - Refinement of low-density regions is one re-growth with half the tolerance, then LSD's
 //!   region-radius reduction; LSD's rectangle improvement by NFA is left out.
+//! - Before that, a region is narrowed to one edge from its gradient magnitude across it
+//!   (`narrow_to_edge`): two parallel edges of one polarity a few pixels apart (a door
+//!   casing's two edges far away) are split at the valley between them, and stray pixels at
+//!   the flanks (a weak parallel edge beside a strong one) are dropped, when what remains is
+//!   straight. LSD keeps such regions whole: too sparse for its density test, they were lost or
+//!   cut into fragments, or fitted as one line between the edges.
 //! - The line itself is not LSD's rectangle axis but the weighted least-squares fit described
 //!   at [`SegmentDetector`], which is what the 3D reconstruction's accuracy rests on.
 
@@ -84,6 +90,18 @@ const UNUSED: u8 = 0;
 const USED: u8 = 1;
 const NOT_DEFINED: u8 = 2;
 const ORDER_BINS: usize = 1024;
+/// A region is two parallel edges when the gradient magnitude across it dips below this
+/// fraction of the lower of the peaks on both sides ([`SegmentDetector::narrow_to_edge`];
+/// one blurred edge has a single peak) ...
+const DOUBLE_EDGE_VALLEY: f64 = 0.6;
+/// ... and the lower peak is at least this fraction of the higher (a weaker one is a skirt).
+const DOUBLE_EDGE_MIN_PEAK: f64 = 0.2;
+/// Outer bins of that profile carrying less than this fraction of its peak are stray pixels.
+const STRAY_BIN: f64 = 0.1;
+/// A narrowed region must be straight: the across-centroids of this many parts of its length
+/// within this distance of their line, px.
+const STRAIGHT_PARTS: usize = 8;
+const STRAIGHT_PX: f64 = 0.3;
 
 /// Detects [`Segment2`]s in images of one size; owns its buffers, so repeated calls do not
 /// allocate once the buffers have grown.
@@ -116,6 +134,10 @@ pub struct SegmentDetector {
     bins: Vec<u32>,
     region: Vec<u32>,
     samples: Vec<[f64; 4]>,
+    /// Gradient magnitude across the current region, 1 px bins (double-edge test).
+    profile: Vec<f64>,
+    /// Profile half-window `J` of the current region's refit (smaller next to a parallel edge).
+    fit_half: i64,
     segments: Vec<Segment2>,
 }
 
@@ -144,6 +166,8 @@ impl SegmentDetector {
             bins: vec![0; ORDER_BINS + 1],
             region: Vec::with_capacity(4096),
             samples: Vec::with_capacity(1024),
+            profile: Vec::with_capacity(64),
+            fit_half: i64::from(cfg.fit_half_window_px) + 1,
             segments: Vec::with_capacity(512),
         }
     }
@@ -373,6 +397,151 @@ impl SegmentDetector {
         self.log10_tests + nfa::log10_binomial_tail(n, k, p)
     }
 
+    /// Narrows a region to one edge, from the gradient magnitude summed across it (1 px bins
+    /// along the rectangle's normal). Returns `None` when the region is kept as it is, else
+    /// `Some(valley)`: the pixels given up are released (they can seed other segments) and
+    /// `valley` is the distance from the kept edge's peak to the valley that split it off a
+    /// parallel edge, px (`None` when only stray pixels were dropped).
+    ///
+    /// - Two parallel edges of the same polarity a few pixels apart (a door casing's outer edge
+    ///   beside the opening's, 3-5 px apart at 5-7 m) grow into one region: their gradient
+    ///   directions agree, so neither the tolerance nor the radius refinement separates them;
+    ///   the region is too sparse for the density test (lost, or kept in fragments) or, dense
+    ///   enough, fitted between the two edges. Across the region the magnitude then has two
+    ///   peaks: when the valley between them is below `DOUBLE_EDGE_VALLEY` of the lower peak,
+    ///   the seed's side is kept.
+    /// - A weak parallel edge or texture beside a strong edge adds a few stray pixels just above
+    ///   the gradient threshold: they widen the rectangle enough to fail the density test, and
+    ///   the radius refinement then cuts the strong edge into fragments (a 1.5 m jamb edge into
+    ///   20-80 px pieces, which the cameras break at different places). Outer bins below
+    ///   `STRAY_BIN` of the peak are dropped.
+    fn narrow_to_edge(&mut self, seed: usize, rect: &Rect) -> Option<Option<f64>> {
+        let w = self.width;
+        let n = Vector2::new(-rect.direction.y, rect.direction.x);
+        let across = |p: usize| {
+            let (x, y) = (
+                (p % w) as f64 - rect.centre.x,
+                (p / w) as f64 - rect.centre.y,
+            );
+            x * n.x + y * n.y
+        };
+        let bins = ((rect.w1 - rect.w0).round() as usize) + 1;
+        if bins < 3 {
+            return None;
+        }
+        let bin = |q: f64| ((q - rect.w0).round().max(0.0) as usize).min(bins - 1);
+        self.profile.clear();
+        self.profile.resize(bins, 0.0);
+        for &p in &self.region {
+            let p = p as usize;
+            self.profile[bin(across(p))] += f64::from(self.mag[p]);
+        }
+        let prof = &self.profile;
+        let seed_bin = bin(across(seed));
+        let (mut lo, mut hi) = (0, bins - 1);
+        // The deepest valley relative to the lower of the peaks on its two sides.
+        let mut valley: Option<(f64, usize)> = None;
+        for v in 1..bins - 1 {
+            let left = prof[..v].iter().copied().fold(0.0, f64::max);
+            let right = prof[v + 1..].iter().copied().fold(0.0, f64::max);
+            let lower = left.min(right);
+            if lower <= 0.0 || lower < DOUBLE_EDGE_MIN_PEAK * left.max(right) {
+                continue;
+            }
+            let ratio = prof[v] / lower;
+            if ratio < DOUBLE_EDGE_VALLEY && valley.is_none_or(|(r, _)| ratio < r) {
+                valley = Some((ratio, v));
+            }
+        }
+        let mut valley_px = None;
+        if let Some((_, v)) = valley
+            && seed_bin != v
+        {
+            (lo, hi) = if seed_bin < v {
+                (0, v - 1)
+            } else {
+                (v + 1, bins - 1)
+            };
+            let peak = (lo..=hi)
+                .max_by(|&a, &b| prof[a].total_cmp(&prof[b]))
+                .unwrap_or(seed_bin);
+            valley_px = Some((peak as f64 - v as f64).abs());
+        }
+        let peak = prof[lo..=hi].iter().copied().fold(0.0, f64::max);
+        while lo < hi && prof[lo] < STRAY_BIN * peak {
+            lo += 1;
+        }
+        while hi > lo && prof[hi] < STRAY_BIN * peak {
+            hi -= 1;
+        }
+        if (lo == 0 && hi == bins - 1) || !(lo..=hi).contains(&seed_bin) {
+            return None;
+        }
+        // What remains must be one straight edge: collinear pieces a pixel or two apart (an
+        // edge that steps where its background changes) are left to the density refinement,
+        // which cuts them apart, instead of being fitted as one line between them.
+        if !self.straight(rect, |q| (lo..=hi).contains(&bin(q))) {
+            return None;
+        }
+        let status = &mut self.status;
+        self.region.retain(|&p| {
+            let keep = (lo..=hi).contains(&bin(across(p as usize)));
+            if !keep {
+                status[p as usize] = UNUSED;
+            }
+            keep
+        });
+        Some(valley_px)
+    }
+
+    /// Whether the region's pixels passing `keep` (by their coordinate across `rect`) form a
+    /// straight band: the magnitude-weighted across-centroids of `STRAIGHT_PARTS` equal parts of
+    /// its length lie within `STRAIGHT_PX` of their least-squares line.
+    fn straight(&self, rect: &Rect, keep: impl Fn(f64) -> bool) -> bool {
+        let w = self.width;
+        let n = Vector2::new(-rect.direction.y, rect.direction.x);
+        let len = (rect.l1 - rect.l0).max(1.0);
+        let mut parts = [[0.0f64; 3]; STRAIGHT_PARTS];
+        for &p in &self.region {
+            let p = p as usize;
+            let (x, y) = (
+                (p % w) as f64 - rect.centre.x,
+                (p / w) as f64 - rect.centre.y,
+            );
+            let (l, q) = (
+                x * rect.direction.x + y * rect.direction.y,
+                x * n.x + y * n.y,
+            );
+            if !keep(q) {
+                continue;
+            }
+            let k =
+                (((l - rect.l0) / len * STRAIGHT_PARTS as f64) as usize).min(STRAIGHT_PARTS - 1);
+            let m = f64::from(self.mag[p]);
+            parts[k][0] += m;
+            parts[k][1] += m * l;
+            parts[k][2] += m * q;
+        }
+        let pts: Vec<(f64, f64)> = parts
+            .iter()
+            .filter(|c| c[0] > 0.0)
+            .map(|c| (c[1] / c[0], c[2] / c[0]))
+            .collect();
+        if pts.len() < 3 {
+            return true;
+        }
+        let k = pts.len() as f64;
+        let (ml, mq) = (
+            pts.iter().map(|p| p.0).sum::<f64>() / k,
+            pts.iter().map(|p| p.1).sum::<f64>() / k,
+        );
+        let sll: f64 = pts.iter().map(|p| (p.0 - ml).powi(2)).sum();
+        let slq: f64 = pts.iter().map(|p| (p.0 - ml) * (p.1 - mq)).sum();
+        let b = if sll > 0.0 { slq / sll } else { 0.0 };
+        pts.iter()
+            .all(|p| (p.1 - mq - b * (p.0 - ml)).abs() <= STRAIGHT_PX)
+    }
+
     fn segment_from_seed(&mut self, image: &[u8], seed: usize, cos_tol: f64) -> Option<Segment2> {
         let min_len = self.cfg.min_length_px;
         let mut grad = self.grow(seed, cos_tol);
@@ -380,6 +549,17 @@ impl SegmentDetector {
             return None;
         }
         let mut rect = self.rectangle(grad);
+        self.fit_half = i64::from(self.cfg.fit_half_window_px) + 1;
+        if let Some(valley_px) = self.narrow_to_edge(seed, &rect) {
+            if (self.region.len() as f64) < min_len {
+                return None;
+            }
+            rect = self.rectangle(grad);
+            // The profiles must not reach the other edge (its step would pull the centroid).
+            if let Some(v) = valley_px {
+                self.fit_half = self.fit_half.min((v.floor() as i64).max(1));
+            }
+        }
         let mut tol = cos_tol;
         if rect.density(self.region.len()) < self.cfg.min_density {
             for &p in &self.region {
@@ -428,7 +608,7 @@ impl SegmentDetector {
     /// The sub-pixel line of a rectangle (see the type's documentation).
     fn refit(&mut self, image: &[u8], rect: &Rect) -> Option<Segment2> {
         let (w, h) = (self.width as i64, self.height as i64);
-        let half = i64::from(self.cfg.fit_half_window_px) + 1;
+        let half = self.fit_half;
         let var_i = self.noise_sigma * self.noise_sigma;
         let min_c = self.cfg.min_profile_contrast_sigmas * self.noise_sigma;
         // Major axis m: the image axis closest to the line; the profiles run along b.
@@ -582,5 +762,59 @@ impl Rect {
     /// centres.
     fn density(&self, pixels: usize) -> f64 {
         pixels as f64 / ((self.l1 - self.l0).max(1.0) * (self.w1 - self.w0).max(1.0))
+    }
+}
+
+#[cfg(test)]
+mod double_edge_tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+    use super::*;
+    use crate::synth::{Imaging, expose};
+
+    /// A door casing seen from 5-7 m: three vertical bands (wall, a 3.5 px trim, what is seen
+    /// through the door) with two steps of the same polarity, blurred and noisy like the
+    /// renderer's images. Without the double-edge split the two edges grew into one sparse
+    /// region: no segment, fragments, or one line fitted between the edges. Now the stronger
+    /// edge is one segment over the whole length, fitted to a fraction of a pixel. (The weaker
+    /// one is found apart from it, but in pieces and pulled about 2 px towards it: its refit
+    /// window still reaches the stronger step.)
+    #[test]
+    fn parallel_edges_of_one_polarity_are_not_fitted_as_one() {
+        let (w, h) = (120usize, 200usize);
+        let (casing, opening) = (50.3, 53.8);
+        let mut img = vec![0.0; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                // Exact area coverage of each pixel by each band.
+                let cover = |edge: f64| (x as f64 + 0.5 - edge).clamp(0.0, 1.0);
+                img[y * w + x] = 130.0 - 12.0 * cover(casing) - 20.0 * cover(opening);
+            }
+        }
+        let cfg = SegmentConfig::default();
+        for seed in 0..5 {
+            let image = expose(
+                &img,
+                w,
+                h,
+                &Imaging {
+                    seed,
+                    ..Imaging::default()
+                },
+            );
+            let mut det = SegmentDetector::new(w, h, &cfg, 2.0);
+            let segs = det.detect(&image);
+            let at = |u: f64, tol: f64| {
+                segs.iter().find(|s| {
+                    s.direction.y.abs() > 0.99 && (s.centre.x - u).abs() < tol && s.length() > 150.0
+                })
+            };
+            assert!(
+                at(opening, 0.35).is_some(),
+                "seed {seed}: {:?}",
+                segs.iter()
+                    .map(|s| (s.centre.x, s.length()))
+                    .collect::<Vec<_>>()
+            );
+        }
     }
 }

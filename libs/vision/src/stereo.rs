@@ -16,9 +16,10 @@
 //!    the predicted line at both ends of the overlap. The best-verified `(b, c)` wins.
 //!    When candidates of different 3D lines pass (the third camera cannot tell them apart,
 //!    e.g. a horizontal line cut by the image borders, level cameras side by side), the
-//!    segment is dropped rather than guessed. Otherwise every other candidate on the same 3D
-//!    line whose third-camera residual is *consistent* (within the chi-square gate of the
-//!    three lines' propagated uncertainty, not just `verify_distance_px`) and that covers a
+//!    segment is dropped rather than guessed (only consistent rivals count, see below; the
+//!    best must itself be consistent). Otherwise every other candidate on
+//!    the same 3D line whose third-camera residual is *consistent* (within the chi-square gate
+//!    of the three lines' propagated uncertainty, not just `verify_distance_px`) and covers a
 //!    part of `a` no better one took is a piece of the same 3D segment: a low-contrast jamb
 //!    edge breaks into fragments that differ from camera to camera (what is seen behind it
 //!    changes), and keeping only the best fragment left 3D jambs too short to count.
@@ -253,18 +254,30 @@ impl TrinocularMatcher {
                     self.verified.push((score, ib, ic, pair, consistent));
                 }
             }
-            let Some(&(score, ib, ic, best, _)) =
+            let Some(&(score, ib, ic, best, best_consistent)) =
                 self.verified.iter().min_by(|x, y| x.0.total_cmp(&y.0))
             else {
                 continue;
             };
+            // The best must itself be consistent with the three lines' uncertainty:
+            // `verify_distance_px` alone let through an occluder's edge 1.3 px from a jamb's in
+            // one camera, a 3 cm error under a millimetre covariance (vision-eval: mean NEES
+            // 3.1 instead of 42 on paper-room, 3.9 instead of 63 on u-trap-offset; one
+            // side-wall-door view lost).
+            if !best_consistent {
+                continue;
+            }
             // Two different 3D lines pass: the third camera could not tell (a segment nearly
-            // parallel to its baseline with the pair's), so neither is trusted.
+            // parallel to its baseline with the pair's), so neither is trusted. Only consistent
+            // rivals count: `verify_distance_px` alone lets through a pairing with the
+            // neighbouring parallel edge (a door casing's outer edge 5-7 cm away, 3-5 px at
+            // 4-6 m) that the camera midway between the pair puts only half that distance off,
+            // and dropping the jamb's true match for it lost whole jambs.
             let dir = (best.end - best.start).normalize();
-            let ambiguous = self.verified.iter().any(|(_, _, _, other, _)| {
+            let ambiguous = self.verified.iter().any(|&(_, _, _, other, consistent)| {
                 let mid = 0.5 * (other.start + other.end);
                 let off = (mid - best.start).cross(&dir).norm();
-                off > AMBIGUITY_M + AMBIGUITY_PER_M * mid.norm()
+                consistent && off > AMBIGUITY_M + AMBIGUITY_PER_M * mid.norm()
             });
             if ambiguous {
                 continue;
