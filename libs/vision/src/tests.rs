@@ -260,6 +260,15 @@ fn find(c: &Crafted) -> PatternResult {
     pattern().find(&c.segments, [&c.images[0], &c.images[1], &c.images[2]])
 }
 
+/// The first (selected) door the pattern finds among `lines`; panics with the rejections.
+fn first_door(lines: &[(Vector3<f64>, Vector3<f64>)]) -> Door {
+    let r = find(&crafted(lines));
+    r.doors
+        .first()
+        .copied()
+        .unwrap_or_else(|| panic!("no door: {:?}", r.rejected))
+}
+
 fn v(x: f64, y: f64, z: f64) -> Vector3<f64> {
     Vector3::new(x, y, z)
 }
@@ -539,11 +548,7 @@ fn a_lone_casing_edge_is_paired_with_the_other_sides_casing_edge() {
         (v(5.0, 0.57, 0.05), v(5.0, 0.57, 2.07)),
     ];
     lines.extend(casing_head_lines());
-    let r = find(&crafted(&lines));
-    let d = r
-        .doors
-        .first()
-        .unwrap_or_else(|| panic!("{:?}", r.rejected));
+    let d = first_door(&lines);
     assert_eq!(d.edges, DoorEdges::Casing);
     assert!(d.pose.y.abs() < 1e-3, "centre {}", d.pose.y);
     assert!((d.width_m - 1.0).abs() < 0.01, "{}", d.width_m);
@@ -558,11 +563,7 @@ fn a_lone_opening_edge_is_paired_with_the_other_sides_opening_edge() {
         (v(5.0, 0.5, 0.05), v(5.0, 0.5, 2.0)),
     ];
     lines.extend(casing_head_lines());
-    let r = find(&crafted(&lines));
-    let d = r
-        .doors
-        .first()
-        .unwrap_or_else(|| panic!("{:?}", r.rejected));
+    let d = first_door(&lines);
     // The tops (2.0 and 2.07, 2 cm sigma at 5 m) leave the other pairing about 1 %: the
     // mixture's centre is within a millimetre.
     assert_eq!(d.edges, DoorEdges::Opening);
@@ -582,11 +583,7 @@ fn a_lone_edge_is_classified_against_the_lintel_not_a_cut_opening_edge() {
         (v(5.0, 0.5, 0.05), v(5.0, 0.5, 2.0)),
     ];
     lines.extend(casing_head_lines());
-    let r = find(&crafted(&lines));
-    let d = r
-        .doors
-        .first()
-        .unwrap_or_else(|| panic!("{:?}", r.rejected));
+    let d = first_door(&lines);
     assert_eq!(d.edges, DoorEdges::Opening);
     assert!(d.pose.y.abs() < 1e-3, "centre {}", d.pose.y);
     assert!((d.width_m - 1.0).abs() < 2e-3, "{}", d.width_m);
@@ -632,11 +629,7 @@ fn a_lone_edge_of_unknown_kind_widens_p0_by_the_two_pairings() {
         (v(5.0, 0.57, 0.05), v(5.0, 0.57, 1.6)),
     ];
     lines.extend(casing_head_lines());
-    let r = find(&crafted(&lines));
-    let d = r
-        .doors
-        .first()
-        .unwrap_or_else(|| panic!("{:?}", r.rejected));
+    let d = first_door(&lines);
     assert_eq!(d.edges, DoorEdges::Ambiguous);
     // Centres: 0.035 (opening right, casing left) and 0 (both casings): halfway, and the
     // lateral sigma at least half their distance.
