@@ -8,7 +8,8 @@
 // Test support: a failed expectation is a panic naming it.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use runtime::Namespace;
+use ipc_types::{Header, Stage};
+use runtime::{Context, Namespace, Shutdown};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 use std::fmt::Debug;
@@ -33,6 +34,18 @@ pub fn unique_namespace(prefix: &str, tag: &str) -> Namespace {
         .map_or(0, |d| d.subsec_nanos());
     let name = format!("t-{prefix}-{tag}-{}-{nanos}", std::process::id());
     Namespace::new(&name).unwrap()
+}
+
+/// The test's own node in `ns`, playing `stage` (the stamps it writes) or none; its shutdown is
+/// manual, so no signal handler is installed.
+pub fn fixture(ns: &Namespace, stage: Option<Stage>) -> Context {
+    Context::new(ns.clone(), "fixture", stage, Shutdown::manual()).unwrap()
+}
+
+/// The `(stage, event)` of every trace stamp of `header`, in order, to compare with
+/// `[(Stage::X as u8, TraceEvent::Y as u8), ...]`.
+pub fn trace(header: &Header) -> Vec<(u8, u8)> {
+    header.stamps().iter().map(|s| (s.stage, s.event)).collect()
 }
 
 /// Polls `done` every millisecond until it holds; panics naming `what` after `watchdog`.

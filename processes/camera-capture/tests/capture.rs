@@ -43,13 +43,7 @@ fn pixel(p: usize, camera: usize, k: u64) -> u8 {
 #[test]
 fn sim_source_splits_the_grabbed_frame_into_the_three_cameras() {
     let ns = unique_namespace("sim");
-    let ctx = Context::new(
-        ns.clone(),
-        "fixture",
-        Some(Stage::RobotSim),
-        Shutdown::manual(),
-    )
-    .unwrap();
+    let ctx = testkit::fixture(&ns, Some(Stage::RobotSim));
     let mut grabber = Publisher::<GrabbedFrame>::new(&ctx).unwrap();
     let frames = Subscriber::<TrinocularFrame>::new(&ctx).unwrap();
     let _capture = Proc(
@@ -91,12 +85,7 @@ fn sim_source_splits_the_grabbed_frame_into_the_three_cameras() {
             assert_eq!(f.image[c][p], pixel(p, c, 7), "camera {c} pixel {p}");
         }
     }
-    let stages: Vec<(u8, u8)> = f
-        .header
-        .stamps()
-        .iter()
-        .map(|s| (s.stage, s.event))
-        .collect();
+    let stages = testkit::trace(&f.header);
     assert_eq!(
         stages,
         [

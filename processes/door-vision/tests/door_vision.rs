@@ -16,7 +16,7 @@
 use geometry::Pose2;
 use geometry::camera::RigConfig;
 use ipc_types::*;
-use runtime::{Context, Namespace, Publisher, Shutdown, Subscriber, clock, topic_ports};
+use runtime::{Namespace, Publisher, Subscriber, clock, topic_ports};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 use testkit::Proc;
@@ -64,13 +64,7 @@ fn next_observation(doors: &Subscriber<DoorObservation>) -> DoorObservation {
 #[test]
 fn frames_give_the_door_or_none() {
     let ns = unique_namespace("door");
-    let ctx = Context::new(
-        ns.clone(),
-        "fixture",
-        Some(Stage::CameraCapture),
-        Shutdown::manual(),
-    )
-    .unwrap();
+    let ctx = testkit::fixture(&ns, Some(Stage::CameraCapture));
     let mut frames = Publisher::<TrinocularFrame>::new(&ctx).unwrap();
     let doors = Subscriber::<DoorObservation>::new(&ctx).unwrap();
     let _vision = Proc(
@@ -111,12 +105,7 @@ fn frames_give_the_door_or_none() {
         o.width_m
     );
     assert!(o.validate().is_ok(), "{:?}", o.validate());
-    let stages: Vec<(u8, u8)> = o
-        .header
-        .stamps()
-        .iter()
-        .map(|s| (s.stage, s.event))
-        .collect();
+    let stages = testkit::trace(&o.header);
     assert_eq!(
         stages,
         [

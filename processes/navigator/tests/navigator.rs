@@ -102,12 +102,7 @@ fn drives_to_the_door_then_stops_on_a_missed_deadline() {
         (250_000_000..=350_000_000).contains(&valid_for),
         "valid for {valid_for} ns"
     );
-    let stages: Vec<(u8, u8)> = c
-        .header
-        .stamps()
-        .iter()
-        .map(|s| (s.stage, s.event))
-        .collect();
+    let stages = testkit::trace(&c.header);
     assert_eq!(
         stages,
         vec![

@@ -6,7 +6,7 @@
 
 use ipc_types::*;
 use robotctl::json::ToJson;
-use runtime::{Context, Namespace, Publisher, Shutdown, topic_ports};
+use runtime::{Context, Namespace, Publisher, topic_ports};
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
@@ -269,13 +269,7 @@ fn round_trip<T: Known>(ctx: &Context) {
 
 #[test]
 fn echo_prints_exactly_what_was_published_on_every_topic() {
-    let ctx = Context::new(
-        unique_namespace("echo"),
-        "fixture",
-        None,
-        Shutdown::manual(),
-    )
-    .unwrap();
+    let ctx = testkit::fixture(&unique_namespace("echo"), None);
     round_trip::<LidarScan>(&ctx);
     round_trip::<Odometry>(&ctx);
     round_trip::<TrinocularFrame>(&ctx);
@@ -317,13 +311,7 @@ fn bad_arguments_fail_with_one_line() {
 /// `--quiet` takes every sample and prints only the count at the end.
 #[test]
 fn quiet_echo_counts_the_samples() {
-    let ctx = Context::new(
-        unique_namespace("quiet"),
-        "fixture",
-        None,
-        Shutdown::manual(),
-    )
-    .unwrap();
+    let ctx = testkit::fixture(&unique_namespace("quiet"), None);
     let mut publisher = Publisher::<Odometry>::new(&ctx).unwrap();
     let child = Command::new(env!("CARGO_BIN_EXE_robotctl"))
         .args([

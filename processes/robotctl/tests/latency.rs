@@ -9,7 +9,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use ipc_types::*;
-use runtime::{Context, Namespace, Publisher, Shutdown, clock, topic_ports};
+use runtime::{Context, Namespace, Publisher, clock, topic_ports};
 use serde_json::Value;
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -78,13 +78,7 @@ fn close(v: &Value, want_us: f64) {
 
 #[test]
 fn latency_report_and_trace_from_known_traces() {
-    let ctx = Context::new(
-        unique_namespace("latency"),
-        "fixture",
-        None,
-        Shutdown::manual(),
-    )
-    .unwrap();
+    let ctx = testkit::fixture(&unique_namespace("latency"), None);
     let mut applied = Publisher::<AppliedCommand>::new(&ctx).unwrap();
     let mut health = Publisher::<Heartbeat>::new(&ctx).unwrap();
     let dir = std::env::temp_dir().join(format!("robotctl-latency-{}", std::process::id()));
