@@ -4,7 +4,8 @@
 //! ```sh
 //! cargo bench -p runtime --bench ipc             # the full run (about a minute), one table
 //! cargo bench -p runtime --bench ipc -- --quick  # a smoke run of a few seconds
-//! cargo bench -p runtime --bench ipc -- --fifo 40  # both processes under SCHED_FIFO 40
+//! cargo bench -p runtime --bench ipc -- --fifo 40  # sender SCHED_FIFO 40, receiver 42
+//! cargo bench -p runtime --bench ipc -- --fifo 40 --cpus 1  # and both on CPU 1, as the robot's loop
 //! ```
 //! `cargo test -p runtime` runs the smoke mode too (this target has `test = true`, and only
 //! `cargo bench` passes `--bench`), so the benchmark cannot rot.
@@ -550,13 +551,24 @@ impl Sender {
     }
 }
 
-/// `--fifo PRIO` (both processes under SCHED_FIFO, through `runtime::realtime`, as the robot's
-/// control loop runs): the launcher passes it on as `ROBOT_RT_FIFO`, best-effort.
+/// `--fifo PRIO` and `--cpus LIST` (SCHED_FIFO and CPU affinity, through `runtime::realtime`, as
+/// the robot's control loop runs): the launcher passes them on as `ROBOT_RT_FIFO` and
+/// `ROBOT_RT_CPUS`, best-effort.
 fn realtime_from_env() {
     // Logs what was applied or refused, on stderr.
     runtime::logging::init(runtime::logging::LogFormat::Text);
     let settings = runtime::realtime::Settings::from_env().unwrap();
     runtime::realtime::apply(&settings).unwrap();
+}
+
+fn fifo_priority() -> Option<u8> {
+    std::env::var(runtime::realtime::ENV_FIFO)
+        .ok()
+        .map(|p| p.parse().unwrap())
+}
+
+fn one_cpu() -> bool {
+    std::env::var(runtime::realtime::ENV_CPUS).is_ok_and(|c| !c.contains(','))
 }
 
 fn run_sender(dir: &Path, plan: Plan, quick: bool) -> ExitCode {
@@ -573,12 +585,17 @@ fn run_sender(dir: &Path, plan: Plan, quick: bool) -> ExitCode {
     let frames = Publisher::<TrinocularFrame>::new(&c).unwrap();
     let pings = Publisher::<MotorCommand>::new(&c).unwrap();
     let pongs = Subscriber::<MotorCommand>::new(&c_pong).unwrap();
-    let mut child = Command::new(std::env::current_exe().unwrap())
+    let mut receiver = Command::new(std::env::current_exe().unwrap());
+    receiver
         .env_remove(SENDER_ENV)
         .env(RECEIVER_ENV, dir)
-        .env(NAMESPACE_ENV, &ns)
-        .spawn()
-        .unwrap();
+        .env(NAMESPACE_ENV, &ns);
+    if let Some(prio) = fifo_priority() {
+        // A downstream stage runs above its upstream one (lidar-stream 40, scan-correction 42 in
+        // deploy/robot.toml), so that on one CPU a notification preempts the sender at once.
+        receiver.env(runtime::realtime::ENV_FIFO, (prio + 2).to_string());
+    }
+    let mut child = receiver.spawn().unwrap();
     let (control, _) = control_listener.accept().unwrap();
     let (data, _) = data_listener.accept().unwrap();
     let mut sender = Sender {
@@ -613,7 +630,9 @@ fn run_sender(dir: &Path, plan: Plan, quick: bool) -> ExitCode {
             }
         }
     }
-    for _ in 0..plan.ping_blocks {
+    // Busy polling needs a CPU per side: on one CPU the poller above starves the other.
+    let ping_blocks = if one_cpu() { 0 } else { plan.ping_blocks };
+    for _ in 0..ping_blocks {
         for mech in [Mech::Iox2, Mech::Uds] {
             let s = results
                 .entry((0, Payload::Ping, mech))
@@ -647,11 +666,14 @@ fn us(ns: u64) -> String {
 }
 
 fn print_table(results: &BTreeMap<(u32, Payload, Mech), Series>, took: Duration, quick: bool) {
-    let fifo = std::env::var(runtime::realtime::ENV_FIFO)
-        .map(|p| format!(", SCHED_FIFO {p} (best-effort)"))
+    let fifo = fifo_priority()
+        .map(|p| format!(", SCHED_FIFO {p} -> {} (best-effort)", p + 2))
+        .unwrap_or_default();
+    let cpus = std::env::var(runtime::realtime::ENV_CPUS)
+        .map(|c| format!(", both on CPU {c}"))
         .unwrap_or_default();
     println!(
-        "\nIPC benchmark{}: two processes{fifo}, {:.0} s; latency in microseconds (ping-pong: round trip)\n",
+        "\nIPC benchmark{}: two processes{fifo}{cpus}, {:.0} s; latency in microseconds (ping-pong: round trip)\n",
         if quick {
             " (quick smoke run: too few samples to mean anything)"
         } else {
@@ -863,13 +885,19 @@ fn main() -> ExitCode {
     for var in runtime::realtime::ENV_VARS {
         cmd.env_remove(var);
     }
-    if let Some(prio) = args
-        .iter()
-        .position(|a| a == "--fifo")
-        .map(|i| &args[i + 1])
-    {
-        cmd.env(runtime::realtime::ENV_FIFO, prio)
-            .env(runtime::realtime::ENV_MODE, "best-effort");
+    let flag = |name: &str| {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1))
+    };
+    for (name, var) in [
+        ("--fifo", runtime::realtime::ENV_FIFO),
+        ("--cpus", runtime::realtime::ENV_CPUS),
+    ] {
+        if let Some(value) = flag(name) {
+            cmd.env(var, value)
+                .env(runtime::realtime::ENV_MODE, "best-effort");
+        }
     }
     let status = cmd
         .args(&args[1..])
