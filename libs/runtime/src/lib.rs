@@ -12,6 +12,7 @@
 //!   exit codes) and the reconnect [`process::Backoff`] of the device drivers.
 //! - [`realtime`]: CPU affinity, `SCHED_FIFO` and `mlockall` from the `ROBOT_RT_*` variables
 //!   that the supervisor and the systemd units set from the manifest, applied at start.
+//! - [`serial`]: the device drivers' serial port, with errors that name it.
 //! - [`Shutdown`]: SIGINT/SIGTERM through signal-hook; [`logging`]: tracing-subscriber set-up;
 //!   [`systemd`]: `READY=1` and watchdog notification (no-ops without `NOTIFY_SOCKET`);
 //!   [`config`]: TOML config loading with errors that name the file; [`clock`]: `CLOCK_MONOTONIC`.
@@ -29,6 +30,7 @@ mod namespace;
 mod ports;
 pub mod process;
 pub mod realtime;
+pub mod serial;
 mod shutdown;
 pub mod state;
 pub mod systemd;

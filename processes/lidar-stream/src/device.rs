@@ -4,9 +4,8 @@ use crate::clock::DeviceClock;
 use crate::config::Config;
 use crate::stream::{DecodedScan, Frame, FrameError, ScanGeometry, ScanStream};
 use protocols::scip::{Command, Reply, ReplyDecoder, Request, ScipError, Status};
+use runtime::serial::{Port, PortError};
 use runtime::{Health, Shutdown, clock};
-use serialport::{SerialPort, TTYPort};
-use std::io::{ErrorKind, Read, Write};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -16,20 +15,8 @@ pub const READ_POLL: Duration = Duration::from_millis(50);
 /// Why a connection ended.
 #[derive(Debug, thiserror::Error)]
 pub enum LinkError {
-    #[error("opening {port}: {source}")]
-    Open {
-        port: String,
-        #[source]
-        source: serialport::Error,
-    },
-    #[error("port {port}: {source}")]
-    Io {
-        port: String,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("port {port} closed by the device")]
-    Closed { port: String },
+    #[error(transparent)]
+    Port(#[from] PortError),
     #[error("no reply to {command} from {port} after {attempts} attempts")]
     NoReply {
         port: String,
@@ -60,64 +47,9 @@ pub enum LinkError {
     Shutdown,
 }
 
-/// An open port with its name, for errors.
-#[derive(Debug)]
-pub struct Port {
-    port: TTYPort,
-    name: String,
-}
-
-impl Port {
-    pub fn open(path: &Path, baud_rate: u32) -> Result<Port, LinkError> {
-        let name = path.display().to_string();
-        let port = serialport::new(name.clone(), baud_rate)
-            .timeout(READ_POLL)
-            .open_native()
-            .map_err(|source| LinkError::Open {
-                port: name.clone(),
-                source,
-            })?;
-        Ok(Port { port, name })
-    }
-
-    pub fn name(&self) -> &str {
-        &self.name
-    }
-
-    fn io(&self, source: std::io::Error) -> LinkError {
-        LinkError::Io {
-            port: self.name.clone(),
-            source,
-        }
-    }
-
-    pub fn write_all(&mut self, bytes: &[u8]) -> Result<(), LinkError> {
-        self.port.write_all(bytes).map_err(|e| self.io(e))
-    }
-
-    /// One read: `Ok(0)` when nothing came within [`READ_POLL`] (or a signal arrived).
-    pub fn read(&mut self, buf: &mut [u8]) -> Result<usize, LinkError> {
-        match self.port.read(buf) {
-            Ok(0) => Err(LinkError::Closed {
-                port: self.name.clone(),
-            }),
-            Ok(n) => Ok(n),
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    ErrorKind::TimedOut | ErrorKind::Interrupted | ErrorKind::WouldBlock
-                ) =>
-            {
-                Ok(0)
-            }
-            Err(e) => Err(self.io(e)),
-        }
-    }
-
-    /// Discards what the device sent and nobody read yet.
-    pub fn discard_input(&mut self) {
-        let _ = self.port.clear(serialport::ClearBuffer::Input);
-    }
+/// Opens the sensor's port; one read waits at most [`READ_POLL`].
+pub fn open(path: &Path, baud_rate: u32) -> Result<Port, LinkError> {
+    Ok(Port::open(path, baud_rate, READ_POLL)?)
 }
 
 /// What start-up learnt: the stream ready to decode, with its decoder expecting `MD`.
@@ -170,13 +102,13 @@ pub fn start(
         other => {
             link.require(&other, "PP", &[])?;
             return Err(LinkError::Parameters {
-                port: link.port.name.clone(),
+                port: link.port.name().to_owned(),
                 reason: "no parameters".into(),
             });
         }
     };
     let geometry = ScanGeometry::from_parameters(&params).map_err(|e| LinkError::Parameters {
-        port: link.port.name.clone(),
+        port: link.port.name().to_owned(),
         reason: e.to_string(),
     })?;
     tracing::info!(
@@ -252,7 +184,7 @@ impl Transactor<'_> {
             tracing::debug!(command = command.name(), attempt, "no reply yet");
         }
         Err(LinkError::NoReply {
-            port: self.port.name.clone(),
+            port: self.port.name().to_owned(),
             command: command.name(),
             attempts,
         })
@@ -269,7 +201,7 @@ impl Transactor<'_> {
             Ok(())
         } else {
             Err(LinkError::Refused {
-                port: self.port.name.clone(),
+                port: self.port.name().to_owned(),
                 command,
                 status,
             })
@@ -317,7 +249,7 @@ pub fn stream(
         }
         let n = match port.read(&mut buf) {
             Ok(n) => n,
-            Err(e) => return e,
+            Err(e) => return e.into(),
         };
         if n > 0 {
             let rx_ns = clock::now_ns();
@@ -336,7 +268,7 @@ pub fn stream(
                         bad_in_row += 1;
                         if bad_in_row >= cfg.max_bad_frames_in_row {
                             return LinkError::Garbage {
-                                port: port.name.clone(),
+                                port: port.name().to_owned(),
                                 count: bad_in_row,
                             };
                         }
@@ -350,7 +282,7 @@ pub fn stream(
         }
         if last_scan.elapsed() > cfg.scan_timeout() {
             return LinkError::Timeout {
-                port: port.name.clone(),
+                port: port.name().to_owned(),
                 ms: cfg.scan_timeout_ms,
             };
         }

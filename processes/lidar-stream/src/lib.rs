@@ -38,7 +38,7 @@ pub mod stream;
 pub use config::{Config, ConfigError};
 
 use anyhow::Context as _;
-use device::{LinkError, Port, ScanSink};
+use device::{LinkError, ScanSink};
 use ipc_types::{LidarScan, ProcessState, Stage};
 use runtime::{Context, Health, Namespace, Publisher, Shutdown};
 use std::path::{Path, PathBuf};
@@ -142,7 +142,7 @@ fn session(
     health: &mut Health,
     shutdown: &Shutdown,
 ) -> (LinkError, bool) {
-    let mut port = match Port::open(path, cfg.baud_rate) {
+    let mut port = match device::open(path, cfg.baud_rate) {
         Ok(p) => p,
         Err(e) => return (e, false),
     };

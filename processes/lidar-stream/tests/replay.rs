@@ -164,8 +164,6 @@ fn truncated_stream_never_emits_the_partial_scan() {
 #[test]
 #[ignore]
 fn record() {
-    use serialport::SerialPort;
-    use std::io::{Read, Write};
     let cases: [(&str, &[&str], usize); 3] = [
         ("normal", &[], 6),
         ("corrupted", &["--corrupt-rate", "0.0003"], 12),
@@ -174,13 +172,12 @@ fn record() {
     for (name, args, scans) in cases {
         let ns = common::unique_namespace("rec");
         let rig = common::SimRig::start(&ns, args);
-        let mut port = serialport::new(rig.link("lidar").to_str().unwrap(), 115_200)
-            .timeout(Duration::from_millis(50))
-            .open_native()
-            .unwrap();
+        let mut port =
+            runtime::serial::Port::open(&rig.link("lidar"), 115_200, Duration::from_millis(50))
+                .unwrap();
         port.write_all(b"QT\nBM\n").unwrap();
         std::thread::sleep(Duration::from_millis(200));
-        port.clear(serialport::ClearBuffer::Input).unwrap();
+        port.discard_input();
         port.write_all(b"MD0000108001000\n").unwrap();
         let mut bytes = Vec::new();
         let mut buf = [0u8; 4096];

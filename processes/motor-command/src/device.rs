@@ -2,9 +2,8 @@
 
 use iceoryx2::prelude::{FileDescriptor, FileDescriptorBased, SynchronousMultiplexing};
 use protocols::p2os::{Command, HostDecoder, P2osError, RobotIdentity, ServerPacket};
+use runtime::serial::{Port, PortError};
 use runtime::{Health, Shutdown};
-use serialport::{SerialPort, TTYPort};
-use std::io::{ErrorKind, Read, Write};
 use std::os::fd::AsRawFd;
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -15,20 +14,8 @@ const IO_TIMEOUT: Duration = Duration::from_millis(5);
 /// Why a connection ended.
 #[derive(Debug, thiserror::Error)]
 pub enum LinkError {
-    #[error("opening {port}: {source}")]
-    Open {
-        port: String,
-        #[source]
-        source: serialport::Error,
-    },
-    #[error("port {port}: {source}")]
-    Io {
-        port: String,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("port {port} closed by the device")]
-    Closed { port: String },
+    #[error(transparent)]
+    Port(#[from] PortError),
     #[error("no SYNC handshake with the base on {port} after {attempts} attempts")]
     NoSync { port: String, attempts: u32 },
     #[error("no status packet from {port} for {ms} ms")]
@@ -45,77 +32,31 @@ pub enum LinkError {
     Shutdown,
 }
 
-/// An open port with its name, for errors.
-#[derive(Debug)]
-pub struct Port {
-    port: TTYPort,
-    name: String,
+/// Opens the base's port; one read or write blocks at most [`IO_TIMEOUT`].
+pub fn open(path: &Path, baud_rate: u32) -> Result<Port, LinkError> {
+    Ok(Port::open(path, baud_rate, IO_TIMEOUT)?)
 }
 
-impl Port {
-    pub fn open(path: &Path, baud_rate: u32) -> Result<Port, LinkError> {
-        let name = path.display().to_string();
-        let port = serialport::new(name.clone(), baud_rate)
-            .timeout(IO_TIMEOUT)
-            .open_native()
-            .map_err(|source| LinkError::Open {
-                port: name.clone(),
-                source,
-            })?;
-        Ok(Port { port, name })
-    }
-
-    pub fn name(&self) -> &str {
-        &self.name
-    }
-
-    fn io(&self, source: std::io::Error) -> LinkError {
-        LinkError::Io {
-            port: self.name.clone(),
-            source,
-        }
-    }
-
-    pub fn send(&mut self, command: &Command) -> Result<(), LinkError> {
-        let bytes = command.encode()?;
-        self.port.write_all(&bytes).map_err(|e| self.io(e))
-    }
-
-    /// What is there to read now: `Ok(0)` when nothing came within the I/O timeout.
-    pub fn read(&mut self, buf: &mut [u8]) -> Result<usize, LinkError> {
-        match self.port.read(buf) {
-            Ok(0) => Err(LinkError::Closed {
-                port: self.name.clone(),
-            }),
-            Ok(n) => Ok(n),
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    ErrorKind::TimedOut | ErrorKind::Interrupted | ErrorKind::WouldBlock
-                ) =>
-            {
-                Ok(0)
-            }
-            Err(e) => Err(self.io(e)),
-        }
-    }
-
-    /// Waits until the written bytes left (so a stop is on the wire before the process exits).
-    pub fn flush(&mut self) {
-        let _ = self.port.flush();
-    }
-
-    pub fn discard_input(&mut self) {
-        let _ = self.port.clear(serialport::ClearBuffer::Input);
-    }
-
+/// What the base's port does beyond bytes.
+pub trait BasePort {
+    /// One P2OS command on the wire.
+    fn send(&mut self, command: &Command) -> Result<(), LinkError>;
     /// The port's descriptor, to attach to a WaitSet.
-    pub fn readiness(&self) -> Option<PortReadiness> {
-        FileDescriptor::non_owning_new(self.port.as_raw_fd()).map(PortReadiness)
+    fn readiness(&self) -> Option<PortReadiness>;
+    /// Zero velocity, motors off, server closed: best effort, for shutdown and lost links.
+    fn stop_base(&mut self) -> Result<(), LinkError>;
+}
+
+impl BasePort for Port {
+    fn send(&mut self, command: &Command) -> Result<(), LinkError> {
+        Ok(self.write_all(&command.encode()?)?)
     }
 
-    /// Zero velocity, motors off, server closed: best effort, for shutdown and lost links.
-    pub fn stop_base(&mut self) -> Result<(), LinkError> {
+    fn readiness(&self) -> Option<PortReadiness> {
+        FileDescriptor::non_owning_new(self.as_raw_fd()).map(PortReadiness)
+    }
+
+    fn stop_base(&mut self) -> Result<(), LinkError> {
         for c in [
             Command::Vel(0),
             Command::RotVel(0),
@@ -202,7 +143,7 @@ pub fn handshake(
         }
     }
     Err(LinkError::NoSync {
-        port: port.name.clone(),
+        port: port.name().to_owned(),
         attempts,
     })
 }

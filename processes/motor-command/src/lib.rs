@@ -58,11 +58,12 @@ pub use config::{Config, ConfigError};
 
 use anyhow::Context as _;
 use deadman::{Accepted, Deadman};
-use device::{LinkError, Port};
+use device::{BasePort, LinkError};
 use ipc_types::topics::Pose;
 use ipc_types::{AppliedCommand, Header, MotorCommand, Odometry, ProcessState, Stage, TraceEvent};
 use odometry::OdometryTracker;
 use protocols::p2os::{Command, HostDecoder, ServerPacket};
+use runtime::serial::Port;
 use runtime::{Context, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -167,7 +168,7 @@ impl Driver<'_> {
     /// One connection: open, handshake, run the loop. Returns why it ended and whether status
     /// packets flowed.
     fn session(&mut self, path: &Path) -> (LinkError, bool) {
-        let mut port = match Port::open(path, self.cfg.baud_rate) {
+        let mut port = match device::open(path, self.cfg.baud_rate) {
             Ok(p) => p,
             Err(e) => return (e, false),
         };
@@ -211,9 +212,7 @@ impl Driver<'_> {
             Err(e) => return e.into(),
         };
         let Some(readiness) = port.readiness() else {
-            return LinkError::Closed {
-                port: port.name().to_owned(),
-            };
+            return port.closed().into();
         };
         let attach = |what: &str, e: &dyn std::fmt::Debug| {
             LinkError::Wait(format!("attaching {what}: {e:?}"))
@@ -260,7 +259,7 @@ impl Driver<'_> {
             if readable {
                 let n = match port.read(&mut buf) {
                     Ok(n) => n,
-                    Err(e) => return e,
+                    Err(e) => return e.into(),
                 };
                 let rx_ns = clock::now_ns();
                 decoder.push(&buf[..n]);
