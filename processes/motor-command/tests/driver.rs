@@ -97,12 +97,11 @@ impl Navigator {
         until
     }
 
-    /// Commands `(v, w)` at 10 Hz for `duration`, each valid for 300 ms; returns the newest
-    /// `valid_until_ns`.
+    /// Commands `(v, w)` at 10 Hz for `duration` (one command per 100 ms of it, however late a
+    /// loaded machine makes them), each valid for 300 ms; returns the newest `valid_until_ns`.
     fn drive(&mut self, v: f64, w: f64, duration: Duration, mut each: impl FnMut()) -> u64 {
-        let start = Instant::now();
         let mut until = 0;
-        while start.elapsed() < duration {
+        for _ in 0..duration.as_millis() / 100 {
             until = self.send(v, w, Duration::from_millis(300));
             let tick = Instant::now();
             while tick.elapsed() < Duration::from_millis(100) {
@@ -497,9 +496,11 @@ fn one_percent_corruption_never_publishes_a_wrong_pose() {
         let step = ((w[1].pose_odom.x_m - w[0].pose_odom.x_m).powi(2)
             + (w[1].pose_odom.y_m - w[0].pose_odom.y_m).powi(2))
         .sqrt();
+        // Two SIPs the driver read together (it was late) carry one host stamp, but the base
+        // sent them at least a SIP period apart.
         let dt = (w[1].header.stamp_ns - w[0].header.stamp_ns) as f64 * 1e-9;
         assert!(
-            step <= 0.25 * dt + 0.01,
+            step <= 0.25 * dt.max(SIP_PERIOD_NS as f64 * 1e-9) + 0.01,
             "odometry jumped {step} m in {dt} s"
         );
         assert!(

@@ -247,6 +247,12 @@ pub fn run(args: &Args, shutdown: Shutdown) -> Result<Outcome> {
             if step.crossed_door {
                 tracing::info!(t_s = sim.now(), "robot crossed the target door line");
             }
+            // Each SIP reports the odometry of its own time, as the base's 100 ms cycle does,
+            // also when this loop catches up after the process was stalled.
+            while sim.now() >= next_sip {
+                base.sip(&sim.odometry(), false, BATTERY_V);
+                next_sip += SIP_PERIOD_S;
+            }
         }
 
         // A scan is complete once its last beam is measured.
@@ -256,10 +262,6 @@ pub fn run(args: &Args, shutdown: Shutdown) -> Result<Outcome> {
                 laser.on_scan(next_scan_t0, &ranges);
             }
             next_scan_t0 += scan_period;
-        }
-        while sim.now() >= next_sip {
-            base.sip(&sim.odometry(), false, BATTERY_V);
-            next_sip += SIP_PERIOD_S;
         }
         lines[Device::Lidar as usize].send(laser.take_output());
         lines[Device::Base as usize].send(base.take_output());
