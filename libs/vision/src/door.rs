@@ -615,10 +615,20 @@ impl DoorPattern {
             .filter_map(|v| {
                 let r = v.position - j.position;
                 let s = r.dot(&outward);
-                let var = (normal.transpose() * (v.covariance + j.covariance) * normal)[0]
-                    + self.cfg.plane_sigma_m.powi(2);
+                let across = (normal.transpose() * (v.covariance + j.covariance) * normal)[0];
+                let var = across + self.cfg.plane_sigma_m.powi(2);
                 let on_line = r.dot(&normal).powi(2) <= self.gates.chi2_1 * var;
-                ((lo..=hi).contains(&s) && on_line).then_some((s, *v))
+                // The gate only fails to reject: edges placed across the line less precisely
+                // than the plane's own tolerance cannot tell the line from a vertical 10-20 cm
+                // before or behind it (a line fit pulled in one camera, which the matcher's
+                // third-camera excess makes that uncertain), and taking one for the casing
+                // edge decided the pairing on no evidence (vision-eval, pillar-ahead-0.85,
+                // view 37: an opening edge 24 cm off, sigma 10 cm, was taken for the outer
+                // edge beside the left casing edge, so that casing edge and the right
+                // opening edge stood as the two openings, the centre 3 cm off under a
+                // millimetre `P0`: the world's mean NEES 626 instead of 2.5).
+                let placed = across <= self.cfg.plane_sigma_m.powi(2);
+                ((lo..=hi).contains(&s) && on_line && placed).then_some((s, *v))
             })
             .min_by(|a, b| a.0.total_cmp(&b.0))
             .map(|(_, v)| v)

@@ -26,6 +26,13 @@
 //! 4. The triple is triangulated again with its most transverse pair (of all three), and the
 //!    endpoints' joint 6x6 covariance is propagated from the two lines' offset and angle
 //!    variances and the endpoints' along-line uncertainty (Jacobian by central differences).
+//! 5. The third camera's residual from that pair's projection, beyond what the three line
+//!    fits explain, is an error the fits do not know of (a fit pulled by an edge beside the
+//!    jamb in one image): its moment estimate, per end, is added across both lines of the pair
+//!    (see `excess_variance`). vision-eval over the 11 worlds whose mean NEES was out of 2-4
+//!    (4909 vertical 3D segments): the depth error over its propagated sigma had an RMS of
+//!    1.1 for residuals under 0.05 px, rising to 6.8-8.2 above 0.3 px; with the excess, 0.8-1.1
+//!    in every residual band.
 
 use crate::config::MatchingConfig;
 use crate::segments::Segment2;
@@ -490,7 +497,12 @@ impl TrinocularMatcher {
             .max_by(|a, b| transversality(a[0], a[1]).total_cmp(&transversality(b[0], b[1])))?;
         let (sx, sy) = (&segs[x][idx[x]], &segs[y][idx[y]]);
         let pair = self.pair(x, sx, plane(x), y, sy, plane(y))?;
-        let covariance = self.covariance(x, sx, y, sy, pair.t0, pair.t1)?;
+        let z = RIG_CAMERAS - x - y;
+        let excess = self.excess_variance(&pair, (x, sx), (y, sy), (z, &segs[z][idx[z]]));
+        let mut covariance = self.covariance(x, sx, y, sy, pair.t0, pair.t1)?;
+        if let Some(extra) = excess.and_then(|e| self.excess_covariance(x, sx, y, sy, &pair, e)) {
+            covariance += extra;
+        }
         Some(Segment3 {
             start: pair.start,
             end: pair.end,
@@ -499,6 +511,106 @@ impl TrinocularMatcher {
             pair: [x, y],
             verify_residual_px: residual,
         })
+    }
+
+    /// The per-camera line error the third camera `z` shows beyond the line fits, px^2, at
+    /// the two ends of `pair` (triangulated from `sx` of camera `x` and `sy` of `y`).
+    ///
+    /// The line fits' variances describe pixel noise only; a fit pulled by what lies beside
+    /// the edge (a background edge seen next to a jamb through the door, different in each
+    /// camera by parallax; part of a neighbouring edge's step) is off by more, and the pair
+    /// alone cannot see it. The third camera can: its residual `r` from the pair's projection
+    /// has, with an independent extra error of variance `s^2` in each camera, the variance
+    /// `V0 + (1 + cx^2 + cy^2) s^2`, where `V0` is the line fits' part and `cx`, `cy` how much a
+    /// pixel across line `x` (`y`) moves the projection (measured, as in `consistent`). The
+    /// moment estimate `s^2 = max(0, r^2 - V0) / (1 + cx^2 + cy^2)` is zero when the three
+    /// lines agree within their noise, and when one camera is off by `b` it gives the pair's
+    /// lines an error that covers it (the midway camera sees `b / 2`: `s^2 = b^2 / 6`, so
+    /// the pair's disparity variance `2 s^2` holds `b^2` at 1.7 sigma). Which camera is off
+    /// cannot be told from one residual, so both lines of the pair get it.
+    fn excess_variance(
+        &self,
+        pair: &Pairing,
+        (x, sx): (usize, &Segment2),
+        (y, sy): (usize, &Segment2),
+        (z, sz): (usize, &Segment2),
+    ) -> Option<[f64; 2]> {
+        let cam = &self.cameras[z];
+        let distances = |q: &Pairing| -> Option<[f64; 2]> {
+            let d = |p: &Vector3<f64>| cam.project(p).map(|uv| sz.signed_distance(&uv));
+            Some([d(&q.start)?, d(&q.end)?])
+        };
+        let plane = |c: usize, s: &Segment2| Plane {
+            normal: plane_normal(&self.cameras[c], s, LineParams::default()),
+            psi: [[0.0; 2]; RIG_CAMERAS],
+        };
+        let moved = |s: &Segment2| Segment2 {
+            centre: s.centre + s.normal(),
+            ..*s
+        };
+        let (x1, y1) = (moved(sx), moved(sy));
+        // The moved pairs are cut at the same line coordinates as `pair` (its ends).
+        let at = |q: Option<Pairing>| -> Option<[f64; 2]> { distances(&q?) };
+        let r = distances(pair)?;
+        let rx = at(self.pair(x, &x1, &plane(x, &x1), y, sy, &plane(y, sy)))?;
+        let ry = at(self.pair(x, sx, &plane(x, sx), y, &y1, &plane(y, &y1)))?;
+        let scale = self.covariance_scale;
+        let (vx, vy, vz) = (line_variance(sx), line_variance(sy), line_variance(sz));
+        Some(std::array::from_fn(|i| {
+            let (cx, cy) = (rx[i] - r[i], ry[i] - r[i]);
+            let v0 = scale * (cx * cx * vx + cy * cy * vy + vz);
+            (r[i] * r[i] - v0).max(0.0) / (1.0 + cx * cx + cy * cy)
+        }))
+    }
+
+    /// The endpoints' covariance from an extra error of variance `excess[i]` across both
+    /// lines at the ends `pair.t0`, `pair.t1` (independent ends, independent lines).
+    fn excess_covariance(
+        &self,
+        x: usize,
+        sx: &Segment2,
+        y: usize,
+        sy: &Segment2,
+        pair: &Pairing,
+        excess: [f64; 2],
+    ) -> Option<Matrix6> {
+        if excess.iter().all(|&v| v <= 0.0) {
+            return None;
+        }
+        let (t0, t1) = (pair.t0, pair.t1);
+        // The pair's ends in each line's own coordinate.
+        let on = |c: usize, s: &Segment2| -> Option<[f64; 2]> {
+            let cam = &self.cameras[c];
+            Some([
+                s.along(&cam.project(&pair.start)?),
+                s.along(&cam.project(&pair.end)?),
+            ])
+        };
+        let mut c = Matrix6::zeros();
+        for (ends, (i_off, i_ang)) in [(on(x, sx)?, (0, 1)), (on(y, sy)?, (4, 5))] {
+            let [a, b] = ends;
+            let span = b - a;
+            if span.abs() < 1.0 {
+                return None;
+            }
+            // Shifts `d0` at `a` and `d1` at `b` across the line are the perturbation
+            // `offset + t angle` of the line through both shifted ends.
+            let per_end = [(b / span, -1.0 / span), (-a / span, 1.0 / span)];
+            for (e, &(off, ang)) in per_end.iter().enumerate() {
+                if excess[e] <= 0.0 {
+                    continue;
+                }
+                let h = 1e-3;
+                let mut qp = SVector::<f64, 6>::zeros();
+                qp[i_off] = off * h;
+                qp[i_ang] = ang * h;
+                let plus = self.endpoints(x, sx, y, sy, t0, t1, &qp)?;
+                let minus = self.endpoints(x, sx, y, sy, t0, t1, &(-qp))?;
+                let j = (plus - minus) / (2.0 * h);
+                c += j * j.transpose() * excess[e];
+            }
+        }
+        c.iter().all(|v| v.is_finite()).then_some(c)
     }
 
     /// The endpoints as a function of the six uncertain parameters

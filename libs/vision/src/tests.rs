@@ -6,7 +6,7 @@ use crate::synth::{DoorScene, Imaging, Quad, render};
 use crate::*;
 use geometry::Pose2;
 use geometry::camera::{Camera, Pinhole, RigConfig};
-use nalgebra::{Matrix2, Vector2, Vector3};
+use nalgebra::{Matrix2, SVector, Vector2, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -691,4 +691,70 @@ fn of_two_doors_at_the_same_bearing_the_one_seen_more_squarely_wins() {
     assert_eq!(r.doors.len(), 2, "{:?}", r.rejected);
     assert!(r.doors[0].pose.y < 0.0, "{:?}", r.doors[0].pose);
     assert!(r.doors[0].selection_cost_rad() < r.doors[1].selection_cost_rad());
+}
+
+/// A vertical at 5 m seen exactly by the left and top cameras and with its line fit pulled
+/// 0.6 px across in the right camera (something beside the edge in that image only): the
+/// pair's depth is off by 10 cm, the top camera's residual (0.3 px) passes verification, and
+/// the covariance must cover the error through the excess it shows. With no bias the
+/// covariance is the line fits' alone.
+#[test]
+fn a_third_camera_residual_beyond_the_fits_widens_the_3d_covariance() {
+    let rig = rig();
+    let cfg = MatchingConfig::default();
+    let (a, b) = (Vector3::new(5.0, 0.3, 0.2), Vector3::new(5.0, 0.3, 1.9));
+    let var = (0.1f64.powi(2), 1e-4f64.powi(2));
+    let exact: Vec<Segment2> = rig
+        .cameras
+        .iter()
+        .map(|cam| exact_segment(cam, &a, &b, var))
+        .collect();
+    let floor_nees = |bias_px: f64| -> (f64, Matrix2<f64>) {
+        let mut segs = exact.clone();
+        let n = segs[1].normal();
+        segs[1].centre += n * bias_px;
+        let mut m = TrinocularMatcher::new(&rig, &cfg, 1.5, 1.0);
+        let out = m.match_segments([&segs[0..1], &segs[1..2], &segs[2..3]]);
+        assert_eq!(out.len(), 1, "bias {bias_px}: {out:?}");
+        let s = out[0];
+        let e = Vector2::new(s.start.x - a.x, s.start.y - a.y);
+        let c = s.covariance.fixed_view::<2, 2>(0, 0).into_owned();
+        ((e.transpose() * c.try_inverse().unwrap() * e)[0], c)
+    };
+    let (nees, _) = floor_nees(0.6);
+    assert!(nees < 9.21, "NEES {nees} (2 dof, 0.99 gate 9.21)");
+    let (_, c0) = floor_nees(0.0);
+    let pair = triangulate_pair(&rig, &cfg, 1.5, 0, &exact[0], 1, &exact[1]).unwrap();
+    let c_pair = pair.covariance.fixed_view::<2, 2>(0, 0).into_owned();
+    assert!(
+        (c0 - c_pair).norm() < 1e-9 * c_pair.norm(),
+        "{c0} vs {c_pair}"
+    );
+}
+
+#[test]
+fn an_edge_placed_on_the_door_line_only_loosely_is_no_casing_edge() {
+    // As `a_lone_casing_edge_is_paired_with_the_other_sides_casing_edge`, plus a vertical
+    // 15 cm behind the left casing edge and 3 cm outside it whose depth sigma is 6 cm (a
+    // line fit pulled in one camera): the plane gate cannot reject it, but it is no evidence
+    // of a casing edge beside the left one; taken for one, the narrowest pair (right
+    // opening, left casing) would stand as both openings, the centre 3.5 cm off.
+    let mut lines = vec![
+        (v(5.0, -0.5, 0.05), v(5.0, -0.5, 2.0)),
+        (v(5.0, -0.57, 0.05), v(5.0, -0.57, 2.07)),
+        (v(5.0, 0.57, 0.05), v(5.0, 0.57, 2.07)),
+        (v(5.15, 0.60, 0.05), v(5.15, 0.60, 2.0)),
+    ];
+    lines.extend(casing_head_lines());
+    let mut c = crafted(&lines);
+    let loose = SVector::<f64, 6>::from([0.06f64, 0.002, 0.01, 0.06, 0.002, 0.01]);
+    c.segments[3].covariance = Matrix6::from_diagonal(&loose.component_mul(&loose));
+    let r = find(&c);
+    let d = r
+        .doors
+        .first()
+        .copied()
+        .unwrap_or_else(|| panic!("no door: {:?}", r.rejected));
+    assert_eq!(d.edges, DoorEdges::Casing);
+    assert!(d.pose.y.abs() < 1e-3, "centre {}", d.pose.y);
 }
