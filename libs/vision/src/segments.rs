@@ -15,6 +15,10 @@
 //!   the flanks (a weak parallel edge beside a strong one) are dropped, when what remains is
 //!   straight. LSD keeps such regions whole: too sparse for its density test, they were lost or
 //!   cut into fragments, or fitted as one line between the edges.
+//! - The refit's profile window ends, on either side, in the gap before a neighbouring edge's
+//!   step when the gradient across the line rises again significantly there
+//!   (`window_sides`): the weaker of two parallel edges 3-5 px apart (a casing's outer edge
+//!   beside the opening's) was fitted up to 2 px towards the stronger.
 //! - The line itself is not LSD's rectangle axis but the weighted least-squares fit described
 //!   at [`SegmentDetector`], which is what the 3D reconstruction's accuracy rests on.
 
@@ -102,6 +106,8 @@ const STRAY_BIN: f64 = 0.1;
 /// within this distance of their line, px.
 const STRAIGHT_PARTS: usize = 8;
 const STRAIGHT_PX: f64 = 0.3;
+/// The largest profile half-window `J` (`fit_half_window_px` is validated to 4 at most).
+const MAX_FIT_HALF: i64 = 5;
 
 /// Detects [`Segment2`]s in images of one size; owns its buffers, so repeated calls do not
 /// allocate once the buffers have grown.
@@ -118,7 +124,9 @@ const STRAIGHT_PX: f64 = 0.3;
 /// re-centrings) gives the line and its offset and angle variances, scaled by the fit's
 /// reduced chi-square when it exceeds one (texture, clutter) and by [`PROFILE_CORRELATION`].
 /// Profiles of less contrast than `min_profile_contrast_sigmas` (the edge's background
-/// changes) are left out. The margin of `J` pixels at both ends keeps corners out.
+/// changes) are left out. The margin of `J` pixels at both ends keeps corners out. Next to
+/// another edge the window is cut short on that side, to `[-J_l, J_r]` (`window_sides`); the
+/// same centroid and variance hold with the window's ends in place of `-J` and `J`.
 #[derive(Debug, Clone)]
 pub struct SegmentDetector {
     width: usize,
@@ -650,17 +658,31 @@ impl SegmentDetector {
         let mut fit = None;
         for iter in 0..4 {
             self.samples.clear();
+            // How far the profiles may reach on each side of the line before another edge's
+            // step (see `window_sides`), px from the line.
+            let (reach_l, reach_r) = window_sides(
+                &px,
+                (m_first, m_last),
+                (b0, slope, m_ref),
+                half,
+                b_size,
+                sign,
+                self.noise_sigma,
+            );
             for m in m_first..=m_last {
                 let b_line = b0 + slope * (m as f64 - m_ref);
                 let bc = b_line.round() as i64;
                 if bc - half < 0 || bc + half >= b_size {
                     continue;
                 }
-                // Centroid of the differences: sum (j + 1/2) (I[j+1] - I[j]), j = -J..J-1.
-                let lo = px(m, bc - half);
+                // The window's end pixels on the near side of a neighbouring edge's step.
+                let jl = (bc - (b_line - reach_l).round() as i64).clamp(1, half);
+                let jr = ((b_line + reach_r).round() as i64 - bc).clamp(1, half);
+                // Centroid of the differences: sum (j + 1/2) (I[j+1] - I[j]), j = -Jl..Jr-1.
+                let lo = px(m, bc - jl);
                 let mut prev = lo;
                 let mut num = 0.0;
-                for j in -half..half {
+                for j in -jl..jr {
                     let next = px(m, bc + j + 1);
                     num += (j as f64 + 0.5) * (next - prev);
                     prev = next;
@@ -670,10 +692,12 @@ impl SegmentDetector {
                     continue;
                 }
                 let delta = num / step;
-                // Linearised variance: the coefficient of each pixel in d(delta).
-                let end = half as f64 - 0.5;
-                let inner = (2 * half - 1) as f64;
-                let s2 = inner + (end - delta).powi(2) + (end + delta).powi(2);
+                // Linearised variance: the coefficient of each pixel in d(delta) (-1 / step for
+                // the inner pixels, (Jr - 1/2 - delta) / step and (Jl - 1/2 + delta) / step for
+                // the ends).
+                let inner = (jl + jr - 1) as f64;
+                let s2 =
+                    inner + (jr as f64 - 0.5 - delta).powi(2) + (jl as f64 - 0.5 + delta).powi(2);
                 let var = var_i * s2 / (step * step);
                 let x = bc as f64 + delta;
                 let limit = if iter == 0 {
@@ -742,6 +766,105 @@ impl SegmentDetector {
     }
 }
 
+/// A neighbouring edge's step is significant when the mean gradient across the line rises by
+/// this many standard deviations (of the difference of two bins' means) past its least
+/// magnitude beside the edge.
+const NEIGHBOUR_RISE_SIGMAS: f64 = 3.0;
+/// ... and the least magnitude is below this fraction of the lower of the two peaks. Sampled
+/// in 1 px bins, two steps blurred by 0.76 px (the optics' 0.7 px and the pixel's width) 2 px
+/// apart leave a valley above 0.8 of the lower peak (one edge to the fit), 3.5 px apart 0.45
+/// (equal steps) to 0.65 (12 and 20 gray levels).
+const WINDOW_VALLEY: f64 = 0.75;
+
+/// The reach of the refit's profiles on each side of a line, px from it (`half` at most): the
+/// distance of the flattest point between the line's own step and the next step beside it,
+/// of either polarity, within `half`.
+///
+/// The centroid of the differences is the edge's position only when the window holds its step
+/// alone: another edge 3-5 px away (a door casing's two edges at 5-7 m, an occluder's outline
+/// beside a jamb) adds part of its step and pulls the fitted line towards it, up to half the
+/// separation for a weaker edge beside a stronger one. The gradient across the line, averaged
+/// over all its profiles (`n` rows: noise `sigma / sqrt(2 n)`), falls from the line's peak
+/// to the gap between the steps and rises again towards the other: the window ends at that
+/// minimum when the rise is significant ([`NEIGHBOUR_RISE_SIGMAS`]) and the gap deep
+/// ([`WINDOW_VALLEY`]). A lone edge's gradient only falls, so its window stays symmetric.
+fn window_sides(
+    px: &impl Fn(i64, i64) -> f64,
+    (m_first, m_last): (i64, i64),
+    (b0, slope, m_ref): (f64, f64, f64),
+    half: i64,
+    b_size: i64,
+    sign: f64,
+    noise_sigma: f64,
+) -> (f64, f64) {
+    const MAX_BINS: usize = 2 * (MAX_FIT_HALF as usize) + 1;
+    let bins = (2 * half + 1) as usize;
+    if bins > MAX_BINS {
+        return (half as f64, half as f64);
+    }
+    // Central differences `(I[x+1] - I[x-1]) / 2`, in the edge's polarity, binned by the
+    // pixel's distance from the line.
+    let (mut sum, mut count) = ([0.0f64; MAX_BINS], [0u32; MAX_BINS]);
+    for m in m_first..=m_last {
+        let b_line = b0 + slope * (m as f64 - m_ref);
+        let bc = b_line.round() as i64;
+        if bc - half - 1 < 0 || bc + half + 1 >= b_size {
+            continue;
+        }
+        for i in -half..=half {
+            let x = bc + i;
+            let k = (x as f64 - b_line).round() as i64;
+            if k.abs() > half {
+                continue;
+            }
+            let idx = (k + half) as usize;
+            sum[idx] += sign * 0.5 * (px(m, x + 1) - px(m, x - 1));
+            count[idx] += 1;
+        }
+    }
+    let g = |k: i64| {
+        let i = (k + half) as usize;
+        if count[i] == 0 {
+            (0.0, f64::INFINITY)
+        } else {
+            let n = f64::from(count[i]);
+            (sum[i] / n, 0.5 * noise_sigma * noise_sigma / n)
+        }
+    };
+    // The line's own peak: the fit may start a pixel off it (the rectangle's axis).
+    let peak = (-1..=1)
+        .max_by(|&a, &b| g(a).0.total_cmp(&g(b).0))
+        .unwrap_or(0);
+    let top = g(peak).0;
+    let side = |dir: i64| -> f64 {
+        let (mut least, mut at) = (g(peak + dir).0.abs(), peak + dir);
+        let mut k = peak + 2 * dir;
+        while k.abs() <= half {
+            let (v, var) = g(k);
+            if v.abs() < least {
+                (least, at) = (v.abs(), k);
+            } else if v.abs() - least > NEIGHBOUR_RISE_SIGMAS * (var + g(at).1).sqrt() {
+                // A gap between two steps ([`WINDOW_VALLEY`]): shallower, the steps are one
+                // blurred edge to the fit (a leaf's bottom 1 cm above the floor line, 1.3 px
+                // at 3.5 m), and cutting it would leave part of the line's own step out.
+                let (mut other, mut j) = (0.0f64, k);
+                while j.abs() <= half {
+                    other = other.max(g(j).0.abs());
+                    j += dir;
+                }
+                return if least < WINDOW_VALLEY * top.min(other) {
+                    (at * dir) as f64
+                } else {
+                    half as f64
+                };
+            }
+            k += dir;
+        }
+        half as f64
+    };
+    (side(-1), side(1))
+}
+
 /// An LSD rectangle: centre, unit axis, extents along (`l0..l1`) and across (`w0..w1`).
 #[derive(Debug, Clone, Copy)]
 struct Rect {
@@ -771,13 +894,62 @@ mod double_edge_tests {
     use super::*;
     use crate::synth::{Imaging, expose};
 
+    /// The weaker of two parallel edges 3.5 px apart (a casing's outer edge, 12 gray levels,
+    /// beside the opening's, 20): its refit window used to reach the stronger step, which
+    /// pulled its line about 2 px towards it (and made a rival 3D line that cost the jamb its
+    /// match). The window now ends in the gap between the steps (`window_sides`): every piece
+    /// of the weaker edge is fitted to it, not between the two.
+    #[test]
+    fn a_weak_edge_beside_a_stronger_one_is_fitted_to_itself() {
+        let (w, h) = (120usize, 200usize);
+        let (casing, opening) = (50.3, 53.8);
+        let mut img = vec![0.0; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let cover = |edge: f64| (x as f64 + 0.5 - edge).clamp(0.0, 1.0);
+                img[y * w + x] = 130.0 - 12.0 * cover(casing) - 20.0 * cover(opening);
+            }
+        }
+        let cfg = SegmentConfig::default();
+        let mut found = 0;
+        for seed in 0..5 {
+            let image = expose(
+                &img,
+                w,
+                h,
+                &Imaging {
+                    seed,
+                    ..Imaging::default()
+                },
+            );
+            let mut det = SegmentDetector::new(w, h, &cfg, 2.0);
+            let segs = det.detect(&image);
+            // Segments of the weaker edge: vertical, nearer it than the stronger one.
+            let weak: Vec<f64> = segs
+                .iter()
+                .filter(|s| {
+                    s.direction.y.abs() > 0.99
+                        && s.length() >= 30.0
+                        && (s.centre.x - casing).abs() < (s.centre.x - opening).abs()
+                        && (s.centre.x - casing).abs() < 2.5
+                })
+                .map(|s| s.centre.x - casing)
+                .collect();
+            assert!(
+                weak.iter().all(|d| d.abs() < 0.3),
+                "seed {seed}: weak-edge lines {weak:?} px off"
+            );
+            found += weak.len();
+        }
+        assert!(found >= 5, "{found} weak-edge segments in 5 images");
+    }
+
     /// A door casing seen from 5-7 m: three vertical bands (wall, a 3.5 px trim, what is seen
     /// through the door) with two steps of the same polarity, blurred and noisy like the
     /// renderer's images. Without the double-edge split the two edges grew into one sparse
     /// region: no segment, fragments, or one line fitted between the edges. Now the stronger
     /// edge is one segment over the whole length, fitted to a fraction of a pixel. (The weaker
-    /// one is found apart from it, but in pieces and pulled about 2 px towards it: its refit
-    /// window still reaches the stronger step.)
+    /// one is found apart from it, in pieces: see the next test for its fit.)
     #[test]
     fn parallel_edges_of_one_polarity_are_not_fitted_as_one() {
         let (w, h) = (120usize, 200usize);
