@@ -19,24 +19,19 @@
 //! [`DoorEdges`] records which pair gave the pose: a lone edge on one side is classified by its
 //! top, or the ambiguity is added to `P0`. Fragments of one edge are fused by information.
 //!
-//! Measured with `robotctl vision-eval` on the `libs/sim` renderer (seed 1). paper-room, 200
-//! views: 100 % of the fully visible views detected, no false door, median depth / lateral
-//! error 1 mm / below 1 mm within 5 m, mean NEES of `P0` 2.92 (2.98 within 5 m, 2.64 at
-//! 5-8 m). The 20 worlds of `deploy/worlds/`, 100 views each: detection 88-100 % (under 90 %:
-//! decoy-same-wall 88 %, u-trap-offset 89.7 %; the misses left are far or
-//! oblique views where one side's edges are not reconstructed: the opening's edge against a
-//! background that matches the trim, the casing's outer edge occluded, or the casing's two
-//! edges merged in one camera); false doors 0-2 %, except decoy-same-wall (11 %: two equal
-//! doors in one wall, nothing to choose the exit by); median errors within 1.5 mm; median
-//! NEES 1.0-2.9 and mean NEES 2-4 on 15 worlds; out of it: narrow-approach 1.9, corner-door
-//! 4.6, pillar-hall 5.6, cabinet-row-gap 6.0, hall-door 15 (a view or two with a jamb 1-8 cm
-//! off under a millimetre `P0`: two edges of the trim 3-4 px apart pull each other's fits
-//! alike in the three cameras, which the third camera cannot see). Before the third
-//! camera's excess (stereo step 5; with it, the casing test takes no edge placed on the
-//! door line more loosely than `plane_sigma_m`), 9 worlds were in 2-4, 10 at 5-16 and
-//! hall-door at 52; no detection was lost (4 more views detected). `cargo bench -p vision`:
-//! full detection 8.3-8.8 ms median, 15 ms p99 per rendered paper-room triplet, on one
-//! (shared) core.
+//! Measured with `robotctl vision-eval` on the `libs/sim` renderer (seed 1). paper-room, 200 views:
+//! 100 % of the fully visible views detected, no false door, median depth / lateral error 1 mm /
+//! below 1 mm within 5 m, mean NEES of `P0` 2.39 (2.58 within 5 m, 1.48 at 5-8 m). The 20 worlds of
+//! `deploy/worlds/`, 100 views each: detection 88.5-100 % (under 90 %: pillar-hall 88.7 %, where a
+//! pillar hides one side's casing edge from the left camera, which every match starts from, while
+//! the opening's edge is lost against a background that matches the trim; decoy-same-wall 88.5 %,
+//! whose misses are all the other of two equal doors in one wall reported, nothing to choose the
+//! exit by: 10 % false doors there, 0-2 % elsewhere); median errors within 1.5 mm; median NEES
+//! 0.9-2.4; mean NEES 2-4 on 13 worlds, 1.7-1.95 on 6 (conservative: the third camera's excess,
+//! estimated from one residual, over-covers when that camera's own fit makes the residual), 6.4 on
+//! pillar-hall (one view at NEES 183, two at 26 and 59). `cargo bench -p vision`: full detection
+//! 23-25 ms median per rendered paper-room triplet on this session's (slower) machine, 1.19 times
+//! the 20-21 ms of the detector before the fit window's cut, run alternately in one session.
 //!
 //! Pure: no I/O, no clock, no iceoryx2. Images of the wrong size are an error, never a panic;
 //! each call is independent, so a missed frame is simply no observation.
