@@ -894,6 +894,32 @@ mod double_edge_tests {
     use super::*;
     use crate::synth::{Imaging, expose};
 
+    /// A door casing seen from 5-7 m, `(width, height, casing edge, opening edge)`: three
+    /// vertical bands (wall, a 3.5 px trim, what is seen through the door) ...
+    const CASING: (usize, usize, f64, f64) = (120, 200, 50.3, 53.8);
+
+    /// ... with two steps of the same polarity (12 and 20 gray levels), each pixel's value
+    /// from its exact area coverage by each band: its segments, exposed with noise `seed`.
+    fn casing_segments(seed: u64) -> Vec<Segment2> {
+        let (w, h, casing, opening) = CASING;
+        let cover = |x: usize, edge: f64| (x as f64 + 0.5 - edge).clamp(0.0, 1.0);
+        let scene: Vec<f64> = (0..w * h)
+            .map(|i| 130.0 - 12.0 * cover(i % w, casing) - 20.0 * cover(i % w, opening))
+            .collect();
+        let image = expose(
+            &scene,
+            w,
+            h,
+            &Imaging {
+                seed,
+                ..Imaging::default()
+            },
+        );
+        SegmentDetector::new(w, h, &SegmentConfig::default(), 2.0)
+            .detect(&image)
+            .to_vec()
+    }
+
     /// The weaker of two parallel edges 3.5 px apart (a casing's outer edge, 12 gray levels,
     /// beside the opening's, 20): its refit window used to reach the stronger step, which
     /// pulled its line about 2 px towards it (and made a rival 3D line that cost the jamb its
@@ -901,29 +927,10 @@ mod double_edge_tests {
     /// of the weaker edge is fitted to it, not between the two.
     #[test]
     fn a_weak_edge_beside_a_stronger_one_is_fitted_to_itself() {
-        let (w, h) = (120usize, 200usize);
-        let (casing, opening) = (50.3, 53.8);
-        let mut img = vec![0.0; w * h];
-        for y in 0..h {
-            for x in 0..w {
-                let cover = |edge: f64| (x as f64 + 0.5 - edge).clamp(0.0, 1.0);
-                img[y * w + x] = 130.0 - 12.0 * cover(casing) - 20.0 * cover(opening);
-            }
-        }
-        let cfg = SegmentConfig::default();
+        let (_, _, casing, opening) = CASING;
         let mut found = 0;
         for seed in 0..5 {
-            let image = expose(
-                &img,
-                w,
-                h,
-                &Imaging {
-                    seed,
-                    ..Imaging::default()
-                },
-            );
-            let mut det = SegmentDetector::new(w, h, &cfg, 2.0);
-            let segs = det.detect(&image);
+            let segs = casing_segments(seed);
             // Segments of the weaker edge: vertical, nearer it than the stronger one.
             let weak: Vec<f64> = segs
                 .iter()
@@ -944,37 +951,16 @@ mod double_edge_tests {
         assert!(found >= 5, "{found} weak-edge segments in 5 images");
     }
 
-    /// A door casing seen from 5-7 m: three vertical bands (wall, a 3.5 px trim, what is seen
-    /// through the door) with two steps of the same polarity, blurred and noisy like the
-    /// renderer's images. Without the double-edge split the two edges grew into one sparse
-    /// region: no segment, fragments, or one line fitted between the edges. Now the stronger
-    /// edge is one segment over the whole length, fitted to a fraction of a pixel. (The weaker
-    /// one is found apart from it, in pieces: see the next test for its fit.)
+    /// The casing scene ([`CASING`]), blurred and noisy like the renderer's images. Without the
+    /// double-edge split the two edges grew into one sparse region: no segment, fragments, or
+    /// one line fitted between the edges. Now the stronger edge is one segment over the whole
+    /// length, fitted to a fraction of a pixel. (The weaker one is found apart from it, in
+    /// pieces: see `a_weak_edge_beside_a_stronger_one_is_fitted_to_itself` for its fit.)
     #[test]
     fn parallel_edges_of_one_polarity_are_not_fitted_as_one() {
-        let (w, h) = (120usize, 200usize);
-        let (casing, opening) = (50.3, 53.8);
-        let mut img = vec![0.0; w * h];
-        for y in 0..h {
-            for x in 0..w {
-                // Exact area coverage of each pixel by each band.
-                let cover = |edge: f64| (x as f64 + 0.5 - edge).clamp(0.0, 1.0);
-                img[y * w + x] = 130.0 - 12.0 * cover(casing) - 20.0 * cover(opening);
-            }
-        }
-        let cfg = SegmentConfig::default();
+        let (_, _, _, opening) = CASING;
         for seed in 0..5 {
-            let image = expose(
-                &img,
-                w,
-                h,
-                &Imaging {
-                    seed,
-                    ..Imaging::default()
-                },
-            );
-            let mut det = SegmentDetector::new(w, h, &cfg, 2.0);
-            let segs = det.detect(&image);
+            let segs = casing_segments(seed);
             let at = |u: f64, tol: f64| {
                 segs.iter().find(|s| {
                     s.direction.y.abs() > 0.99 && (s.centre.x - u).abs() < tol && s.length() > 150.0
