@@ -799,7 +799,9 @@ fn window_sides(
 ) -> (f64, f64) {
     const MAX_BINS: usize = 2 * (MAX_FIT_HALF as usize) + 1;
     let bins = (2 * half + 1) as usize;
-    if bins > MAX_BINS {
+    // A window of +-1 px (one already narrowed to a valley) has no room for a gap and another
+    // step beside the line's own.
+    if half < 2 || bins > MAX_BINS {
         return (half as f64, half as f64);
     }
     // Central differences `(I[x+1] - I[x-1]) / 2`, in the edge's polarity, binned by the
@@ -918,6 +920,21 @@ mod double_edge_tests {
         SegmentDetector::new(w, h, &SegmentConfig::default(), 2.0)
             .detect(&image)
             .to_vec()
+    }
+
+    /// A window already narrowed to +-1 px (`narrow_to_edge`) is left as it is, wherever the
+    /// line's peak falls in it (door-vision crashed on an index out of bounds when the peak was
+    /// a pixel off the line, in the end-to-end pipeline).
+    #[test]
+    fn a_one_pixel_window_is_kept_whole() {
+        // A step between columns 3 and 4: the gradient peaks a pixel left of the line at 5.
+        let px = |_m: i64, x: i64| if x >= 4 { 100.0 } else { 0.0 };
+        for line in [4.6, 5.0, 5.4] {
+            assert_eq!(
+                window_sides(&px, (0, 10), (line, 0.0, 0.0), 1, 20, 1.0, 2.0),
+                (1.0, 1.0)
+            );
+        }
     }
 
     /// The weaker of two parallel edges 3.5 px apart (a casing's outer edge, 12 gray levels,
