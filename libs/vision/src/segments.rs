@@ -993,3 +993,78 @@ mod double_edge_tests {
         }
     }
 }
+
+#[cfg(test)]
+mod robustness_tests {
+    use super::*;
+    use crate::synth::{Imaging, expose};
+    use proptest::prelude::*;
+
+    /// Random scenes of the kind that exercise the edge-splitting and window logic: vertical
+    /// bands 1-8 px wide at random levels (trim, casings, neighbouring edges of either
+    /// polarity), slanted by up to a pixel per 10 rows, with random blur and noise, at every
+    /// allowed fit window. The detector must return, whatever it finds (it once read outside
+    /// a narrowed window and panicked).
+    fn scene() -> impl Strategy<Value = (Vec<(f64, f64)>, f64, f64, f64, u32, u64)> {
+        (
+            prop::collection::vec((1.0f64..8.0, 0.0f64..255.0), 1..12),
+            -0.1f64..0.1,
+            0.0f64..1.5,
+            0.0f64..6.0,
+            1u32..=4,
+            any::<u64>(),
+        )
+    }
+
+    proptest! {
+        // A fixed seed: the same scenes every run. With this seed the test panics without the
+        // one-pixel-window guard of `window_sides`.
+        #![proptest_config(ProptestConfig {
+            cases: 2000,
+            rng_seed: proptest::test_runner::RngSeed::Fixed(0x5E6_2026),
+            rng_algorithm: proptest::test_runner::RngAlgorithm::XorShift,
+            failure_persistence: None,
+            ..ProptestConfig::default()
+        })]
+        #[test]
+        fn random_banded_scenes_never_panic(
+            (bands, slant, blur, noise, half, seed) in scene()
+        ) {
+            let (w, h) = (64usize, 48usize);
+            // Each pixel takes the level of the last band that starts left of it.
+            let img: Vec<f64> = (0..w * h)
+                .map(|i| {
+                    let (x, y) = ((i % w) as f64, (i / w) as f64);
+                    let mut start = 20.0 + slant * y;
+                    let mut value = 128.0;
+                    for &(width, level) in &bands {
+                        if x >= start {
+                            value = level;
+                        }
+                        start += width;
+                    }
+                    value
+                })
+                .collect();
+            let image = expose(
+                &img,
+                w,
+                h,
+                &Imaging {
+                    blur_sigma_px: blur,
+                    noise_sigma: noise,
+                    seed,
+                    ..Imaging::default()
+                },
+            );
+            let cfg = SegmentConfig {
+                fit_half_window_px: half,
+                ..SegmentConfig::default()
+            };
+            let mut det = SegmentDetector::new(w, h, &cfg, noise.max(0.5));
+            for s in det.detect(&image) {
+                prop_assert!(s.centre.x.is_finite() && s.centre.y.is_finite());
+            }
+        }
+    }
+}
