@@ -175,6 +175,18 @@ struct Pairing {
     t1: f64,
 }
 
+/// The third camera's view of a pair, at the pair's two ends: the signed distance of its
+/// segment from the pair's projection, px, and how much that projection moves when the pair's
+/// first (`cx`) or second (`cy`) line moves by a pixel across itself. Where the third camera
+/// sits with respect to the pair sets these (half of each for a camera midway, twice for one
+/// beyond); they are measured by moving each line, not derived.
+#[derive(Debug, Clone, Copy)]
+struct ThirdView {
+    residual: [f64; 2],
+    cx: [f64; 2],
+    cy: [f64; 2],
+}
+
 impl TrinocularMatcher {
     /// `endpoint_sigma_px`: along-line endpoint uncertainty; `covariance_scale` multiplies
     /// every propagated covariance.
@@ -392,46 +404,55 @@ impl TrinocularMatcher {
 
     /// Whether segment `c` of camera `k` lies on the projection of `pair` (from segment `a` of
     /// camera 0 and `b` of camera `p`) within the chi-square gate of the three lines'
-    /// perpendicular uncertainty, at both ends of the projection. How much `a`'s and `b`'s
-    /// uncertainty moves the projected line depends on where `k` sits with respect to the
-    /// pair (half of each for a camera midway, twice for one beyond): its coefficients are
-    /// measured by moving each line by a pixel across itself.
+    /// perpendicular uncertainty, at both ends of the projection (see [`ThirdView`] for how
+    /// `a`'s and `b`'s uncertainty moves the projected line).
     fn consistent(
         &self,
         pair: &Pairing,
         (a, p, b): (&Segment2, usize, &Segment2),
         (k, c): (usize, &Segment2),
     ) -> bool {
-        let cam = &self.cameras[k];
+        let Some(view) = self.third_view(pair, (0, a), (p, b), (k, c)) else {
+            return false;
+        };
+        let (va, vb, vc) = (line_variance(a), line_variance(b), line_variance(c));
+        (0..2).all(|i| {
+            let (r, cx, cy) = (view.residual[i], view.cx[i], view.cy[i]);
+            let var = cx * cx * va + cy * cy * vb + vc + VERIFY_MODEL_SIGMA_PX.powi(2);
+            r * r <= VERIFY_CHI2_1 * var
+        })
+    }
+
+    /// How the third camera `z` (segment `sz`) sees `pair`, triangulated from `sx` of camera
+    /// `x` and `sy` of `y`: see [`ThirdView`].
+    fn third_view(
+        &self,
+        pair: &Pairing,
+        (x, sx): (usize, &Segment2),
+        (y, sy): (usize, &Segment2),
+        (z, sz): (usize, &Segment2),
+    ) -> Option<ThirdView> {
+        let cam = &self.cameras[z];
         let distances = |q: &Pairing| -> Option<[f64; 2]> {
-            let d = |x: &Vector3<f64>| cam.project(x).map(|uv| c.signed_distance(&uv));
+            let d = |p: &Vector3<f64>| cam.project(p).map(|uv| sz.signed_distance(&uv));
             Some([d(&q.start)?, d(&q.end)?])
         };
-        let plane = |cam: usize, s: &Segment2| Plane {
-            normal: plane_normal(&self.cameras[cam], s, LineParams::default()),
+        let plane = |c: usize, s: &Segment2| Plane {
+            normal: plane_normal(&self.cameras[c], s, LineParams::default()),
             psi: [[0.0; 2]; RIG_CAMERAS],
         };
         let moved = |s: &Segment2| Segment2 {
             centre: s.centre + s.normal(),
             ..*s
         };
-        let (a1, b1) = (moved(a), moved(b));
-        let (Some(r), Some(ra), Some(rb)) = (
-            distances(pair),
-            self.pair(0, &a1, &plane(0, &a1), p, b, &plane(p, b))
-                .and_then(|q| distances(&q)),
-            self.pair(0, a, &plane(0, a), p, &b1, &plane(p, &b1))
-                .and_then(|q| distances(&q)),
-        ) else {
-            return false;
-        };
-        let (va, vb, vc) = (line_variance(a), line_variance(b), line_variance(c));
-        (0..2).all(|i| {
-            let var = (ra[i] - r[i]).powi(2) * va
-                + (rb[i] - r[i]).powi(2) * vb
-                + vc
-                + VERIFY_MODEL_SIGMA_PX.powi(2);
-            r[i] * r[i] <= VERIFY_CHI2_1 * var
+        let (x1, y1) = (moved(sx), moved(sy));
+        let r = distances(pair)?;
+        let rx = distances(&self.pair(x, &x1, &plane(x, &x1), y, sy, &plane(y, sy))?)?;
+        let ry = distances(&self.pair(x, sx, &plane(x, sx), y, &y1, &plane(y, &y1))?)?;
+        Some(ThirdView {
+            residual: r,
+            cx: std::array::from_fn(|i| rx[i] - r[i]),
+            cy: std::array::from_fn(|i| ry[i] - r[i]),
         })
     }
 
@@ -522,7 +543,7 @@ impl TrinocularMatcher {
     /// alone cannot see it. The third camera can: its residual `r` from the pair's projection
     /// has, with an independent extra error of variance `s^2` in each camera, the variance
     /// `V0 + (1 + cx^2 + cy^2) s^2`, where `V0` is the line fits' part and `cx`, `cy` how much a
-    /// pixel across line `x` (`y`) moves the projection (measured, as in `consistent`). The
+    /// pixel across line `x` (`y`) moves the projection ([`ThirdView`]). The
     /// moment estimate `s^2 = max(0, r^2 - V0) / (1 + cx^2 + cy^2)` is zero when the three
     /// lines agree within their noise, and when one camera is off by `b` it gives the pair's
     /// lines an error that covers it (the midway camera sees `b / 2`: `s^2 = b^2 / 6`, so
@@ -535,31 +556,13 @@ impl TrinocularMatcher {
         (y, sy): (usize, &Segment2),
         (z, sz): (usize, &Segment2),
     ) -> Option<[f64; 2]> {
-        let cam = &self.cameras[z];
-        let distances = |q: &Pairing| -> Option<[f64; 2]> {
-            let d = |p: &Vector3<f64>| cam.project(p).map(|uv| sz.signed_distance(&uv));
-            Some([d(&q.start)?, d(&q.end)?])
-        };
-        let plane = |c: usize, s: &Segment2| Plane {
-            normal: plane_normal(&self.cameras[c], s, LineParams::default()),
-            psi: [[0.0; 2]; RIG_CAMERAS],
-        };
-        let moved = |s: &Segment2| Segment2 {
-            centre: s.centre + s.normal(),
-            ..*s
-        };
-        let (x1, y1) = (moved(sx), moved(sy));
-        // The moved pairs are cut at the same line coordinates as `pair` (its ends).
-        let at = |q: Option<Pairing>| -> Option<[f64; 2]> { distances(&q?) };
-        let r = distances(pair)?;
-        let rx = at(self.pair(x, &x1, &plane(x, &x1), y, sy, &plane(y, sy)))?;
-        let ry = at(self.pair(x, sx, &plane(x, sx), y, &y1, &plane(y, &y1)))?;
+        let view = self.third_view(pair, (x, sx), (y, sy), (z, sz))?;
         let scale = self.covariance_scale;
         let (vx, vy, vz) = (line_variance(sx), line_variance(sy), line_variance(sz));
         Some(std::array::from_fn(|i| {
-            let (cx, cy) = (rx[i] - r[i], ry[i] - r[i]);
+            let (r, cx, cy) = (view.residual[i], view.cx[i], view.cy[i]);
             let v0 = scale * (cx * cx * vx + cy * cy * vy + vz);
-            (r[i] * r[i] - v0).max(0.0) / (1.0 + cx * cx + cy * cy)
+            (r * r - v0).max(0.0) / (1.0 + cx * cx + cy * cy)
         }))
     }
 
