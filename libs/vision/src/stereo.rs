@@ -28,11 +28,11 @@
 //!    variances and the endpoints' along-line uncertainty (Jacobian by central differences).
 //! 5. The third camera's residual from that pair's projection, beyond what the three line
 //!    fits explain, is an error the fits do not know of (a fit pulled by an edge beside the
-//!    jamb in one image): its moment estimate, per end, is added across both lines of the pair
-//!    (see `excess_variance`). vision-eval over the 11 worlds whose mean NEES was out of 2-4
-//!    (4909 vertical 3D segments): the depth error over its propagated sigma had an RMS of
-//!    1.1 for residuals under 0.05 px, rising to 6.8-8.2 above 0.3 px; with the excess, 0.8-1.1
-//!    in every residual band.
+//!    jamb in one image): when significant (chi-square, 0.95), its moment estimate, per end,
+//!    is added across both lines of the pair (see `excess_variance`). vision-eval over the 11
+//!    worlds whose mean NEES was out of 2-4 (4909 vertical 3D segments): the depth error over
+//!    its propagated sigma had an RMS of 1.1 for residuals under 0.05 px, rising to 6.8-8.2
+//!    above 0.3 px; with the excess (before its significance gate), 0.8-1.1 in every band.
 
 use crate::config::MatchingConfig;
 use crate::segments::Segment2;
@@ -104,6 +104,13 @@ const AMBIGUITY_PER_M: f64 = 0.01;
 const VERIFY_CHI2_1: f64 = 6.635;
 /// ... plus this model part (rendering and calibration), px.
 const VERIFY_MODEL_SIGMA_PX: f64 = 0.25;
+
+/// The third camera's residual shows an error beyond the line fits (`excess_variance`) only
+/// when it exceeds their propagated sigma by this chi-square (1 dof, 0.95): below it, the
+/// moment estimate would add variance by chance to a third of clean segments. vision-eval,
+/// 20 worlds x 100 poses (seed 1): mean NEES within 2-4 on 17 worlds, against 13 when every
+/// residual above one sigma counted; detection unchanged but for one view of pillar-hall.
+const EXCESS_CHI2_1: f64 = 3.841;
 
 fn angle_bin(d: &Vector2<f64>) -> usize {
     let a = d.y.atan2(d.x).rem_euclid(std::f64::consts::TAU);
@@ -544,8 +551,9 @@ impl TrinocularMatcher {
     /// has, with an independent extra error of variance `s^2` in each camera, the variance
     /// `V0 + (1 + cx^2 + cy^2) s^2`, where `V0` is the line fits' part and `cx`, `cy` how much a
     /// pixel across line `x` (`y`) moves the projection ([`ThirdView`]). The
-    /// moment estimate `s^2 = max(0, r^2 - V0) / (1 + cx^2 + cy^2)` is zero when the three
-    /// lines agree within their noise, and when one camera is off by `b` it gives the pair's
+    /// moment estimate `s^2 = (r^2 - V0) / (1 + cx^2 + cy^2)` is taken when `r` is
+    /// significantly beyond the fits (`r^2 > EXCESS_CHI2_1 V0`; zero otherwise, when the three
+    /// lines agree within their noise), and when one camera is off by `b` it gives the pair's
     /// lines an error that covers it (the midway camera sees `b / 2`: `s^2 = b^2 / 6`, so
     /// the pair's disparity variance `2 s^2` holds `b^2` at 1.7 sigma). Which camera is off
     /// cannot be told from one residual, so both lines of the pair get it.
@@ -562,7 +570,10 @@ impl TrinocularMatcher {
         Some(std::array::from_fn(|i| {
             let (r, cx, cy) = (view.residual[i], view.cx[i], view.cy[i]);
             let v0 = scale * (cx * cx * vx + cy * cy * vy + vz);
-            (r * r - v0).max(0.0) / (1.0 + cx * cx + cy * cy)
+            if r * r <= EXCESS_CHI2_1 * v0 {
+                return 0.0;
+            }
+            (r * r - v0) / (1.0 + cx * cx + cy * cy)
         }))
     }
 

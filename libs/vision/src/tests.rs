@@ -723,13 +723,22 @@ fn a_third_camera_residual_beyond_the_fits_widens_the_3d_covariance() {
     };
     let (nees, _) = floor_nees(0.6);
     assert!(nees < 9.21, "NEES {nees} (2 dof, 0.99 gate 9.21)");
-    let (_, c0) = floor_nees(0.0);
-    let pair = triangulate_pair(&rig, &cfg, 1.5, 0, &exact[0], 1, &exact[1]).unwrap();
-    let c_pair = pair.covariance.fixed_view::<2, 2>(0, 0).into_owned();
-    assert!(
-        (c0 - c_pair).norm() < 1e-9 * c_pair.norm(),
-        "{c0} vs {c_pair}"
-    );
+    // A residual within the fits' noise is no evidence of an extra error: the covariance
+    // stays the pair's, as with none. A bias of 0.4 px on camera 1 leaves a residual of
+    // 0.2 px in camera 2 (midway, it sees half) against the fits' sigma of 0.12 px: above
+    // one sigma, under the gate's 1.96.
+    for bias_px in [0.0, 0.4] {
+        let (_, c) = floor_nees(bias_px);
+        let mut segs = exact.clone();
+        let n = segs[1].normal();
+        segs[1].centre += n * bias_px;
+        let pair = triangulate_pair(&rig, &cfg, 1.5, 0, &segs[0], 1, &segs[1]).unwrap();
+        let c_pair = pair.covariance.fixed_view::<2, 2>(0, 0).into_owned();
+        assert!(
+            (c - c_pair).norm() < 1e-9 * c_pair.norm(),
+            "bias {bias_px}: {c} vs {c_pair}"
+        );
+    }
 }
 
 #[test]
