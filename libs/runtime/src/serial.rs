@@ -167,13 +167,20 @@ mod tests {
     fn what_is_written_reaches_the_other_end_in_order() {
         let pty = nix::pty::openpty(None, None).unwrap();
         let slave = nix::unistd::ttyname(&pty.slave).unwrap();
-        let mut port = Port::open(&slave, 9600, Duration::from_millis(200)).unwrap();
-        // More than one write's worth, as a burst of commands.
-        let sent: Vec<u8> = (0..3000u32).map(|i| (i % 251) as u8).collect();
-        port.write_all(&sent).unwrap();
+        let mut port = Port::open(&slave, 9600, Duration::from_secs(10)).unwrap();
+        // Far more than the tty holds (12 KiB on this kernel), read meanwhile: the direct
+        // writes fill it, and the rest goes through the fallback, waiting for room.
+        let sent: Vec<u8> = (0..1_000_000u32).map(|i| (i % 251) as u8).collect();
         let mut master = File::from(pty.master);
-        let mut got = vec![0u8; sent.len()];
-        master.read_exact(&mut got).unwrap();
-        assert_eq!(got, sent);
+        let len = sent.len();
+        let reader = std::thread::spawn(move || {
+            let mut got = vec![0u8; len];
+            master.read_exact(&mut got).map(|()| got)
+        });
+        port.write_all(&sent).unwrap();
+        assert!(
+            reader.join().unwrap().unwrap() == sent,
+            "bytes lost or reordered"
+        );
     }
 }
