@@ -696,8 +696,8 @@ fn of_two_doors_at_the_same_bearing_the_one_seen_more_squarely_wins() {
 /// A vertical at 5 m seen exactly by the left and top cameras and with its line fit pulled
 /// 0.6 px across in the right camera (something beside the edge in that image only): the
 /// pair's depth is off by 10 cm, the top camera's residual (0.3 px) passes verification, and
-/// the covariance must cover the error through the excess it shows. With no bias the
-/// covariance is the line fits' alone.
+/// the covariance must cover the error through the excess it shows. With no bias, or one
+/// the third camera cannot tell from the fits' noise, the covariance is the line fits' alone.
 #[test]
 fn a_third_camera_residual_beyond_the_fits_widens_the_3d_covariance() {
     let rig = rig();
@@ -709,10 +709,15 @@ fn a_third_camera_residual_beyond_the_fits_widens_the_3d_covariance() {
         .iter()
         .map(|cam| exact_segment(cam, &a, &b, var))
         .collect();
-    let floor_nees = |bias_px: f64| -> (f64, Matrix2<f64>) {
+    // Camera 1's line moved `bias_px` across itself.
+    let biased = |bias_px: f64| -> Vec<Segment2> {
         let mut segs = exact.clone();
         let n = segs[1].normal();
         segs[1].centre += n * bias_px;
+        segs
+    };
+    let floor_nees = |bias_px: f64| -> (f64, Matrix2<f64>) {
+        let segs = biased(bias_px);
         let mut m = TrinocularMatcher::new(&rig, &cfg, 1.5, 1.0);
         let out = m.match_segments([&segs[0..1], &segs[1..2], &segs[2..3]]);
         assert_eq!(out.len(), 1, "bias {bias_px}: {out:?}");
@@ -729,9 +734,7 @@ fn a_third_camera_residual_beyond_the_fits_widens_the_3d_covariance() {
     // one sigma, under the gate's 1.96.
     for bias_px in [0.0, 0.4] {
         let (_, c) = floor_nees(bias_px);
-        let mut segs = exact.clone();
-        let n = segs[1].normal();
-        segs[1].centre += n * bias_px;
+        let segs = biased(bias_px);
         let pair = triangulate_pair(&rig, &cfg, 1.5, 0, &segs[0], 1, &segs[1]).unwrap();
         let c_pair = pair.covariance.fixed_view::<2, 2>(0, 0).into_owned();
         assert!(
