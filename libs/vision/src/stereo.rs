@@ -20,7 +20,8 @@
 //!    best must itself be consistent). Otherwise every other candidate on
 //!    the same 3D line whose third-camera residual is *consistent* (within the chi-square gate
 //!    of the three lines' propagated uncertainty, not just `verify_distance_px`) and covers a
-//!    part of `a` no better one took is a piece of the same 3D segment: a low-contrast jamb
+//!    part of `a` no better one took (abutting pieces may share their end pixels) is a piece
+//!    of the same 3D segment: a low-contrast jamb
 //!    edge breaks into fragments that differ from camera to camera (what is seen behind it
 //!    changes), and keeping only the best fragment left 3D jambs too short to count.
 //! 4. The triple is triangulated again with its most transverse pair (of all three), and the
@@ -311,7 +312,11 @@ impl TrinocularMatcher {
             // The partner camera may see the edge in fragments (its contrast changes with
             // what is behind it): every confirmed fragment on the best's 3D line, over a part
             // of `a` no better one took, is a piece of the 3D segment (the door pattern merges
-            // collinear pieces).
+            // collinear pieces). Abutting fragments share their end pixels: an overlap within
+            // the two ends' along-line uncertainty is no overlap (vision-eval: requiring none
+            // lost a jamb's upper half whose fragment overlapped the lower one by a pixel,
+            // and with it the door, in one view of pillar-hall and one of side-wall-door).
+            let abut = (2.0 * self.endpoint_var).sqrt();
             self.verified.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
             self.taken.clear();
             for &(s, jb, jc, other, consistent) in &self.verified {
@@ -326,7 +331,7 @@ impl TrinocularMatcher {
                 let free = self
                     .taken
                     .iter()
-                    .all(|&(t0, t1)| other.t1 <= t0 || other.t0 >= t1);
+                    .all(|&(t0, t1)| other.t1 <= t0 + abut || other.t0 >= t1 - abut);
                 if !free {
                     continue;
                 }

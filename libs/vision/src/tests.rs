@@ -770,3 +770,37 @@ fn an_edge_placed_on_the_door_line_only_loosely_is_no_casing_edge() {
     assert_eq!(d.edges, DoorEdges::Casing);
     assert!(d.pose.y.abs() < 1e-3, "centre {}", d.pose.y);
 }
+
+/// A jamb edge seen in two fragments by one camera, split where its background changes: LSD's
+/// two segments share the pixel row where they meet, so in camera 0's line they overlap by
+/// about a pixel. Both are pieces of the 3D segment, which must cover the whole edge.
+#[test]
+fn abutting_fragments_in_one_camera_make_the_whole_3d_segment() {
+    let rig = rig();
+    let cfg = MatchingConfig::default();
+    let (a, m, b) = (v(5.0, 0.3, 0.2), v(5.0, 0.3, 1.1), v(5.0, 0.3, 1.9));
+    let var = (0.02f64.powi(2), 1e-5f64.powi(2));
+    let whole = |c: usize| exact_segment(&rig.cameras[c], &a, &b, var);
+    let (mut lower, mut upper) = (
+        exact_segment(&rig.cameras[1], &a, &m, var),
+        exact_segment(&rig.cameras[1], &m, &b, var),
+    );
+    // Each fragment runs half a pixel past the meeting point: one pixel of overlap.
+    lower.t_end += 0.5;
+    upper.t_start -= 0.5;
+    let mut matcher = TrinocularMatcher::new(&rig, &cfg, 1.5, 1.0);
+    let out = matcher.match_segments([&[whole(0)], &[lower, upper], &[whole(2)]]);
+    let (lo, hi) = out
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| {
+            (
+                lo.min(s.start.z.min(s.end.z)),
+                hi.max(s.start.z.max(s.end.z)),
+            )
+        });
+    assert_eq!(out.len(), 2, "{out:?}");
+    assert!(
+        lo < 0.25 && hi > 1.85,
+        "the pieces cover z {lo:.2}-{hi:.2} of 0.2-1.9"
+    );
+}
