@@ -2,7 +2,7 @@
 //! Unix domain socket carrying postcard-serialized samples, between two processes, in one run.
 //!
 //! ```sh
-//! cargo bench -p runtime --bench ipc             # the full run (about a minute), one table
+//! cargo bench -p runtime --bench ipc             # the full run (about 2.5 minutes), one table
 //! cargo bench -p runtime --bench ipc -- --quick  # a smoke run of a few seconds
 //! cargo bench -p runtime --bench ipc -- --fifo 40  # sender SCHED_FIFO 40, receiver 42
 //! cargo bench -p runtime --bench ipc -- --fifo 40 --cpus 1  # and both on CPU 1, as the robot's loop
@@ -129,10 +129,11 @@ struct Plan {
 }
 
 impl Plan {
-    /// 10 Hz: 6 blocks of 10 per mechanism and payload = 60 samples each, 24 s in all;
+    /// 10 Hz: 30 blocks of 10 per mechanism and payload = 300 samples each, 120 s in all
+    /// (with 60, the p99 was the maximum: one wake-up spike decided the ratio);
     /// 1 kHz: 10 blocks of 500 = 5000 samples each, about 20 s; ping-pong: 10 x 2000.
     const FULL: Plan = Plan {
-        slow_blocks: 6,
+        slow_blocks: 30,
         slow_per_block: 10,
         fast_blocks: 10,
         fast_per_block: 500,
