@@ -33,9 +33,10 @@
 //! - Ping-pong floor: a `MotorCommand` (304 bytes) there and back with both sides busy polling
 //!   (no wake-up); the round trip is reported.
 //!
-//! Known costs of the project's ports inside the iceoryx2 numbers: the sequence reservation
-//! writes a state file once per 1000 samples (p99.9 and max of the 1 kHz runs), and `publish`
-//! always notifies (a syscall) even when the receiver polls.
+//! Known costs of the project's ports in the iceoryx2 numbers: `publish` always notifies (a
+//! syscall) even when the receiver polls, and saves the sequence reservation (a state file
+//! write every 1000 samples) after the notify, so on one CPU it may delay the next message's
+//! sending, not a message in flight.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 #![forbid(unsafe_code)]
 

@@ -87,7 +87,8 @@ impl<T: Topic + ipc_types::Zeroable> Publisher<T> {
             .notifier_builder()
             .create()
             .map_err(|e| port_err("notifier", e.to_string()))?;
-        let seq = SeqReservation::open(ctx.namespace(), ctx.process(), T::SERVICE);
+        let mut seq = SeqReservation::open(ctx.namespace(), ctx.process(), T::SERVICE);
+        seq.reserve_ahead();
         Ok(Publisher {
             service,
             publisher,
@@ -125,6 +126,7 @@ impl<T: Topic + ipc_types::Zeroable> Publisher<T> {
         self.notifier
             .notify()
             .map_err(|e| publish_err(format!("notify: {e}")))?;
+        self.seq.reserve_ahead();
         Ok(Ok(seq))
     }
 

@@ -62,9 +62,13 @@ impl StateStore {
 
 /// Sequence numbers that keep increasing across restarts without a file write per sample.
 ///
-/// The publisher reserves blocks of [`SeqReservation::BLOCK`] numbers: the end of the current
-/// block is saved before any number of it is used, and a restarted publisher starts at the
-/// saved end. Numbers of a block cut short by a crash are skipped, so a restart shows as a gap.
+/// The publisher reserves blocks of [`SeqReservation::BLOCK`] numbers: the end of the
+/// reservation is saved before any number of it is used, and a restarted publisher starts at
+/// the saved end. Numbers reserved and not used before a crash are skipped, so a restart shows
+/// as a gap. [`Self::take`], on the publishing path, writes only when nothing is reserved;
+/// [`Self::reserve_ahead`], called once the sample is out, extends the reservation by a block
+/// when half of it is used. So the write (up to 1 ms in `/dev/shm`: lidar-stream's stage took
+/// 0.6-1.0 ms at every thousandth scan of a 10-minute run) is never between a sample's stamps.
 #[derive(Debug)]
 pub struct SeqReservation {
     store: StateStore,
@@ -96,21 +100,33 @@ impl SeqReservation {
         }
     }
 
+    /// The next number; saves a reservation first only if none is left.
     pub fn take(&mut self) -> u64 {
         if self.next >= self.reserved_until {
-            self.reserved_until = self.next + Self::BLOCK;
-            let saved = self.store.save(&self.key, &self.reserved_until.to_string());
-            if let Err(e) = saved
-                && !self.warned
-            {
-                tracing::warn!(dir = %self.store.dir().display(), error = %e,
-                    "cannot save the sequence reservation: seq restarts from 0 after a restart");
-                self.warned = true;
-            }
+            self.reserve(self.next + Self::BLOCK);
         }
         let seq = self.next;
         self.next += 1;
         seq
+    }
+
+    /// Extends the reservation by a block once half of it is used (or none is made yet).
+    pub fn reserve_ahead(&mut self) {
+        if self.reserved_until.saturating_sub(self.next) <= Self::BLOCK / 2 {
+            self.reserve(self.reserved_until.max(self.next) + Self::BLOCK);
+        }
+    }
+
+    fn reserve(&mut self, until: u64) {
+        self.reserved_until = until;
+        let saved = self.store.save(&self.key, &until.to_string());
+        if let Err(e) = saved
+            && !self.warned
+        {
+            tracing::warn!(dir = %self.store.dir().display(), error = %e,
+                "cannot save the sequence reservation: seq restarts from 0 after a restart");
+            self.warned = true;
+        }
     }
 }
 
@@ -135,6 +151,28 @@ mod tests {
         let last = b.take();
         let mut c = SeqReservation::in_store(store, "lidar/scan");
         assert!(c.take() > last);
+    }
+
+    #[test]
+    fn reserving_ahead_keeps_the_write_out_of_take() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = StateStore::at(dir.path());
+        let saved = || -> Option<u64> { store.load("lidar/scan.seq")?.trim().parse().ok() };
+        let mut r = SeqReservation::in_store(store.clone(), "lidar/scan");
+        r.reserve_ahead();
+        for _ in 0..(3 * SeqReservation::BLOCK) {
+            let before = saved();
+            let seq = r.take();
+            assert_eq!(saved(), before, "take wrote the reservation at {seq}");
+            assert!(
+                before.is_some_and(|b| b > seq),
+                "{seq} used beyond {before:?}"
+            );
+            r.reserve_ahead();
+        }
+        drop(r);
+        let mut after = SeqReservation::in_store(store.clone(), "lidar/scan");
+        assert!(after.take() >= 3 * SeqReservation::BLOCK);
     }
 
     #[test]
