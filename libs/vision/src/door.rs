@@ -34,8 +34,10 @@
 //!    away from the robot; `P0 = J diag(C1, C2) J^T` with `J` the Jacobian of the pose with
 //!    respect to the two jamb positions. Candidates closer than `same_door_m` are one door
 //!    (inner and outer trim edges): the narrowest pair stands. A side whose edge's kind
-//!    (opening or casing) is not known is classified by its top against the lintel's lines;
-//!    the pose and `P0` are the moment-matched mixture of the pairings by their probability.
+//!    (opening or casing) is not known is classified by its top against the lintel's lines
+//!    and by where those lines end beside it (the casing's top runs out to the casing's
+//!    outer edge, the opening's stops a casing width short); the pose and `P0` are the
+//!    moment-matched mixture of the pairings by their probability.
 
 use crate::config::{DoorConfig, Gates};
 use crate::segments::Segment2;
@@ -86,6 +88,9 @@ pub struct Door {
     /// The casing's width over the opening (the lintel's highest line less its lowest), when
     /// the lintel shows both lines, m.
     pub head_casing_m: Option<f64>,
+    /// Where those two lines end beside each jamb (right, left): the casing top's end and the
+    /// opening top's, outward from the jamb (positive beyond it), m; when the lintel shows both.
+    pub head_ends_m: Option<[[f64; 2]; 2]>,
     /// Fraction of the width covered by the lintel segments.
     pub lintel_coverage: f64,
     /// Fraction of the width covered by bottom segments (closed when large).
@@ -268,6 +273,15 @@ const CLOSE_EDGE_MIN_OVERLAP_PX: f64 = 5.0;
 /// same separation): the disparity error is about 0.4 times the lateral one, a correlation of
 /// about 0.92.
 const CLOSE_EDGE_CORRELATION: f64 = 0.9;
+
+/// A lintel line's end, where not cut, lies within this of the frame's edge, px, plus
+/// [`TOP_MODEL_SIGMA_M`] (the segments' fits stop short of a corner, and a line's end in the
+/// lintel support is the nearer of two cameras')...
+const LINE_END_SIGMA_PX: f64 = 2.0;
+/// ... or, with this probability, is cut anywhere over the door's width short of it; and
+/// with this one it is anywhere (another line at the same height running on).
+const LINE_CUT_PROBABILITY: f64 = 0.3;
+const LINE_STRAY_PROBABILITY: f64 = 0.05;
 
 /// Vertical segments seen up to the image's top end about this far below it (the fit's margin).
 const IMAGE_TOP_MARGIN_PX: f64 = 4.0;
@@ -639,8 +653,18 @@ impl DoorPattern {
     /// to `casing_m` higher. Either top is seen where it is (within the reconstruction's sigma
     /// and [`TOP_MODEL_SIGMA_M`]) or, with probability [`TOP_CUT_PROBABILITY`], cut anywhere
     /// below it (what is seen behind the edge changes, the image ends). A top below both says
-    /// almost nothing (about 1/2).
-    fn casing_probability(&self, j: &Jamb, opening_top: f64, casing_m: f64) -> f64 {
+    /// almost nothing (about 1/2). Where the lintel's lines end beside the edge, `ends`, is
+    /// further evidence ([`Self::ends_likelihood_ratio`]).
+    fn casing_probability(
+        &self,
+        j: &Jamb,
+        opening_top: f64,
+        casing_m: f64,
+        ends: Option<([f64; 2], f64)>,
+    ) -> f64 {
+        let lr = ends.map_or(1.0, |(e, width)| {
+            self.ends_likelihood_ratio(j, e, casing_m, width)
+        });
         let sigma = j.z_max_sigma_m.hypot(TOP_MODEL_SIGMA_M);
         // Above the image's top an edge is cut whatever its kind: a top seen there is this
         // limit's (both kinds alike when both tops lie above it).
@@ -661,11 +685,11 @@ impl DoorPattern {
         let (log_o, log_c) = (log_seen(opening_top), log_seen(casing_top));
         let p = if cut_o + cut_c > 0.0 {
             let lo = norm * log_o.exp() + cut_o;
-            let lc = norm * log_c.exp() + cut_c;
+            let lc = lr * (norm * log_c.exp() + cut_c);
             lc / (lo + lc)
         } else {
             // Above both tops, or far below: only the seen tops' ratio (stable form).
-            1.0 / (1.0 + (log_o - log_c).exp())
+            1.0 / (1.0 + (log_o - log_c).exp() / lr)
         };
         if !p.is_finite() {
             0.5
@@ -675,6 +699,39 @@ impl DoorPattern {
             1.0
         } else {
             p
+        }
+    }
+
+    /// How much likelier the lintel lines' ends beside `j` (`ends`: the casing top's and the
+    /// opening top's, outward from `j`, m) are if `j` is a casing's outer edge than if it is
+    /// the opening's edge. The casing's top runs out to the casing's outer edge, the opening's
+    /// top stops a casing width short of it: a casing edge has them end at 0 and `-casing_m`,
+    /// an opening edge at `+casing_m` and 0. Each end is seen there (within
+    /// [`LINE_END_SIGMA_PX`] at `j`'s range, and [`TOP_MODEL_SIGMA_M`]), cut anywhere short of
+    /// it over the door's `width` ([`LINE_CUT_PROBABILITY`]), or stray
+    /// ([`LINE_STRAY_PROBABILITY`]).
+    fn ends_likelihood_ratio(&self, j: &Jamb, ends: [f64; 2], casing_m: f64, width: f64) -> f64 {
+        let f = self.cameras[0].intrinsics.fx;
+        let sigma = (LINE_END_SIGMA_PX * j.position.norm() / f).hypot(TOP_MODEL_SIGMA_M);
+        let (q, stray) = (LINE_CUT_PROBABILITY, LINE_STRAY_PROBABILITY);
+        let width = width.max(casing_m);
+        let p = |e: f64, t: f64| {
+            let seen = (-0.5 * ((e - t) / sigma).powi(2)).exp()
+                / (sigma * (2.0 * std::f64::consts::PI).sqrt());
+            let cut = if (t - width..=t).contains(&e) {
+                q / width
+            } else {
+                0.0
+            };
+            (1.0 - q - stray) * seen + cut + stray / (2.0 * width)
+        };
+        let [top, opening] = ends;
+        let casing = p(top, 0.0) * p(opening, -casing_m);
+        let edge = p(top, casing_m) * p(opening, 0.0);
+        if casing > 0.0 && edge > 0.0 {
+            casing / edge
+        } else {
+            1.0
         }
     }
 
@@ -719,8 +776,9 @@ impl DoorPattern {
             };
         };
         let opening_top = d.head_top_m - casing_m;
-        let pr = self.casing_probability(&right, opening_top, casing_m);
-        let pl = self.casing_probability(&left, opening_top, casing_m);
+        let ends = |side: usize| d.head_ends_m.map(|e| (e[side], d.width_m));
+        let pr = self.casing_probability(&right, opening_top, casing_m, ends(0));
+        let pl = self.casing_probability(&left, opening_top, casing_m, ends(1));
         // A casing edge on the right lies `casing_m` right of (-along) the opening's: the
         // pair's centre is off by -casing_m / 2 along, the correction is +casing_m / 2.
         let half = 0.5 * casing_m;
@@ -802,7 +860,9 @@ impl DoorPattern {
         // (the lintel's highest line, the outer edge's top, the inner edge's top plus the
         // casing width; the lintel may lack the casing's line, either edge be cut).
         let casing_top = d.head_top_m.max(outer.z_max).max(inner.z_max + casing_m);
-        let w = self.casing_probability(&lone, casing_top - casing_m, casing_m);
+        let lone_side = usize::from(right_has);
+        let ends = d.head_ends_m.map(|e| (e[lone_side], d.width_m));
+        let w = self.casing_probability(&lone, casing_top - casing_m, casing_m, ends);
         if w == 0.0 {
             return d;
         }
@@ -962,22 +1022,34 @@ impl DoorPattern {
         if !(CASING_MIN_M..=self.cfg.casing_max_m).contains(&casing_m) {
             return None;
         }
-        // Heights within a centimetre or two of each line belong to it.
-        let near = |z: f64, line: f64| (z - line).abs() < 0.5 * casing_m;
-        let extent = |line: f64| {
-            self.heights
-                .iter()
-                .filter(|h| near(h.0, line))
-                .fold((f64::MAX, f64::MIN), |(lo, hi), h| {
-                    (lo.min(h.1), hi.max(h.2))
-                })
-        };
-        let (top_lo, top_hi) = extent(top);
-        let (open_lo, open_hi) = extent(opening);
+        let (top_lo, top_hi) = self.line_extent(top, casing_m);
+        let (open_lo, open_hi) = self.line_extent(opening, casing_m);
         let margin = 0.5 * casing_m;
         let full = top_hi - top_lo >= self.cfg.lintel_min_coverage * w;
         let inside = open_lo >= margin && open_hi <= w - margin;
         (full && inside).then_some((top, casing_m))
+    }
+
+    /// The extent, along the pair of the last [`Self::support`] (from its first jamb), of the
+    /// lintel line at height `line`: the support within half the casing width of it, a
+    /// centimetre or two. Empty (`lo > hi`) when there is none.
+    fn line_extent(&self, line: f64, casing_m: f64) -> (f64, f64) {
+        self.heights
+            .iter()
+            .filter(|h| (h.0 - line).abs() < 0.5 * casing_m)
+            .fold((f64::MAX, f64::MIN), |(lo, hi), h| {
+                (lo.min(h.1), hi.max(h.2))
+            })
+    }
+
+    /// Where the casing top at `top` and the opening top `casing_m` below it end beside the
+    /// jambs `a` (at 0) and `b` (at `w`) of the last [`Self::support`], outward from each:
+    /// `[[a's top, a's opening], [b's top, b's opening]]`; `None` if a line has no support.
+    fn line_ends(&self, top: f64, casing_m: f64, w: f64) -> Option<[[f64; 2]; 2]> {
+        let (top_lo, top_hi) = self.line_extent(top, casing_m);
+        let (open_lo, open_hi) = self.line_extent(top - casing_m, casing_m);
+        (top_lo <= top_hi && open_lo <= open_hi)
+            .then_some([[-top_lo, -open_lo], [top_hi - w, open_hi - w]])
     }
 
     /// The lintel lines of the last [`Self::support`] between a pair of opening edges: the
@@ -1046,6 +1118,7 @@ impl DoorPattern {
             let (head_top, head_casing) = self.head_lines();
             (lintel_z, DoorEdges::Opening, w, head_top, head_casing)
         };
+        let ends_ab = head_casing.and_then(|c| self.line_ends(head_top, c, w));
         let top_ok = |j: &Jamb| {
             j.z_max >= lintel_z - cfg.jamb_top_below_m && j.z_max <= lintel_z + cfg.jamb_top_above_m
         };
@@ -1063,11 +1136,9 @@ impl DoorPattern {
         };
         // Right then left as seen from the robot: `left - right` turned by -90 degrees is the
         // normal pointing away.
-        let (right, left) = if Vector2::new(along.y, -along.x).dot(&normal) > 0.0 {
-            (*a, *b)
-        } else {
-            (*b, *a)
-        };
+        let a_right = Vector2::new(along.y, -along.x).dot(&normal) > 0.0;
+        let (right, left) = if a_right { (*a, *b) } else { (*b, *a) };
+        let head_ends = ends_ab.map(|[ea, eb]| if a_right { [ea, eb] } else { [eb, ea] });
         let (pose, covariance) = door_pose(&right, &left);
         Ok(Door {
             pose,
@@ -1077,6 +1148,7 @@ impl DoorPattern {
             lintel_height_m: lintel_z,
             head_top_m: head_top,
             head_casing_m: head_casing,
+            head_ends_m: head_ends,
             lintel_coverage: coverage,
             bottom_coverage: bottom,
             state,

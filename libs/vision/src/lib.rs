@@ -21,14 +21,15 @@
 //!
 //! Measured with `robotctl vision-eval` on the `libs/sim` renderer (seed 1). paper-room, 200 views:
 //! 100 % of the fully visible views detected, no false door, median depth / lateral error 1 mm /
-//! below 1 mm within 5 m, mean NEES of `P0` 2.72 (2.93 within 5 m, 1.72 at 5-8 m). The 20 worlds of
+//! below 1 mm within 5 m, mean NEES of `P0` 2.73 (2.94 within 5 m, 1.72 at 5-8 m). The 20 worlds of
 //! `deploy/worlds/`, 100 views each: detection 88.5-100 % (under 90 %: pillar-hall 88.7 %, where a
 //! pillar hides one side's casing edge from the left camera, which every match starts from, while
 //! the opening's edge is lost against a background that matches the trim; decoy-same-wall 88.5 %,
 //! whose misses are all the other of two equal doors in one wall reported, nothing to choose the
 //! exit by: 10 % false doors there, 0-2 % elsewhere); median errors within 1.5 mm; median NEES
-//! 1.3-2.8; mean NEES 2-4 on 17 worlds, 1.85 on lab-door (conservative), 4.10 on office-door (one
-//! view at NEES 87) and 8.4 on pillar-hall (one view at 279, two at 26 and 59). `cargo bench -p
+//! 1.5-2.8; mean NEES 2-4 on 18 worlds, 1.97 on lab-door (conservative) and 9.2 on pillar-hall
+//! (one view at 279, two at 26 and 94: casing edges beside an undetected opening edge, fitted
+//! off by the same 0.2-0.8 px in all three cameras). `cargo bench -p
 //! vision`: full detection 23-25 ms median per rendered paper-room triplet (2026-12-16, a slow day
 //! of this machine), 1.19 times the 20-21 ms of the detector before the fit window's cut, run
 //! alternately in one session.

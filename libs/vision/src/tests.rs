@@ -590,6 +590,28 @@ fn a_lone_edge_is_classified_against_the_lintel_not_a_cut_opening_edge() {
 }
 
 #[test]
+fn a_lone_casing_edge_cut_at_the_openings_top_is_told_by_the_lintels_ends() {
+    // As `a_lone_casing_edge_is_paired_with_the_other_sides_casing_edge`, but the lone left
+    // casing edge is seen only up to 2.01 m, as an opening edge would be: by its top alone it
+    // was taken for the opening's (P(casing) 0.01), the centre 3.5 cm off under a millimetre
+    // P0. The lintel's casing top runs out to it and its opening top stops 8 cm short.
+    let mut lines = vec![
+        (v(5.0, -0.5, 0.05), v(5.0, -0.5, 2.0)),
+        (v(5.0, -0.57, 0.05), v(5.0, -0.57, 2.07)),
+        (v(5.0, 0.57, 0.05), v(5.0, 0.57, 2.01)),
+    ];
+    lines.extend(casing_head_lines());
+    let d = first_door(&lines);
+    assert_ne!(d.edges, DoorEdges::Opening);
+    let sigma = d.covariance[(1, 1)].sqrt();
+    assert!(
+        d.pose.y.abs() < 0.005 && d.pose.y.abs() < 3.0 * sigma,
+        "centre {} (sigma {sigma})",
+        d.pose.y
+    );
+}
+
+#[test]
 fn a_vertical_close_beside_another_in_the_images_gets_the_fits_bias() {
     // Two verticals 3 cm apart at 5 m, 2.7 px in the images: each line's sub-pixel fit takes
     // in the other's step. The jamb's sigma across the line of sight grows to about
@@ -621,14 +643,16 @@ fn a_vertical_close_beside_another_in_the_images_gets_the_fits_bias() {
 
 #[test]
 fn a_lone_edge_of_unknown_kind_widens_p0_by_the_two_pairings() {
-    // Left side: one edge ending well below both tops (cut): opening or casing cannot be
-    // told; the pose is the mixture, P0 covers both centres.
-    let mut lines = vec![
+    // Left side: one edge ending well below both tops (cut), and the lintel's two lines both
+    // cut 17 cm short of it: opening or casing cannot be told; the pose is the mixture, P0
+    // covers both centres.
+    let lines = vec![
         (v(5.0, -0.5, 0.05), v(5.0, -0.5, 2.0)),
         (v(5.0, -0.57, 0.05), v(5.0, -0.57, 2.07)),
         (v(5.0, 0.57, 0.05), v(5.0, 0.57, 1.6)),
+        (v(5.0, -0.56, 2.07), v(5.0, 0.4, 2.07)),
+        (v(5.0, -0.49, 2.0), v(5.0, 0.4, 2.0)),
     ];
-    lines.extend(casing_head_lines());
     let d = first_door(&lines);
     assert_eq!(d.edges, DoorEdges::Ambiguous);
     // Centres: 0.035 (opening right, casing left) and 0 (both casings): halfway, and the
