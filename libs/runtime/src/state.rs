@@ -67,8 +67,9 @@ impl StateStore {
 /// the saved end. Numbers reserved and not used before a crash are skipped, so a restart shows
 /// as a gap. [`Self::take`], on the publishing path, writes only when nothing is reserved;
 /// [`Self::reserve_ahead`], called once the sample is out, extends the reservation by a block
-/// when half of it is used. So the write (up to 1 ms in `/dev/shm`: lidar-stream's stage took
-/// 0.6-1.0 ms at every thousandth scan of a 10-minute run) is never between a sample's stamps.
+/// when half of it is used. So the write is never between a sample's stamps: in `/dev/shm` it
+/// made the control loop's stages take 0.2-1.9 ms at every thousandth sample (10-minute run),
+/// against their medians of 15-78 us.
 #[derive(Debug)]
 pub struct SeqReservation {
     store: StateStore,

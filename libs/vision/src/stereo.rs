@@ -21,9 +21,9 @@
 //!    the same 3D line whose third-camera residual is *consistent* (within the chi-square gate
 //!    of the three lines' propagated uncertainty, not just `verify_distance_px`) and covers a
 //!    part of `a` no better one took (abutting pieces may share their end pixels) is a piece
-//!    of the same 3D segment: a low-contrast jamb
-//!    edge breaks into fragments that differ from camera to camera (what is seen behind it
-//!    changes), and keeping only the best fragment left 3D jambs too short to count.
+//!    of the same 3D segment: a low-contrast jamb edge breaks into fragments that differ from
+//!    camera to camera (what is seen behind it changes), and keeping only the best fragment
+//!    left 3D jambs too short to count.
 //! 4. The triple is triangulated again with its most transverse pair (of all three), and the
 //!    endpoints' joint 6x6 covariance is propagated from the two lines' offset and angle
 //!    variances and the endpoints' along-line uncertainty (Jacobian by central differences).
