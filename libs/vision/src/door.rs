@@ -725,14 +725,9 @@ impl DoorPattern {
             };
             (1.0 - q - stray) * seen + cut + stray / (2.0 * width)
         };
+        // The stray part keeps both likelihoods positive.
         let [top, opening] = ends;
-        let casing = p(top, 0.0) * p(opening, -casing_m);
-        let edge = p(top, casing_m) * p(opening, 0.0);
-        if casing > 0.0 && edge > 0.0 {
-            casing / edge
-        } else {
-            1.0
-        }
+        p(top, 0.0) * p(opening, -casing_m) / (p(top, casing_m) * p(opening, 0.0))
     }
 
     /// The highest point of the vertical line at floor position `p` that every camera sees,
