@@ -7,6 +7,8 @@
 # - deploy/config/*.toml into /etc/robot/config (existing files are kept: they may be tuned on the
 #   robot; the shipped version is written next to them as NAME.toml.dist)
 # - the system user `robot` (group robot, supplementary group dialout for the serial ports)
+# - deploy/udev/*.rules into /etc/udev/rules.d (the robot group may write /dev/cpu_dma_latency,
+#   the wake-up latency request of the manifest's realtime settings), then applied
 #
 # Idempotent: running it again changes only what differs. --dry-run prints every action instead.
 # It does not start anything: `systemctl start robot.target` does.
@@ -16,7 +18,7 @@ DRY_RUN=0
 for arg in "$@"; do
     case "$arg" in
         --dry-run) DRY_RUN=1 ;;
-        -h|--help) sed -n '2,13p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
         *) echo "install-robot.sh: unknown argument $arg (try --help)" >&2; exit 2 ;;
     esac
 done
@@ -87,6 +89,22 @@ for c in "$ROOT"/deploy/config/*.toml; do
         echo "$CONFIG_DIR/$name is up to date"
     fi
 done
+
+# udev rules: applied now, so the units' first start finds the devices' access as it will be.
+rules=0
+for r in "$ROOT"/deploy/udev/*.rules; do
+    name=$(basename "$r")
+    if [ -e "/etc/udev/rules.d/$name" ] && cmp -s "$r" "/etc/udev/rules.d/$name"; then
+        echo "/etc/udev/rules.d/$name is up to date"
+    else
+        run install -m 0644 "$r" "/etc/udev/rules.d/$name"
+        rules=1
+    fi
+done
+if [ "$rules" = 1 ]; then
+    run udevadm control --reload
+    run udevadm trigger --action=change --sysname-match=cpu_dma_latency
+fi
 
 # Units.
 changed=0

@@ -6,6 +6,7 @@
 //! cargo bench -p runtime --bench ipc -- --quick  # a smoke run of a few seconds
 //! cargo bench -p runtime --bench ipc -- --fifo 40  # sender SCHED_FIFO 40, receiver 42
 //! cargo bench -p runtime --bench ipc -- --fifo 40 --cpus 1  # and both on CPU 1, as the robot's loop
+//! cargo bench -p runtime --bench ipc -- --fifo 40 --cpus 1 --wake-latency 0  # idle CPUs poll
 //! ```
 //! `cargo test -p runtime` runs the smoke mode too (this target has `test = true`, and only
 //! `cargo bench` passes `--bench`), so the benchmark cannot rot.
@@ -553,9 +554,10 @@ impl Sender {
     }
 }
 
-/// `--fifo PRIO` and `--cpus LIST` (SCHED_FIFO and CPU affinity, through `runtime::realtime`, as
-/// the robot's control loop runs): the launcher passes them on as `ROBOT_RT_FIFO` and
-/// `ROBOT_RT_CPUS`, best-effort.
+/// `--fifo PRIO`, `--cpus LIST` and `--wake-latency US` (SCHED_FIFO, CPU affinity and the PM QoS
+/// wake-up latency bound, through `runtime::realtime`, as the robot's control loop runs): the
+/// launcher passes them on as `ROBOT_RT_FIFO`, `ROBOT_RT_CPUS` and `ROBOT_RT_WAKE_LATENCY_US`,
+/// best-effort.
 fn realtime_from_env() {
     // Logs what was applied or refused, on stderr.
     runtime::logging::init(runtime::logging::LogFormat::Text);
@@ -674,8 +676,11 @@ fn print_table(results: &BTreeMap<(u32, Payload, Mech), Series>, took: Duration,
     let cpus = std::env::var(runtime::realtime::ENV_CPUS)
         .map(|c| format!(", both on CPU {c}"))
         .unwrap_or_default();
+    let wake = std::env::var(runtime::realtime::ENV_WAKE_LATENCY)
+        .map(|us| format!(", wake-up latency <= {us} us (best-effort)"))
+        .unwrap_or_default();
     println!(
-        "\nIPC benchmark{}: two processes{fifo}{cpus}, {:.0} s; latency in microseconds (ping-pong: round trip)\n",
+        "\nIPC benchmark{}: two processes{fifo}{cpus}{wake}, {:.0} s; latency in microseconds (ping-pong: round trip)\n",
         if quick {
             " (quick smoke run: too few samples to mean anything)"
         } else {
@@ -895,6 +900,7 @@ fn main() -> ExitCode {
     for (name, var) in [
         ("--fifo", runtime::realtime::ENV_FIFO),
         ("--cpus", runtime::realtime::ENV_CPUS),
+        ("--wake-latency", runtime::realtime::ENV_WAKE_LATENCY),
     ] {
         if let Some(value) = flag(name) {
             cmd.env(var, value)

@@ -1,12 +1,19 @@
-//! Real-time settings of a process: CPU affinity, a `SCHED_FIFO` priority and `mlockall`.
+//! Real-time settings of a process: CPU affinity, a `SCHED_FIFO` priority, `mlockall` and a
+//! bound on the CPUs' wake-up latency.
 //!
 //! One mechanism, one place for each fact. The manifest's `realtime` table of a process
-//! ([`Settings`]) becomes the environment variables [`ENV_CPUS`], [`ENV_FIFO`], [`ENV_MLOCKALL`]
-//! and [`ENV_MODE`] ([`Settings::to_env`]): the supervisor sets them for the child, the generated
-//! systemd unit with `Environment=`. The process applies them itself at start ([`apply`], called
-//! by [`crate::process`] from the main thread before any other thread exists, so every thread
-//! inherits them). systemd only *permits* them (`LimitRTPRIO=`, `LimitMEMLOCK=infinity`); it
-//! does not set them a second way (no `CPUAffinity=` or `CPUSchedulingPolicy=`).
+//! ([`Settings`]) becomes the environment variables [`ENV_CPUS`], [`ENV_FIFO`], [`ENV_MLOCKALL`],
+//! [`ENV_WAKE_LATENCY`] and [`ENV_MODE`] ([`Settings::to_env`]): the supervisor sets them for
+//! the child, the generated systemd unit with `Environment=`. The process applies them itself at
+//! start ([`apply`], called by [`crate::process`] from the main thread before any other thread
+//! exists, so every thread inherits them). systemd only *permits* them (`LimitRTPRIO=`,
+//! `LimitMEMLOCK=infinity`); it does not set them a second way (no `CPUAffinity=` or
+//! `CPUSchedulingPolicy=`).
+//!
+//! The wake-up latency bound is the kernel's PM QoS request (`/dev/cpu_dma_latency`): while a
+//! process holds it open with a value, no idle CPU enters an idle state that takes longer to
+//! leave. It is machine-wide (the lowest request wins), so a process holds it for its whole
+//! life and the kernel drops it when the process exits.
 //!
 //! A setting that is not permitted fails the start with a message that says what to raise
 //! (mode `required`, the default), or is reported in one warning and skipped (`best-effort`).
@@ -17,6 +24,10 @@ use nix::sys::mman::{MlockAllFlags, mlockall};
 use nix::sys::resource::{RLIM_INFINITY, Resource, getrlimit};
 use nix::unistd::Pid;
 use serde::{Deserialize, Serialize};
+use std::fs::{File, OpenOptions};
+use std::io::{Read, Write};
+use std::path::Path;
+use std::sync::OnceLock;
 
 /// CPU indices, comma separated: `1` or `2,3`.
 pub const ENV_CPUS: &str = "ROBOT_RT_CPUS";
@@ -24,10 +35,18 @@ pub const ENV_CPUS: &str = "ROBOT_RT_CPUS";
 pub const ENV_FIFO: &str = "ROBOT_RT_FIFO";
 /// `1`: lock all current and future memory (`mlockall(MCL_CURRENT | MCL_FUTURE)`).
 pub const ENV_MLOCKALL: &str = "ROBOT_RT_MLOCKALL";
+/// The CPUs' wake-up latency bound, microseconds (PM QoS, [`CPU_DMA_LATENCY`]).
+pub const ENV_WAKE_LATENCY: &str = "ROBOT_RT_WAKE_LATENCY_US";
 /// `required` (default) or `best-effort`.
 pub const ENV_MODE: &str = "ROBOT_RT_MODE";
 /// Every variable of this module: the supervisor clears them for a child without settings.
-pub const ENV_VARS: [&str; 4] = [ENV_CPUS, ENV_FIFO, ENV_MLOCKALL, ENV_MODE];
+pub const ENV_VARS: [&str; 5] = [ENV_CPUS, ENV_FIFO, ENV_MLOCKALL, ENV_WAKE_LATENCY, ENV_MODE];
+
+/// The kernel's CPU wake-up latency request (PM QoS): write a binary `i32` of microseconds and
+/// keep it open; reading it gives the machine's current bound.
+pub const CPU_DMA_LATENCY: &str = "/dev/cpu_dma_latency";
+/// The largest bound the kernel takes (`S32_MAX`); its default, no bound, is 2000 s.
+pub const MAX_WAKE_LATENCY_US: u32 = i32::MAX as u32;
 
 /// `SCHED_FIFO` priorities on Linux.
 pub const FIFO_PRIORITIES: std::ops::RangeInclusive<u8> = 1..=99;
@@ -53,7 +72,7 @@ impl Mode {
 }
 
 /// The real-time settings of one process: `realtime = { cpus = [1], fifo_priority = 40,
-/// mlockall = true, mode = "required" }` in a manifest entry.
+/// mlockall = true, wake_latency_us = 0, mode = "required" }` in a manifest entry.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Settings {
@@ -65,6 +84,9 @@ pub struct Settings {
     /// Lock all current and future memory, so no page fault stalls a cycle.
     #[serde(default)]
     pub mlockall: bool,
+    /// Keep every idle CPU in idle states it leaves within this many microseconds, while the
+    /// process runs (0: idle CPUs poll, and a wake-up is a context switch, no idle exit).
+    pub wake_latency_us: Option<u32>,
     #[serde(default)]
     pub mode: Mode,
 }
@@ -87,14 +109,19 @@ pub enum Error {
 impl Settings {
     /// Whether nothing is asked for.
     pub fn is_empty(&self) -> bool {
-        self.cpus.is_empty() && self.fifo_priority.is_none() && !self.mlockall
+        self.cpus.is_empty()
+            && self.fifo_priority.is_none()
+            && !self.mlockall
+            && self.wake_latency_us.is_none()
     }
 
     /// Checks the values without I/O (the robot's CPUs are checked when the process starts
     /// there: a manifest is validated on a development machine too).
     pub fn validate(&self) -> Result<(), String> {
         if self.is_empty() {
-            return Err("sets nothing (give cpus, fifo_priority or mlockall)".into());
+            return Err(
+                "sets nothing (give cpus, fifo_priority, mlockall or wake_latency_us)".into(),
+            );
         }
         for (i, &cpu) in self.cpus.iter().enumerate() {
             if cpu >= CpuSet::count() {
@@ -111,6 +138,13 @@ impl Settings {
             && !FIFO_PRIORITIES.contains(&p)
         {
             return Err(format!("fifo_priority {p} out of range 1..99"));
+        }
+        if let Some(us) = self.wake_latency_us
+            && us > MAX_WAKE_LATENCY_US
+        {
+            return Err(format!(
+                "wake_latency_us {us} out of range 0..{MAX_WAKE_LATENCY_US}"
+            ));
         }
         Ok(())
     }
@@ -130,6 +164,9 @@ impl Settings {
         }
         if self.mlockall {
             env.push((ENV_MLOCKALL, "1".into()));
+        }
+        if let Some(us) = self.wake_latency_us {
+            env.push((ENV_WAKE_LATENCY, us.to_string()));
         }
         env.push((ENV_MODE, self.mode.name().into()));
         env
@@ -166,6 +203,13 @@ impl Settings {
                 "0" | "false" | "no" => false,
                 _ => return Err(bad(ENV_MLOCKALL, &v, "expected 1 or 0")),
             };
+        }
+        if let Some(v) = var(ENV_WAKE_LATENCY) {
+            let us = v
+                .trim()
+                .parse()
+                .map_err(|_| bad(ENV_WAKE_LATENCY, &v, "expected microseconds, like 0 or 20"))?;
+            s.wake_latency_us = Some(us);
         }
         if let Some(v) = var(ENV_MODE) {
             s.mode = match v.trim() {
@@ -219,6 +263,16 @@ pub fn apply(settings: &Settings) -> Result<(), Error> {
     if settings.mlockall {
         match lock_memory() {
             Ok(()) => applied.push("mlockall".to_owned()),
+            Err(why) => refused.push(why),
+        }
+    }
+    if let Some(us) = settings.wake_latency_us {
+        match WakeLatency::request(Path::new(CPU_DMA_LATENCY), us) {
+            Ok(held) => {
+                // Held until the process exits: the kernel drops the request with the file.
+                let _ = WAKE_LATENCY.set(held);
+                applied.push(format!("wake-up latency <= {us} us"));
+            }
             Err(why) => refused.push(why),
         }
     }
@@ -323,6 +377,46 @@ fn lock_memory() -> Result<(), String> {
         .map_err(|e| format!("mlockall failed ({})", errno_name(e)))
 }
 
+/// This process's wake-up latency request, held for its life.
+static WAKE_LATENCY: OnceLock<WakeLatency> = OnceLock::new();
+
+/// A held PM QoS request on the CPUs' wake-up latency: in force while this value lives.
+#[derive(Debug)]
+pub struct WakeLatency(#[allow(dead_code)] File);
+
+impl WakeLatency {
+    /// Requests that idle CPUs wake within `us` microseconds, through the PM QoS device `dev`
+    /// ([`CPU_DMA_LATENCY`]).
+    pub fn request(dev: &Path, us: u32) -> Result<WakeLatency, String> {
+        let what = format!("wake-up latency {us} us ({})", dev.display());
+        let value = i32::try_from(us)
+            .map_err(|_| format!("{what}: out of range 0..{MAX_WAKE_LATENCY_US}"))?;
+        let mut file = OpenOptions::new()
+            .write(true)
+            .open(dev)
+            .map_err(|e| match e.kind() {
+                std::io::ErrorKind::PermissionDenied => format!(
+                    "{what} not permitted ({e}): the device is root's; give the robot's group \
+                     write access (deploy/udev/60-robot-wake-latency.rules) or run as root"
+                ),
+                std::io::ErrorKind::NotFound => format!(
+                    "{what} not available ({e}): a kernel without PM QoS"
+                ),
+                _ => format!("{what} failed ({e})"),
+            })?;
+        file.write_all(&value.to_ne_bytes())
+            .map_err(|e| format!("{what}: write failed ({e})"))?;
+        Ok(WakeLatency(file))
+    }
+
+    /// The machine's current bound, microseconds (the lowest request held), from `dev`.
+    pub fn current(dev: &Path) -> std::io::Result<i32> {
+        let mut b = [0u8; 4];
+        File::open(dev)?.read_exact(&mut b)?;
+        Ok(i32::from_ne_bytes(b))
+    }
+}
+
 fn limit_text(resource: Resource, unit: &str) -> String {
     match getrlimit(resource) {
         Ok((soft, _)) if soft == RLIM_INFINITY => "unlimited".into(),
@@ -369,6 +463,7 @@ mod tests {
             cpus: vec![1, 3],
             fifo_priority: Some(40),
             mlockall: true,
+            wake_latency_us: Some(0),
             mode: Mode::BestEffort,
         };
         let env = s.to_env();
@@ -378,6 +473,7 @@ mod tests {
                 (ENV_CPUS, "1,3".to_owned()),
                 (ENV_FIFO, "40".to_owned()),
                 (ENV_MLOCKALL, "1".to_owned()),
+                (ENV_WAKE_LATENCY, "0".to_owned()),
                 (ENV_MODE, "best-effort".to_owned()),
             ]
         );
@@ -407,6 +503,14 @@ mod tests {
             (vec![(ENV_CPUS, "1,1")], "CPU 1 listed twice"),
             (vec![(ENV_CPUS, "5000")], "CPU index 5000 out of range"),
             (vec![(ENV_MLOCKALL, "maybe")], "expected 1 or 0"),
+            (
+                vec![(ENV_WAKE_LATENCY, "-1")],
+                "ROBOT_RT_WAKE_LATENCY_US=\"-1\": expected microseconds",
+            ),
+            (
+                vec![(ENV_WAKE_LATENCY, "3000000000")],
+                "wake_latency_us 3000000000 out of range",
+            ),
             (vec![(ENV_MODE, "soft")], "expected required or best-effort"),
         ] {
             let e = from(&vars).unwrap_err().to_string();
@@ -439,5 +543,38 @@ mod tests {
     fn capability_bits_are_read_from_proc() {
         // Bit 63 is no capability on any kernel: never held.
         assert!(!has_capability(63));
+    }
+
+    /// The request is the kernel's format: one native-endian `i32` of microseconds, which is
+    /// also what reading the device gives (here through a plain file standing in for it).
+    #[test]
+    fn a_wake_latency_request_writes_the_microseconds_as_the_kernel_reads_them() {
+        let dir = tempfile::tempdir().unwrap();
+        let dev = dir.path().join("cpu_dma_latency");
+        std::fs::write(&dev, b"").unwrap();
+        let held = WakeLatency::request(&dev, 20).unwrap();
+        assert_eq!(WakeLatency::current(&dev).unwrap(), 20);
+        drop(held);
+        let e = WakeLatency::request(&dir.path().join("missing"), 0).unwrap_err();
+        assert!(e.contains("not available") && e.contains("PM QoS"), "{e}");
+    }
+
+    /// On this machine's kernel: while the request is held, the machine's bound is at most
+    /// the value asked for (other processes may hold lower ones). Needs write access to the
+    /// device (root, as in CI); skipped without.
+    #[test]
+    fn a_held_wake_latency_request_bounds_the_machines_latency() {
+        let dev = Path::new(CPU_DMA_LATENCY);
+        let held = match WakeLatency::request(dev, 7) {
+            Ok(held) => held,
+            Err(e) if e.contains("not permitted") || e.contains("not available") => {
+                eprintln!("SKIPPED: {e}");
+                return;
+            }
+            Err(e) => panic!("{e}"),
+        };
+        let now = WakeLatency::current(dev).unwrap();
+        assert!((0..=7).contains(&now), "bound {now} us while 7 us is held");
+        drop(held);
     }
 }

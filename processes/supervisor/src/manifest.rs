@@ -74,7 +74,8 @@ pub struct RawProcess {
     #[serde(default)]
     pub stop_all_on_exit: bool,
     /// Real-time settings the process applies at start: `{ cpus = [1], fifo_priority = 40,
-    /// mlockall = true, mode = "required" | "best-effort" }` (see [`runtime::realtime`]).
+    /// mlockall = true, wake_latency_us = 0, mode = "required" | "best-effort" }` (see
+    /// [`runtime::realtime`]).
     pub realtime: Option<runtime::realtime::Settings>,
 }
 
@@ -641,7 +642,7 @@ mod tests {
     fn realtime_table() {
         let m = parse(
             "[[process]]\nname = \"a\"\nrealtime = { cpus = [1], fifo_priority = 40, mlockall = true }\n\
-             [[process]]\nname = \"b\"\nrealtime = { fifo_priority = 10, mode = \"best-effort\" }\n\
+             [[process]]\nname = \"b\"\nrealtime = { fifo_priority = 10, wake_latency_us = 0, mode = \"best-effort\" }\n\
              [[process]]\nname = \"c\"\n",
         )
         .unwrap();
@@ -653,6 +654,8 @@ mod tests {
         let b = &m.get("b").unwrap().realtime;
         assert_eq!(b.mode, runtime::realtime::Mode::BestEffort);
         assert!(!b.mlockall && b.cpus.is_empty());
+        assert_eq!(b.wake_latency_us, Some(0));
+        assert_eq!(a.wake_latency_us, None);
         assert!(m.get("c").unwrap().realtime.is_empty());
     }
 

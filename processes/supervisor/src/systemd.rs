@@ -8,7 +8,9 @@
 //! `stop_timeout_ms` -> `TimeoutStopSec`; `after` -> `After=` + `Wants=`; `realtime` ->
 //! `Environment=ROBOT_RT_*` (the process applies its settings itself, as under the supervisor)
 //! plus what permits them: `LimitRTPRIO=` for a `fifo_priority` (`LimitMEMLOCK=infinity` is in
-//! every unit). No `CPUAffinity=` or `CPUSchedulingPolicy=`: one mechanism for each fact.
+//! every unit; a `wake_latency_us` is permitted by the udev rule of `deploy/udev/`, which lets
+//! the robot group write `/dev/cpu_dma_latency`). No `CPUAffinity=` or `CPUSchedulingPolicy=`:
+//! one mechanism for each fact.
 //!
 //! systemd stops units in reverse start order, so the supervisor's "base first" rule becomes:
 //! the `role = "base"` unit is ordered `After=` every other unit (but a `sim` one), and the
@@ -179,7 +181,8 @@ fn unit(m: &Manifest, p: &Process) -> (String, String) {
     if !p.realtime.is_empty() {
         u.push_str(
             "# Real-time settings from the manifest: the process applies them at start (CPU affinity,\n\
-             # SCHED_FIFO, mlockall); LimitRTPRIO= and LimitMEMLOCK= below permit them.\n",
+             # SCHED_FIFO, mlockall, the wake-up latency bound); LimitRTPRIO= and LimitMEMLOCK= below\n\
+             # permit them, deploy/udev/60-robot-wake-latency.rules the bound.\n",
         );
         for (k, v) in p.realtime.to_env() {
             let _ = writeln!(u, "Environment={}", quote(&format!("{k}={v}")));
