@@ -399,9 +399,9 @@ impl WakeLatency {
                     "{what} not permitted ({e}): the device is root's; give the robot's group \
                      write access (deploy/udev/60-robot-wake-latency.rules) or run as root"
                 ),
-                std::io::ErrorKind::NotFound => format!(
-                    "{what} not available ({e}): a kernel without PM QoS"
-                ),
+                std::io::ErrorKind::NotFound => {
+                    format!("{what} not available ({e}): a kernel without PM QoS")
+                }
                 _ => format!("{what} failed ({e})"),
             })?;
         file.write_all(&value.to_ne_bytes())

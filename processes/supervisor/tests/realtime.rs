@@ -127,8 +127,9 @@ fn best_effort_warns_once_and_runs() {
 }
 
 /// What this machine permits is applied, as the kernel reports it for the running process:
-/// the CPU pinning (`Cpus_allowed_list`), SCHED_FIFO and its priority (`/proc/PID/stat`), and
-/// locked memory (`VmLck`).
+/// the CPU pinning (`Cpus_allowed_list`), SCHED_FIFO and its priority (`/proc/PID/stat`),
+/// locked memory (`VmLck`), and the wake-up latency request (the process holds the PM QoS
+/// device open, and the machine's bound is at most the value asked for).
 #[test]
 fn permitted_settings_are_applied_to_the_process() {
     let status = std::fs::read_to_string("/proc/self/status").unwrap();
@@ -150,12 +151,17 @@ fn permitted_settings_are_applied_to_the_process() {
     let (memlock, _) =
         nix::sys::resource::getrlimit(nix::sys::resource::Resource::RLIMIT_MEMLOCK).unwrap();
     let lock = has_capability(CAP_IPC_LOCK) || memlock == nix::sys::resource::RLIM_INFINITY;
+    let qos = runtime::realtime::CPU_DMA_LATENCY;
+    let wake = std::fs::OpenOptions::new().write(true).open(qos).is_ok();
     let mut table = format!("cpus = [{cpu}]");
     if fifo {
         table.push_str(", fifo_priority = 10");
     }
     if lock {
         table.push_str(", mlockall = true");
+    }
+    if wake {
+        table.push_str(", wake_latency_us = 9");
     }
     eprintln!("testing realtime = {{ {table} }} (what this machine permits)");
     let m = fixture("rt", &format!("realtime = {{ {table} }}"));
@@ -186,6 +192,18 @@ fn permitted_settings_are_applied_to_the_process() {
             .parse()
             .unwrap();
         assert!(locked_kb > 0, "VmLck {locked_kb} kB");
+    }
+    if wake {
+        let held = std::fs::read_dir(format!("/proc/{pid}/fd"))
+            .unwrap()
+            .filter_map(|fd| std::fs::read_link(fd.ok()?.path()).ok())
+            .any(|target| target == std::path::Path::new(qos));
+        assert!(held, "the process does not hold {qos} open");
+        let bound = runtime::realtime::WakeLatency::current(std::path::Path::new(qos)).unwrap();
+        assert!(
+            (0..=9).contains(&bound),
+            "bound {bound} us while 9 us is held"
+        );
     }
     assert!(
         sup.log().contains("realtime settings applied"),
