@@ -380,12 +380,23 @@ impl DoorPattern {
         if d2 > self.gates.chi2_2 {
             return None;
         }
-        // GLS common position of the two ends: z = H p, H = [I; I].
+        // GLS common position of the two ends: z = H p + (-t/2, t/2) + e, H = [I; I], with
+        // the tilt `t` of the gate above. Without `t`, the ends of a segment whose offset is
+        // far less certain than its direction (errors nearly common to both ends) differ by
+        // almost nothing in the model, and their few millimetres apart made the estimate run
+        // 15-30 cm beyond them (vision-eval, pillar-hall view 12, once the fits' skew was in
+        // the offsets' variance).
         let mut c4 = Matrix4::zeros();
         for (a, ia) in [0usize, 1, 3, 4].iter().enumerate() {
             for (b, ib) in [0usize, 1, 3, 4].iter().enumerate() {
                 c4[(a, b)] = c[(*ia, *ib)];
             }
+        }
+        for i in 0..2 {
+            c4[(i, i)] += 0.25 * tilt;
+            c4[(i + 2, i + 2)] += 0.25 * tilt;
+            c4[(i, i + 2)] -= 0.25 * tilt;
+            c4[(i + 2, i)] -= 0.25 * tilt;
         }
         let jitter = 1e-12 + 1e-9 * c4.diagonal().max();
         let zvec = Vector4::new(s.start.x, s.start.y, s.end.x, s.end.y);

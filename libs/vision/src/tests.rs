@@ -303,6 +303,37 @@ fn a_door_is_found_with_its_pose_and_p0() {
     assert!((d.covariance[(2, 2)] - th).abs() < 1e-9 * th.max(1.0));
 }
 
+/// A jamb whose ends' errors are nearly common (its offset far less certain than its
+/// direction), leaning 8 mm: its floor position lies between its ends. Without the tilt in the
+/// model of the common position, the GLS put it 16 mm beyond the lower end (checked).
+#[test]
+fn a_jamb_with_nearly_common_end_errors_stays_between_its_ends() {
+    let mut lines = door_lines();
+    lines[0] = (v(5.0, -0.45, 0.05), v(5.008, -0.45, 1.95));
+    let mut c = crafted(&lines);
+    // Per horizontal axis: start variance a, end variance b, cross c > a (PSD: c^2 <= a b).
+    let (a, b, cross) = (4.0e-4, 4.1e-4, 4.04e-4);
+    let cov = &mut c.segments[0].covariance;
+    *cov = Matrix6::identity() * 1e-6;
+    for i in 0..2 {
+        cov[(i, i)] = a;
+        cov[(i + 3, i + 3)] = b;
+        cov[(i, i + 3)] = cross;
+        cov[(i + 3, i)] = cross;
+    }
+    let r = find(&c);
+    let jamb = r
+        .doors
+        .first()
+        .map(|d| d.jambs[0])
+        .unwrap_or_else(|| panic!("no door: {:?}", r.rejected));
+    let x = jamb.position.x;
+    assert!(
+        (4.9999..=5.0081).contains(&x),
+        "jamb at x = {x}, ends at 5.000 and 5.008"
+    );
+}
+
 #[test]
 fn door_pose_jacobian_matches_finite_differences() {
     let jamb = |x: f64, y: f64| Jamb {
