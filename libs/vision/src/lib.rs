@@ -8,7 +8,8 @@
 //! 1. [`SegmentDetector`]: line segments in each image, LSD-style (Sobel gradient, pseudo-ordering
 //!    by magnitude, region growing within an angle tolerance, rectangle, a-contrario NFA
 //!    validation), each line refitted to sub-pixel accuracy from intensity profiles across the
-//!    edge, with its offset and angle variances from the pixel noise.
+//!    edge, with its offset and angle variances from the pixel noise (and the offset's from an
+//!    asymmetric step, where the fit and the gradient's peak disagree).
 //! 2. [`TrinocularMatcher`]: epipolar matching with the camera pair most transverse to the
 //!    segment, verification in the third camera, 3D segments from intersecting back-projected
 //!    planes, endpoint covariance propagated from the line fits.
@@ -21,18 +22,17 @@
 //!
 //! Measured with `robotctl vision-eval` on the `libs/sim` renderer (seed 1). paper-room, 200 views:
 //! 100 % of the fully visible views detected, no false door, median depth / lateral error 1 mm /
-//! below 1 mm within 5 m, mean NEES of `P0` 2.73 (2.94 within 5 m, 1.72 at 5-8 m). The 20 worlds of
+//! below 1 mm within 5 m, mean NEES of `P0` 2.64 (2.87 within 5 m, 1.55 at 5-8 m). The 20 worlds of
 //! `deploy/worlds/`, 100 views each: detection 88.5-100 % (under 90 %: pillar-hall 88.7 %, where a
 //! pillar hides one side's casing edge from the left camera, which every match starts from, while
 //! the opening's edge is lost against a background that matches the trim; decoy-same-wall 88.5 %,
 //! whose misses are all the other of two equal doors in one wall reported, nothing to choose the
 //! exit by: 10 % false doors there, 0-2 % elsewhere); median errors within 1.5 mm; median NEES
-//! 1.5-2.8; mean NEES 2-4 on 18 worlds, 1.97 on lab-door (conservative) and 9.2 on pillar-hall
-//! (one view at 279, two at 26 and 94: casing edges beside an undetected opening edge, fitted
-//! off by the same 0.2-0.8 px in all three cameras). `cargo bench -p
-//! vision`: full detection 23-25 ms median per rendered paper-room triplet (2026-12-16, a slow day
-//! of this machine), 1.19 times the 20-21 ms of the detector before the fit window's cut, run
-//! alternately in one session.
+//! 1.4-2.9; mean NEES 2-4 on 18 worlds, 1.93 on decoy-same-wall and 1.99 on lab-door
+//! (conservative), none above 3.5. `cargo bench -p vision`: full detection 23-25 ms median per
+//! rendered paper-room triplet (2026-12-16, a slow day of this machine; 23.0 ms on 2026-12-18),
+//! 1.19 times the 20-21 ms of the detector before the fit window's cut, run alternately in one
+//! session.
 //!
 //! Pure: no I/O, no clock, no iceoryx2. Images of the wrong size are an error, never a panic;
 //! each call is independent, so a missed frame is simply no observation.

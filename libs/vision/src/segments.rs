@@ -17,7 +17,7 @@
 //!   cut into fragments, or fitted as one line between the edges.
 //! - The refit's profile window ends, on either side, in the gap before a neighbouring edge's
 //!   step when the gradient across the line rises again significantly there
-//!   (`window_sides`): the weaker of two parallel edges 3-5 px apart (a casing's outer edge
+//!   (`CrossProfile::window_sides`): the weaker of two parallel edges 3-5 px apart (a casing's outer edge
 //!   beside the opening's) was fitted up to 2 px towards the stronger.
 //! - The line itself is not LSD's rectangle axis but the weighted least-squares fit described
 //!   at [`SegmentDetector`], which is what the 3D reconstruction's accuracy rests on.
@@ -125,8 +125,10 @@ const MAX_FIT_HALF: i64 = 5;
 /// reduced chi-square when it exceeds one (texture, clutter) and by [`PROFILE_CORRELATION`].
 /// Profiles of less contrast than `min_profile_contrast_sigmas` (the edge's background
 /// changes) are left out. The margin of `J` pixels at both ends keeps corners out. Next to
-/// another edge the window is cut short on that side, to `[-J_l, J_r]` (`window_sides`); the
-/// same centroid and variance hold with the window's ends in place of `-J` and `J`.
+/// another edge the window is cut short on that side, to `[-J_l, J_r]`
+/// (`CrossProfile::window_sides`); the same centroid and variance hold with the window's ends
+/// in place of `-J` and `J`. Where the centroid and the gradient's peak disagree (an
+/// asymmetric step, `SKEW_MIN_PX`), their difference is added to the offset's variance.
 #[derive(Debug, Clone)]
 pub struct SegmentDetector {
     width: usize,
@@ -659,16 +661,18 @@ impl SegmentDetector {
         for iter in 0..4 {
             self.samples.clear();
             // How far the profiles may reach on each side of the line before another edge's
-            // step (see `window_sides`), px from the line.
-            let (reach_l, reach_r) = window_sides(
+            // step (see `CrossProfile::window_sides`), px from the line.
+            let (reach_l, reach_r) = CrossProfile::new(
                 &px,
                 (m_first, m_last),
                 (b0, slope, m_ref),
                 half,
                 b_size,
                 sign,
-                self.noise_sigma,
-            );
+            )
+            .map_or((half as f64, half as f64), |c| {
+                c.window_sides(self.noise_sigma)
+            });
             for m in m_first..=m_last {
                 let b_line = b0 + slope * (m as f64 - m_ref);
                 let bc = b_line.round() as i64;
@@ -742,6 +746,18 @@ impl SegmentDetector {
         }
         let (sw, smm, chi2_red) = fit?;
         let scale = chi2_red.max(1.0) * PROFILE_CORRELATION;
+        // The centroid's bias from an asymmetric step profile, across the line (`SKEW_MIN_PX`).
+        let skew_var = CrossProfile::new(
+            &px,
+            (m_first, m_last),
+            (b0, slope, m_ref),
+            half,
+            b_size,
+            sign,
+        )
+        .and_then(|c| c.peak_offset())
+        .filter(|p| p.abs() > SKEW_MIN_PX)
+        .map_or(0.0, |p| p * p);
         let cos2 = 1.0 / (1.0 + slope * slope);
         let centre = from_mb(m_ref, b0);
         let mut direction = from_mb(1.0, slope).normalize();
@@ -758,7 +774,7 @@ impl SegmentDetector {
             direction,
             t_start: ta.min(tb),
             t_end: ta.max(tb),
-            var_offset: scale * cos2 / sw,
+            var_offset: (scale / sw + skew_var) * cos2,
             var_angle: scale * cos2 * cos2 / smm,
             contrast,
             log10_nfa: 0.0,
@@ -776,95 +792,159 @@ const NEIGHBOUR_RISE_SIGMAS: f64 = 3.0;
 /// (equal steps) to 0.65 (12 and 20 gray levels).
 const WINDOW_VALLEY: f64 = 0.75;
 
-/// The reach of the refit's profiles on each side of a line, px from it (`half` at most): the
-/// distance of the flattest point between the line's own step and the next step beside it,
-/// of either polarity, within `half`.
-///
-/// The centroid of the differences is the edge's position only when the window holds its step
-/// alone: another edge 3-5 px away (a door casing's two edges at 5-7 m, an occluder's outline
-/// beside a jamb) adds part of its step and pulls the fitted line towards it, up to half the
-/// separation for a weaker edge beside a stronger one. The gradient across the line, averaged
-/// over all its profiles (`n` rows: noise `sigma / sqrt(2 n)`), falls from the line's peak
-/// to the gap between the steps and rises again towards the other: the window ends at that
-/// minimum when the rise is significant ([`NEIGHBOUR_RISE_SIGMAS`]) and the gap deep
-/// ([`WINDOW_VALLEY`]). A lone edge's gradient only falls, so its window stays symmetric.
-fn window_sides(
-    px: &impl Fn(i64, i64) -> f64,
-    (m_first, m_last): (i64, i64),
-    (b0, slope, m_ref): (f64, f64, f64),
+/// The centroid of the differences is the edge's position only when the profile of its step is
+/// symmetric. A weak second step just beside it that leaves no gap deep enough to cut the
+/// window at (a door casing's trim shading into the opening 3 px away, at 6 m) draws the
+/// centroid towards itself while the gradient still peaks at the edge: across one casing edge,
+/// all three cameras' lines 0.2-0.6 px off in the same direction, which no third-camera check
+/// can see (vision-eval, pillar-hall view 33: NEES 279). Where the fitted line and the
+/// averaged gradient's peak ([`CrossProfile::peak_offset`]) differ by more than this, their
+/// difference squared is added to the line's offset variance. Below it, the peak's own
+/// interpolation error (0.05-0.1 px, from the bins' phase) would add variance to clean edges.
+/// vision-eval, 20 worlds x 100 poses (seed 1): pillar-hall's mean NEES 8.3 -> 2.5, every world
+/// within 1.9-3.5, detection unchanged but for one view of u-trap-offset; at 0.1 px, 4 worlds'
+/// mean NEES fell below 2 (cylinder-field to 1.8).
+const SKEW_MIN_PX: f64 = 0.2;
+
+/// The gradient across a line, averaged over its profiles: central differences
+/// `(I[x+1] - I[x-1]) / 2` in the edge's polarity, in 1 px bins by the pixel's distance from
+/// the line (`-half..=half`), with the bins' mean distance.
+struct CrossProfile {
     half: i64,
-    b_size: i64,
-    sign: f64,
-    noise_sigma: f64,
-) -> (f64, f64) {
-    const MAX_BINS: usize = 2 * (MAX_FIT_HALF as usize) + 1;
-    let bins = (2 * half + 1) as usize;
-    // A window of +-1 px (one already narrowed to a valley) has no room for a gap and another
-    // step beside the line's own.
-    if half < 2 || bins > MAX_BINS {
-        return (half as f64, half as f64);
-    }
-    // Central differences `(I[x+1] - I[x-1]) / 2`, in the edge's polarity, binned by the
-    // pixel's distance from the line.
-    let (mut sum, mut count) = ([0.0f64; MAX_BINS], [0u32; MAX_BINS]);
-    for m in m_first..=m_last {
-        let b_line = b0 + slope * (m as f64 - m_ref);
-        let bc = b_line.round() as i64;
-        if bc - half - 1 < 0 || bc + half + 1 >= b_size {
-            continue;
+    sum: [f64; CROSS_BINS],
+    at: [f64; CROSS_BINS],
+    count: [u32; CROSS_BINS],
+}
+
+const CROSS_BINS: usize = 2 * (MAX_FIT_HALF as usize) + 1;
+
+impl CrossProfile {
+    /// `None` for a window of +-1 px (one already narrowed to a valley: no room for a gap and
+    /// another step beside the line's own).
+    fn new(
+        px: &impl Fn(i64, i64) -> f64,
+        (m_first, m_last): (i64, i64),
+        (b0, slope, m_ref): (f64, f64, f64),
+        half: i64,
+        b_size: i64,
+        sign: f64,
+    ) -> Option<CrossProfile> {
+        if half < 2 || (2 * half + 1) as usize > CROSS_BINS {
+            return None;
         }
-        for i in -half..=half {
-            let x = bc + i;
-            let k = (x as f64 - b_line).round() as i64;
-            if k.abs() > half {
+        let mut c = CrossProfile {
+            half,
+            sum: [0.0; CROSS_BINS],
+            at: [0.0; CROSS_BINS],
+            count: [0; CROSS_BINS],
+        };
+        for m in m_first..=m_last {
+            let b_line = b0 + slope * (m as f64 - m_ref);
+            let bc = b_line.round() as i64;
+            if bc - half - 1 < 0 || bc + half + 1 >= b_size {
                 continue;
             }
-            let idx = (k + half) as usize;
-            sum[idx] += sign * 0.5 * (px(m, x + 1) - px(m, x - 1));
-            count[idx] += 1;
+            for i in -half..=half {
+                let x = bc + i;
+                let d = x as f64 - b_line;
+                let k = d.round() as i64;
+                if k.abs() > half {
+                    continue;
+                }
+                let idx = (k + half) as usize;
+                c.sum[idx] += sign * 0.5 * (px(m, x + 1) - px(m, x - 1));
+                c.at[idx] += d;
+                c.count[idx] += 1;
+            }
         }
+        Some(c)
     }
-    let g = |k: i64| {
-        let i = (k + half) as usize;
-        if count[i] == 0 {
+
+    /// Bin `k`'s mean gradient and the variance of that mean for pixel noise `noise_sigma`
+    /// (`(0, inf)` for an empty bin).
+    fn bin(&self, k: i64, noise_sigma: f64) -> (f64, f64) {
+        let i = (k + self.half) as usize;
+        if self.count[i] == 0 {
             (0.0, f64::INFINITY)
         } else {
-            let n = f64::from(count[i]);
-            (sum[i] / n, 0.5 * noise_sigma * noise_sigma / n)
+            let n = f64::from(self.count[i]);
+            (self.sum[i] / n, 0.5 * noise_sigma * noise_sigma / n)
         }
-    };
-    // The line's own peak: the fit may start a pixel off it (the rectangle's axis).
-    let peak = (-1..=1)
-        .max_by(|&a, &b| g(a).0.total_cmp(&g(b).0))
-        .unwrap_or(0);
-    let top = g(peak).0;
-    let side = |dir: i64| -> f64 {
-        let (mut least, mut at) = (g(peak + dir).0.abs(), peak + dir);
-        let mut k = peak + 2 * dir;
-        while k.abs() <= half {
-            let (v, var) = g(k);
-            if v.abs() < least {
-                (least, at) = (v.abs(), k);
-            } else if v.abs() - least > NEIGHBOUR_RISE_SIGMAS * (var + g(at).1).sqrt() {
-                // A gap between two steps ([`WINDOW_VALLEY`]): shallower, the steps are one
-                // blurred edge to the fit (a leaf's bottom 1 cm above the floor line, 1.3 px
-                // at 3.5 m), and cutting it would leave part of the line's own step out.
-                let (mut other, mut j) = (0.0f64, k);
-                while j.abs() <= half {
-                    other = other.max(g(j).0.abs());
-                    j += dir;
+    }
+
+    /// The line's own peak bin: the fit may start a pixel off it (the rectangle's axis).
+    fn peak_bin(&self) -> i64 {
+        (-1..=1)
+            .max_by(|&a, &b| self.bin(a, 1.0).0.total_cmp(&self.bin(b, 1.0).0))
+            .unwrap_or(0)
+    }
+
+    /// The reach of the refit's profiles on each side of the line, px from it (`half` at
+    /// most): the distance of the flattest point between the line's own step and the next step
+    /// beside it, of either polarity, within `half`.
+    ///
+    /// The centroid of the differences is the edge's position only when the window holds its
+    /// step alone: another edge 3-5 px away (a door casing's two edges at 5-7 m, an occluder's
+    /// outline beside a jamb) adds part of its step and pulls the fitted line towards it, up to
+    /// half the separation for a weaker edge beside a stronger one. The gradient across the
+    /// line, averaged over all its profiles (`n` rows: noise `sigma / sqrt(2 n)`), falls from
+    /// the line's peak to the gap between the steps and rises again towards the other: the
+    /// window ends at that minimum when the rise is significant ([`NEIGHBOUR_RISE_SIGMAS`])
+    /// and the gap deep ([`WINDOW_VALLEY`]). A lone edge's gradient only falls, so its window
+    /// stays symmetric.
+    fn window_sides(&self, noise_sigma: f64) -> (f64, f64) {
+        let half = self.half;
+        let g = |k: i64| self.bin(k, noise_sigma);
+        let peak = self.peak_bin();
+        let top = g(peak).0;
+        let side = |dir: i64| -> f64 {
+            let (mut least, mut at) = (g(peak + dir).0.abs(), peak + dir);
+            let mut k = peak + 2 * dir;
+            while k.abs() <= half {
+                let (v, var) = g(k);
+                if v.abs() < least {
+                    (least, at) = (v.abs(), k);
+                } else if v.abs() - least > NEIGHBOUR_RISE_SIGMAS * (var + g(at).1).sqrt() {
+                    // A gap between two steps ([`WINDOW_VALLEY`]): shallower, the steps are one
+                    // blurred edge to the fit (a leaf's bottom 1 cm above the floor line, 1.3 px
+                    // at 3.5 m), and cutting it would leave part of the line's own step out.
+                    let (mut other, mut j) = (0.0f64, k);
+                    while j.abs() <= half {
+                        other = other.max(g(j).0.abs());
+                        j += dir;
+                    }
+                    return if least < WINDOW_VALLEY * top.min(other) {
+                        (at * dir) as f64
+                    } else {
+                        half as f64
+                    };
                 }
-                return if least < WINDOW_VALLEY * top.min(other) {
-                    (at * dir) as f64
-                } else {
-                    half as f64
-                };
+                k += dir;
             }
-            k += dir;
+            half as f64
+        };
+        (side(-1), side(1))
+    }
+
+    /// Where the averaged gradient peaks, px from the line: the vertex of the parabola through
+    /// the logarithms of the three bins around the largest, at their mean distances (exact for
+    /// a Gaussian peak). `None` when a bin is empty or not positive there.
+    fn peak_offset(&self) -> Option<f64> {
+        let peak = self.peak_bin();
+        let point = |k: i64| -> Option<(f64, f64)> {
+            let (v, _) = self.bin(k, 1.0);
+            let i = (k + self.half) as usize;
+            (self.count[i] > 0 && v > 0.0).then(|| (self.at[i] / f64::from(self.count[i]), v.ln()))
+        };
+        let ((x0, l0), (x1, l1), (x2, l2)) = (point(peak - 1)?, point(peak)?, point(peak + 1)?);
+        let (d01, d12) = ((l1 - l0) / (x1 - x0), (l2 - l1) / (x2 - x1));
+        let a = (d12 - d01) / (x2 - x0);
+        if a.is_nan() || a >= 0.0 {
+            return None;
         }
-        half as f64
-    };
-    (side(-1), side(1))
+        let b = d01 - a * (x0 + x1);
+        Some(-b / (2.0 * a))
+    }
 }
 
 /// An LSD rectangle: centre, unit axis, extents along (`l0..l1`) and across (`w0..w1`).
@@ -930,9 +1010,55 @@ mod double_edge_tests {
         // A step between columns 3 and 4: the gradient peaks a pixel left of the line at 5.
         let px = |_m: i64, x: i64| if x >= 4 { 100.0 } else { 0.0 };
         for line in [4.6, 5.0, 5.4] {
-            assert_eq!(
-                window_sides(&px, (0, 10), (line, 0.0, 0.0), 1, 20, 1.0, 2.0),
-                (1.0, 1.0)
+            assert!(CrossProfile::new(&px, (0, 10), (line, 0.0, 0.0), 1, 20, 1.0).is_none());
+        }
+    }
+
+    /// A casing edge seen from 6 m (wall 128, trim 103) whose trim shades into the opening
+    /// (10 gray levels lower) over the 2.5 px beside it, with no gap to cut the window at:
+    /// the centroid is drawn about 0.6 px into the shading while the gradient peaks near the
+    /// edge (as in pillar-hall view 33, `SKEW_MIN_PX`). The line's sigma (0.45-0.5 px) covers
+    /// its error within 3 sigma on every seed; the fit's own (0.02 px) put it 30 sigma off
+    /// (checked).
+    #[test]
+    fn a_step_shading_off_on_one_side_has_its_bias_in_the_offset_variance() {
+        let (w, h, edge) = (120, 200, 50.3);
+        let cover = |x: usize| (x as f64 + 0.5 - edge).clamp(0.0, 1.0);
+        let shade = |x: usize| ((x as f64 - (edge + 1.5)) / 2.5).clamp(0.0, 1.0);
+        let scene: Vec<f64> = (0..w * h)
+            .map(|i| 128.0 - 25.0 * cover(i % w) - 10.0 * shade(i % w))
+            .collect();
+        for seed in 0..5 {
+            let image = expose(
+                &scene,
+                w,
+                h,
+                &Imaging {
+                    seed,
+                    ..Imaging::default()
+                },
+            );
+            let segs = SegmentDetector::new(w, h, &SegmentConfig::default(), 2.0)
+                .detect(&image)
+                .to_vec();
+            let s = segs
+                .iter()
+                .filter(|s| s.direction.y.abs() > 0.99 && s.length() > 150.0)
+                .min_by(|a, b| {
+                    (a.centre.x - edge)
+                        .abs()
+                        .total_cmp(&(b.centre.x - edge).abs())
+                })
+                .unwrap_or_else(|| panic!("seed {seed}: no edge in {segs:?}"));
+            let (err, sd) = (s.centre.x - edge, s.var_offset.sqrt());
+            eprintln!("seed {seed}: error {err:+.3} px, sigma {sd:.3} px");
+            assert!(
+                err.abs() > 0.15,
+                "seed {seed}: the scene no longer biases the centroid: {err}"
+            );
+            assert!(
+                err.abs() <= 3.0 * sd,
+                "seed {seed}: error {err:+.3} px, sigma {sd:.3} px"
             );
         }
     }
@@ -940,7 +1066,7 @@ mod double_edge_tests {
     /// The weaker of two parallel edges 3.5 px apart (a casing's outer edge, 12 gray levels,
     /// beside the opening's, 20): its refit window used to reach the stronger step, which
     /// pulled its line about 2 px towards it (and made a rival 3D line that cost the jamb its
-    /// match). The window now ends in the gap between the steps (`window_sides`): every piece
+    /// match). The window now ends in the gap between the steps (`CrossProfile::window_sides`): every piece
     /// of the weaker edge is fitted to it, not between the two.
     #[test]
     fn a_weak_edge_beside_a_stronger_one_is_fitted_to_itself() {
@@ -1018,7 +1144,7 @@ mod robustness_tests {
 
     proptest! {
         // A fixed seed: the same scenes every run. With this seed the test panics without the
-        // one-pixel-window guard of `window_sides`.
+        // one-pixel-window guard of `CrossProfile::new`.
         #![proptest_config(ProptestConfig {
             cases: 2000,
             rng_seed: proptest::test_runner::RngSeed::Fixed(0x5E6_2026),
