@@ -38,6 +38,15 @@ run() {
     fi
 }
 
+# Installs $1 as $2 (mode 0644) unless they are the same; succeeds only when it installed.
+install_changed() {
+    if [ -e "$2" ] && cmp -s "$1" "$2"; then
+        echo "$2 is up to date"
+        return 1
+    fi
+    run install -m 0644 "$1" "$2"
+}
+
 # The process names of the manifest (`name = "..."` of its [[process]] entries).
 PROCESSES=$(sed -n 's/^name *= *"\([a-z0-9_-]*\)".*/\1/p' "$ROOT/deploy/robot.toml")
 BINARIES="$PROCESSES supervisor robotctl"
@@ -93,11 +102,7 @@ done
 # udev rules: applied now, so the units' first start finds the devices' access as it will be.
 rules=0
 for r in "$ROOT"/deploy/udev/*.rules; do
-    name=$(basename "$r")
-    if [ -e "/etc/udev/rules.d/$name" ] && cmp -s "$r" "/etc/udev/rules.d/$name"; then
-        echo "/etc/udev/rules.d/$name is up to date"
-    else
-        run install -m 0644 "$r" "/etc/udev/rules.d/$name"
+    if install_changed "$r" "/etc/udev/rules.d/$(basename "$r")"; then
         rules=1
     fi
 done
@@ -109,11 +114,7 @@ fi
 # Units.
 changed=0
 for u in "$ROOT"/deploy/systemd/*.service "$ROOT"/deploy/systemd/robot.target; do
-    name=$(basename "$u")
-    if [ -e "$UNIT_DIR/$name" ] && cmp -s "$u" "$UNIT_DIR/$name"; then
-        echo "$UNIT_DIR/$name is up to date"
-    else
-        run install -m 0644 "$u" "$UNIT_DIR/$name"
+    if install_changed "$u" "$UNIT_DIR/$(basename "$u")"; then
         changed=1
     fi
 done

@@ -657,22 +657,16 @@ impl SegmentDetector {
                 .get((y * w + x) as usize)
                 .map_or(0.0, |&v| f64::from(v))
         };
+        let profile = |line| CrossProfile::new(&px, (m_first, m_last), line, half, b_size, sign);
         let mut fit = None;
         for iter in 0..4 {
             self.samples.clear();
             // How far the profiles may reach on each side of the line before another edge's
             // step (see `CrossProfile::window_sides`), px from the line.
-            let (reach_l, reach_r) = CrossProfile::new(
-                &px,
-                (m_first, m_last),
-                (b0, slope, m_ref),
-                half,
-                b_size,
-                sign,
-            )
-            .map_or((half as f64, half as f64), |c| {
-                c.window_sides(self.noise_sigma)
-            });
+            let (reach_l, reach_r) = profile((b0, slope, m_ref))
+                .map_or((half as f64, half as f64), |c| {
+                    c.window_sides(self.noise_sigma)
+                });
             for m in m_first..=m_last {
                 let b_line = b0 + slope * (m as f64 - m_ref);
                 let bc = b_line.round() as i64;
@@ -747,17 +741,10 @@ impl SegmentDetector {
         let (sw, smm, chi2_red) = fit?;
         let scale = chi2_red.max(1.0) * PROFILE_CORRELATION;
         // The centroid's bias from an asymmetric step profile, across the line (`SKEW_MIN_PX`).
-        let skew_var = CrossProfile::new(
-            &px,
-            (m_first, m_last),
-            (b0, slope, m_ref),
-            half,
-            b_size,
-            sign,
-        )
-        .and_then(|c| c.peak_offset())
-        .filter(|p| p.abs() > SKEW_MIN_PX)
-        .map_or(0.0, |p| p * p);
+        let skew_var = profile((b0, slope, m_ref))
+            .and_then(|c| c.peak_offset())
+            .filter(|p| p.abs() > SKEW_MIN_PX)
+            .map_or(0.0, |p| p * p);
         let cos2 = 1.0 / (1.0 + slope * slope);
         let centre = from_mb(m_ref, b0);
         let mut direction = from_mb(1.0, slope).normalize();
