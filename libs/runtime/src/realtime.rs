@@ -270,6 +270,7 @@ pub fn apply(settings: &Settings) -> Result<(), Error> {
         match WakeLatency::request(Path::new(CPU_DMA_LATENCY), us) {
             Ok(held) => {
                 // Held until the process exits: the kernel drops the request with the file.
+                // (`apply` runs once per process; a second call's request would end here.)
                 let _ = WAKE_LATENCY.set(held);
                 applied.push(format!("wake-up latency <= {us} us"));
             }
@@ -382,7 +383,10 @@ static WAKE_LATENCY: OnceLock<WakeLatency> = OnceLock::new();
 
 /// A held PM QoS request on the CPUs' wake-up latency: in force while this value lives.
 #[derive(Debug)]
-pub struct WakeLatency(#[allow(dead_code)] File);
+pub struct WakeLatency {
+    /// The open device: closing it ends the request.
+    _request: File,
+}
 
 impl WakeLatency {
     /// Requests that idle CPUs wake within `us` microseconds, through the PM QoS device `dev`
@@ -406,7 +410,7 @@ impl WakeLatency {
             })?;
         file.write_all(&value.to_ne_bytes())
             .map_err(|e| format!("{what}: write failed ({e})"))?;
-        Ok(WakeLatency(file))
+        Ok(WakeLatency { _request: file })
     }
 
     /// The machine's current bound, microseconds (the lowest request held), from `dev`.
