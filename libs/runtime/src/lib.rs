@@ -4,10 +4,11 @@
 //!   dead nodes cleaned at start, the shutdown flag and the process identity.
 //! - [`Publisher`] / [`Subscriber`]: typed ports of a [`ipc_types::Topic`], each pub-sub service
 //!   paired with an event service of the same name: `publish` sends then notifies, subscribers
-//!   block in a [`WaitSet`] with a deadline, and every received sample is validated (invalid ones
-//!   are counted and logged, never handed out).
-//! - [`wait_once`]: one wake-up of the WaitSet loop; [`Health`]: the heartbeat publisher with the
-//!   bad-input counters, missed-deadline reports and the systemd watchdog ping.
+//!   block in a [`WaitSet`], and every received sample is validated (invalid ones are counted
+//!   and logged, never handed out).
+//! - [`wait_once`]: one wake-up of the WaitSet loop, bounded by the input's [`Deadline`];
+//!   [`Health`]: the heartbeat publisher with the bad-input counters, missed-deadline reports
+//!   and the systemd watchdog ping.
 //! - [`process`]: a binary's life in one place (one-line usage errors, config, `--check-config`,
 //!   exit codes) and the reconnect [`process::Backoff`] of the device drivers.
 //! - [`realtime`]: CPU affinity, `SCHED_FIFO` and `mlockall` from the `ROBOT_RT_*` variables
@@ -24,6 +25,7 @@ pub mod args;
 pub mod clock;
 pub mod config;
 mod context;
+mod deadline;
 mod health;
 pub mod logging;
 mod namespace;
@@ -37,6 +39,7 @@ pub mod systemd;
 
 pub use args::CommonArgs;
 pub use context::Context;
+pub use deadline::Deadline;
 pub use health::Health;
 pub use iceoryx2::prelude::{CallbackProgression, WaitSet, WaitSetAttachmentId, WaitSetGuard};
 pub use namespace::Namespace;

@@ -3,7 +3,9 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use ipc_types::{Heartbeat, LidarScan, MotorCommand, ProcessState, Stage, Topic, TraceEvent};
-use runtime::{Context, Health, Namespace, Publisher, Shutdown, Subscriber, wait_once};
+use runtime::{
+    Context, Deadline, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once,
+};
 use std::time::{Duration, Instant};
 
 fn context(tag: &str, stage: Option<Stage>) -> Context {
@@ -57,37 +59,53 @@ fn failed_fill_sends_nothing() {
     assert!(subscriber.receive().unwrap().is_none());
 }
 
-/// The WaitSet wakes for a notification, and reports a missed deadline when nothing arrives.
+/// The WaitSet wakes for a notification; an input's deadline restarts with every sample taken,
+/// also one whose notification was consumed in a wake-up for another input (which a WaitSet
+/// deadline attachment never saw: it reported this input's deadline missed), and a silent
+/// input's deadline is missed.
 #[test]
-fn waitset_wakes_on_data_and_reports_missed_deadlines() {
-    let ctx = context("waitset", None);
-    let mut publisher = Publisher::<MotorCommand>::new(&ctx).unwrap();
-    let subscriber = Subscriber::<MotorCommand>::new(&ctx).unwrap();
+fn an_input_taken_in_another_inputs_wake_up_meets_its_deadline() {
+    const LIMIT: Duration = Duration::from_millis(200);
+    let ctx = context("deadline", None);
+    let mut commands = Publisher::<MotorCommand>::new(&ctx).unwrap();
+    let mut scans = Publisher::<LidarScan>::new(&ctx).unwrap();
+    let command_in = Subscriber::<MotorCommand>::new(&ctx).unwrap();
+    let scan_in = Subscriber::<LidarScan>::new(&ctx).unwrap();
     let waitset = ctx.waitset().unwrap();
-    let guard = waitset
-        .attach_deadline(subscriber.listener(), Duration::from_millis(50))
-        .unwrap();
+    let command_guard = waitset.attach_notification(command_in.listener()).unwrap();
+    let _scan_guard = waitset.attach_notification(scan_in.listener()).unwrap();
+    let mut deadline = Deadline::new(LIMIT, clock::now_ns());
+    std::thread::sleep(LIMIT / 2);
 
-    publisher.send(|c| c.v_mps = 0.1).unwrap();
-    let (mut data, mut missed) = (false, false);
+    // The command's wake-up; the scan arrives while the process is awake for it.
+    commands.send(|c| c.v_mps = 0.1).unwrap();
+    let mut woke_for_command = false;
     wait_once(&waitset, Duration::from_secs(10), |id| {
-        data |= id.has_event_from(&guard);
-        missed |= id.has_missed_deadline(&guard);
+        woke_for_command |= id.has_event_from(&command_guard);
     })
     .unwrap();
-    assert!(data && !missed);
-    assert_eq!(subscriber.receive().unwrap().unwrap().payload().v_mps, 0.1);
+    assert!(woke_for_command);
+    scans.send(|s| valid_scan(s, 2.0)).unwrap();
+    assert!(command_in.receive().unwrap().is_some());
+    let taken_ns = clock::now_ns();
+    assert!(scan_in.receive().unwrap().is_some());
+    deadline.met(taken_ns);
 
+    // Nothing more arrives: the deadline passes `LIMIT` after the scan was taken, not before.
     let watchdog = Instant::now();
-    while !missed {
+    loop {
         assert!(
             watchdog.elapsed() < Duration::from_secs(10),
-            "deadline never reported"
+            "deadline never missed"
         );
-        wait_once(&waitset, Duration::from_secs(10), |id| {
-            missed |= id.has_missed_deadline(&guard);
-        })
-        .unwrap();
+        let timeout = deadline.remaining(clock::now_ns());
+        wait_once(&waitset, timeout.min(Duration::from_secs(1)), |_| {}).unwrap();
+        assert!(scan_in.receive().unwrap().is_none());
+        let now = clock::now_ns();
+        if deadline.missed(now) {
+            assert!(now - taken_ns >= LIMIT.as_nanos() as u64);
+            break;
+        }
     }
 }
 

@@ -51,7 +51,9 @@ use ipc_types::{
     DoorEstimate, DoorObservation, Odometry, PlanarScan, ProcessState, Stage, Topic, TraceEvent,
 };
 use runtime::state::StateStore;
-use runtime::{Context, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once};
+use runtime::{
+    Context, Deadline, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once,
+};
 use std::time::Instant;
 
 /// The process name: the node, the heartbeat, the state folder.
@@ -113,8 +115,8 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
     let mut health = Health::new(&ctx)?;
     let waitset = ctx.waitset()?;
     let attach_err = |service: &str, e| anyhow!("attaching {service} to the WaitSet: {e:?}");
-    let odometry_guard = waitset
-        .attach_deadline(odometry.listener(), cfg.odometry_deadline())
+    let _odometry_guard = waitset
+        .attach_notification(odometry.listener())
         .map_err(|e| attach_err(odometry.service(), e))?;
     let _planar_guard = waitset
         .attach_notification(planar.listener())
@@ -152,11 +154,10 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
         "door-relocation running"
     );
 
+    let mut deadline = Deadline::new(cfg.odometry_deadline(), clock::now_ns());
     while !ctx.shutdown().requested() {
-        let mut missed = false;
-        wait_once(&waitset, Health::PERIOD, |id| {
-            missed |= id.has_missed_deadline(&odometry_guard);
-        })?;
+        let timeout = deadline.remaining(clock::now_ns()).min(Health::PERIOD);
+        wait_once(&waitset, timeout, |_| {})?;
 
         while let Some(o) = vision.receive()? {
             let Some(obs) = Observation::from_sample(o.payload()) else {
@@ -199,10 +200,9 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
             }
         }
 
-        let mut got_odometry = false;
         while let Some(o) = odometry.receive()? {
-            got_odometry = true;
             let received_ns = clock::now_ns();
+            deadline.met(received_ns);
             let o = o.payload();
             match relocator.on_odometry(o.header.stamp_ns, &o.pose_odom) {
                 Ok(None) => {}
@@ -231,7 +231,7 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
             }
         }
 
-        if missed && !got_odometry {
+        if deadline.missed(clock::now_ns()) {
             health.missed_deadline(Odometry::SERVICE);
             health.set_state(ProcessState::Degraded, "no odometry within the deadline");
         }

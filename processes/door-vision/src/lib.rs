@@ -26,7 +26,9 @@ use ipc_types::{
     DoorObservation, DoorSource, DoorState, Pose, ProcessState, Stage, Topic, TraceEvent,
     TrinocularFrame,
 };
-use runtime::{Context, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once};
+use runtime::{
+    Context, Deadline, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once,
+};
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
 use vision::{Detection, DoorDetector, Rejection, VisionConfig};
@@ -151,22 +153,20 @@ pub fn run(cfg: Config, rig: Rig, namespace: Namespace, shutdown: Shutdown) -> a
     let mut detector =
         DoorDetector::new(&rig, &cfg.vision).map_err(|e| anyhow!("vision config: {e}"))?;
     let waitset = ctx.waitset()?;
-    let guard = waitset
-        .attach_deadline(frames.listener(), cfg.frame_deadline())
+    let _guard = waitset
+        .attach_notification(frames.listener())
         .map_err(|e| anyhow!("attaching {} to the WaitSet: {e:?}", frames.service()))?;
     health.ready()?;
     tracing::info!(namespace = %ctx.namespace(), deadline_ms = cfg.frame_deadline_ms, "door-vision running");
 
+    let mut deadline = Deadline::new(cfg.frame_deadline(), clock::now_ns());
     while !ctx.shutdown().requested() {
-        let mut missed = false;
-        wait_once(&waitset, Health::PERIOD, |id| {
-            missed |= id.has_missed_deadline(&guard);
-        })?;
+        let timeout = deadline.remaining(clock::now_ns()).min(Health::PERIOD);
+        wait_once(&waitset, timeout, |_| {})?;
         // Only the newest frame matters: an older one would give an older door.
-        let mut got = false;
         if let Some(frame) = frames.latest()? {
-            got = true;
             let received_ns = clock::now_ns();
+            deadline.met(received_ns);
             let frame = frame.payload();
             let images = [
                 &frame.image[0][..],
@@ -191,7 +191,7 @@ pub fn run(cfg: Config, rig: Rig, namespace: Namespace, shutdown: Shutdown) -> a
                 }
             }
         }
-        if missed && !got {
+        if deadline.missed(clock::now_ns()) {
             health.missed_deadline(TrinocularFrame::SERVICE);
             health.set_state(
                 ProcessState::Degraded,

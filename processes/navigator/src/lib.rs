@@ -32,7 +32,9 @@ use ipc_types::{
 };
 use nalgebra::Vector2;
 use navigation::{NavInputs, Navigator, Target};
-use runtime::{Context, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once};
+use runtime::{
+    Context, Deadline, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once,
+};
 
 pub const PROCESS: &str = "navigator";
 
@@ -173,8 +175,8 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
     let mut health = Health::new(&ctx)?;
     let waitset = ctx.waitset()?;
     let attach_err = |s: &str, e| anyhow!("attaching {s} to the WaitSet: {e:?}");
-    let scan_guard = waitset
-        .attach_deadline(sectors.listener(), cfg.deadline())
+    let _scan_guard = waitset
+        .attach_notification(sectors.listener())
         .map_err(|e| attach_err(sectors.service(), e))?;
     let _estimate_guard = waitset
         .attach_notification(estimates.listener())
@@ -190,20 +192,19 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
     health.ready()?;
     tracing::info!(namespace = %ctx.namespace(), deadline_ms = cfg.deadline_ms, "navigator running");
 
+    let mut deadline = Deadline::new(cfg.deadline(), clock::now_ns());
     while !ctx.shutdown().requested() {
-        let mut missed = false;
-        wait_once(&waitset, runtime::Health::PERIOD, |id| {
-            missed |= id.has_missed_deadline(&scan_guard);
-        })?;
+        let timeout = deadline.remaining(clock::now_ns()).min(Health::PERIOD);
+        wait_once(&waitset, timeout, |_| {})?;
         if let Some(e) = estimates.latest()? {
             last_estimate = Some(*e.payload());
         }
         if let Some(o) = odometry.latest()? {
             last_odometry = Some(*o.payload());
         }
-        let mut decided = false;
         if let Some(scan) = sectors.latest()? {
             let received = clock::now_ns();
+            deadline.met(received);
             let scan = scan.payload();
             let d = pilot.step(scan, last_estimate.as_ref(), last_odometry.as_ref());
             commands.send(|c| {
@@ -216,9 +217,8 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
                 c.valid_until_ns = clock::now_ns() + validity_ns;
             })?;
             report(&mut health, d.outcome, &mut last_reason);
-            decided = true;
         }
-        if missed && !decided {
+        if deadline.missed(clock::now_ns()) {
             // No scan: stop now rather than let the last command run out.
             commands.send(|c| {
                 c.header.stamp_ns = clock::now_ns();

@@ -47,7 +47,9 @@ use ipc_types::{
     LidarScan, Odometry, PlanarScan, Pose, ProcessState, SectorScan, Stage, Topic, TraceEvent,
 };
 use laser::{Beam, ScanCorrector, ScanGeometry, ScanIntegrator, Twist};
-use runtime::{Context, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once};
+use runtime::{
+    Context, Deadline, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once,
+};
 
 /// The process name: the node, the heartbeat, the state folder.
 pub const PROCESS: &str = "scan-correction";
@@ -263,8 +265,8 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
     let mut planar_out = Publisher::<PlanarScan>::new(&ctx)?;
     let mut health = Health::new(&ctx)?;
     let waitset = ctx.waitset()?;
-    let scan_guard = waitset
-        .attach_deadline(scans.listener(), cfg.scan_deadline())
+    let _scan_guard = waitset
+        .attach_notification(scans.listener())
         .map_err(|e| anyhow!("attaching {} to the WaitSet: {e:?}", scans.service()))?;
     let _odometry_guard = waitset
         .attach_notification(odometry.listener())
@@ -279,11 +281,10 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
         "scan-correction running"
     );
 
+    let mut deadline = Deadline::new(cfg.scan_deadline(), clock::now_ns());
     while !ctx.shutdown().requested() {
-        let mut missed = false;
-        wait_once(&waitset, Health::PERIOD, |id| {
-            missed |= id.has_missed_deadline(&scan_guard);
-        })?;
+        let timeout = deadline.remaining(clock::now_ns()).min(Health::PERIOD);
+        wait_once(&waitset, timeout, |_| {})?;
         // Odometry first: a scan is corrected with every odometry sample that arrived before it.
         while let Some(o) = odometry.receive()? {
             if correction.add_odometry(o.payload()) {
@@ -292,10 +293,9 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
                 );
             }
         }
-        let mut got_scan = false;
         while let Some(scan) = scans.receive()? {
-            got_scan = true;
             let received_ns = clock::now_ns();
+            deadline.met(received_ns);
             let scan = scan.payload();
             match correction.step(scan) {
                 Ok(c) => {
@@ -318,7 +318,7 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
                 }
             }
         }
-        if missed && !got_scan {
+        if deadline.missed(clock::now_ns()) {
             health.missed_deadline(LidarScan::SERVICE);
             health.set_state(
                 ProcessState::Degraded,
