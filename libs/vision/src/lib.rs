@@ -9,7 +9,8 @@
 //!    by magnitude, region growing within an angle tolerance, rectangle, a-contrario NFA
 //!    validation), each line refitted to sub-pixel accuracy from intensity profiles across the
 //!    edge, with its offset and angle variances from the pixel noise (and the offset's from an
-//!    asymmetric step, where the fit and the gradient's peak disagree).
+//!    asymmetric step, where the fit and the gradient's peak disagree, and the angle's where
+//!    they disagree differently along the line).
 //! 2. [`TrinocularMatcher`]: epipolar matching with the camera pair most transverse to the
 //!    segment, verification in the third camera, 3D segments from intersecting back-projected
 //!    planes, endpoint covariance propagated from the line fits.
@@ -22,17 +23,17 @@
 //!
 //! Measured with `robotctl vision-eval` on the `libs/sim` renderer (seed 1). paper-room, 200 views:
 //! 100 % of the fully visible views detected, no false door, median depth / lateral error 1 mm /
-//! below 1 mm within 5 m, mean NEES of `P0` 2.64 (2.87 within 5 m, 1.55 at 5-8 m). The 20 worlds of
-//! `deploy/worlds/`, 100 views each: detection 88.5-100 % (under 90 %: pillar-hall 88.7 %, where a
-//! pillar hides one side's casing edge from the left camera, which every match starts from, while
-//! the opening's edge is lost against a background that matches the trim; decoy-same-wall 88.5 %,
-//! whose misses are all the other of two equal doors in one wall reported, nothing to choose the
-//! exit by: 10 % false doors there, 0-2 % elsewhere); median errors within 1.5 mm; median NEES
-//! 1.4-2.9; mean NEES 2-4 on 18 worlds, 1.93 on decoy-same-wall and 1.99 on lab-door
-//! (conservative), none above 3.5. `cargo bench -p vision`: full detection 23-25 ms median per
-//! rendered paper-room triplet (2026-12-16, a slow day of this machine; 23.0 ms on 2026-12-18),
-//! 1.19 times the 20-21 ms of the detector before the fit window's cut, run alternately in one
-//! session.
+//! below 1 mm within 5 m, mean NEES of `P0` 2.63 (2.86 within 5 m, 1.55 at 5-8 m). The 20 worlds of
+//! `deploy/worlds/`, 100 views each: detection 88.5-100 %, 90 % or more on all but decoy-same-wall
+//! (88.5 %, whose misses are all the other of two equal doors in one wall reported, nothing to
+//! choose the exit by: 10 % false doors there, 0-2 % elsewhere); pillar-hall is lowest of the
+//! others (90.6 %: in 5 of its misses a pillar's outline hides one side's edge from the left
+//! camera, which every match starts from, while the opening's edge is lost against a background
+//! that matches the trim); median errors within 2 mm; median NEES 1.3-2.9; mean NEES 2-4 on 18
+//! worlds, 1.91 on decoy-same-wall and 1.99 on lab-door (conservative), none above 3.7. `cargo
+//! bench -p vision`: full detection 23-25 ms median per rendered paper-room triplet (2026-12-16, a
+//! slow day of this machine; 23.0 ms on 2026-12-18), 1.19 times the 20-21 ms of the detector before
+//! the fit window's cut, run alternately in one session.
 //!
 //! Pure: no I/O, no clock, no iceoryx2. Images of the wrong size are an error, never a panic;
 //! each call is independent, so a missed frame is simply no observation.

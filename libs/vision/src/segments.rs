@@ -128,7 +128,9 @@ const MAX_FIT_HALF: i64 = 5;
 /// another edge the window is cut short on that side, to `[-J_l, J_r]`
 /// (`CrossProfile::window_sides`); the same centroid and variance hold with the window's ends
 /// in place of `-J` and `J`. Where the centroid and the gradient's peak disagree (an
-/// asymmetric step, `SKEW_MIN_PX`), their difference is added to the offset's variance.
+/// asymmetric step, `SKEW_MIN_PX`), their difference is added to the offset's variance, and
+/// where they disagree differently on the line's two halves (`SKEW_HALF_MIN_ROWS`), the lean
+/// that makes is added to the angle's.
 #[derive(Debug, Clone)]
 pub struct SegmentDetector {
     width: usize,
@@ -657,13 +659,13 @@ impl SegmentDetector {
                 .get((y * w + x) as usize)
                 .map_or(0.0, |&v| f64::from(v))
         };
-        let profile = |line| CrossProfile::new(&px, (m_first, m_last), line, half, b_size, sign);
+        let profile = |rows, line| CrossProfile::new(&px, rows, line, half, b_size, sign);
         let mut fit = None;
         for iter in 0..4 {
             self.samples.clear();
             // How far the profiles may reach on each side of the line before another edge's
             // step (see `CrossProfile::window_sides`), px from the line.
-            let (reach_l, reach_r) = profile((b0, slope, m_ref))
+            let (reach_l, reach_r) = profile((m_first, m_last), (b0, slope, m_ref))
                 .map_or((half as f64, half as f64), |c| {
                     c.window_sides(self.noise_sigma)
                 });
@@ -740,11 +742,23 @@ impl SegmentDetector {
         }
         let (sw, smm, chi2_red) = fit?;
         let scale = chi2_red.max(1.0) * PROFILE_CORRELATION;
-        // The centroid's bias from an asymmetric step profile, across the line (`SKEW_MIN_PX`).
-        let skew_var = profile((b0, slope, m_ref))
-            .and_then(|c| c.peak_offset())
-            .filter(|p| p.abs() > SKEW_MIN_PX)
-            .map_or(0.0, |p| p * p);
+        // The centroid's bias from an asymmetric step profile (`SKEW_MIN_PX`): across the line
+        // from the whole line's gradient peak, and in its slope from the two halves' peaks.
+        let peak = |rows| profile(rows, (b0, slope, m_ref)).and_then(|c| c.peak_offset());
+        let bias_var = |p: f64| if p.abs() > SKEW_MIN_PX { p * p } else { 0.0 };
+        let skew_var = peak((m_first, m_last)).map_or(0.0, bias_var);
+        let mid = (m_first + m_last) / 2;
+        let skew_slope_var = if mid - m_first + 1 < SKEW_HALF_MIN_ROWS {
+            0.0
+        } else {
+            match (peak((m_first, mid)), peak((mid + 1, m_last))) {
+                // The halves' centres are half the fitted rows apart.
+                (Some(a), Some(b)) => {
+                    bias_var(b - a) / (0.5 * (m_last - m_first + 1) as f64).powi(2)
+                }
+                _ => 0.0,
+            }
+        };
         let cos2 = 1.0 / (1.0 + slope * slope);
         let centre = from_mb(m_ref, b0);
         let mut direction = from_mb(1.0, slope).normalize();
@@ -762,7 +776,7 @@ impl SegmentDetector {
             t_start: ta.min(tb),
             t_end: ta.max(tb),
             var_offset: (scale / sw + skew_var) * cos2,
-            var_angle: scale * cos2 * cos2 / smm,
+            var_angle: (scale / smm + skew_slope_var) * cos2 * cos2,
             contrast,
             log10_nfa: 0.0,
         })
@@ -792,6 +806,19 @@ const WINDOW_VALLEY: f64 = 0.75;
 /// within 1.9-3.5, detection unchanged but for one view of u-trap-offset; at 0.1 px, 4 worlds'
 /// mean NEES fell below 2 (cylinder-field to 1.8).
 const SKEW_MIN_PX: f64 = 0.2;
+
+/// The bias changes along a line where the shading beside it does (one end of a casing edge
+/// against a lighter background than the other): the fit then leans, and its angle is as
+/// wrong as the two halves' peak offsets differ over half its length. Where they differ by
+/// more than [`SKEW_MIN_PX`], that slope squared is added to the angle's variance, for halves
+/// of at least this many rows. pillar-hall view 56: one camera's casing edge leaned 0.4 px
+/// over 152 (halves 0.27 px apart), its 3D jamb 3 degrees, outside the verticality gate.
+/// vision-eval, 20 worlds x 100 poses (seed 1): detection pillar-hall 88.7 -> 90.6 %,
+/// u-trap-offset 91.4 -> 96.6 %, side-wall-door 98.1 -> 100 %, no view lost, false doors
+/// unchanged, mean NEES 1.91-3.61 (pillar-hall 2.52 -> 3.61). Without a minimum, office-door
+/// lost a view: 35-50 px fragments took the term from their halves' noise and became
+/// consistent rivals of a jamb's match; 20, 40 and 70 rows gave the same table.
+const SKEW_HALF_MIN_ROWS: i64 = 40;
 
 /// The gradient across a line, averaged over its profiles: central differences
 /// `(I[x+1] - I[x-1]) / 2` in the edge's polarity, in 1 px bins by the pixel's distance from
@@ -1046,6 +1073,58 @@ mod double_edge_tests {
             assert!(
                 err.abs() <= 3.0 * sd,
                 "seed {seed}: error {err:+.3} px, sigma {sd:.3} px"
+            );
+        }
+    }
+
+    /// The same shading beside only the lower half of the edge (`SKEW_HALF_MIN_ROWS`): the
+    /// fit leans towards it there. The line's angle sigma covers its angle error within 3
+    /// sigma on every seed (1.0-1.2 sigma); the fit's own put it 12 sigma off (checked).
+    #[test]
+    fn shading_beside_half_an_edge_has_its_lean_in_the_angle_variance() {
+        let (w, h, edge) = (120, 200, 50.3);
+        let cover = |x: usize| (x as f64 + 0.5 - edge).clamp(0.0, 1.0);
+        let shade = |x: usize, y: usize| {
+            if y < h / 2 {
+                0.0
+            } else {
+                ((x as f64 - (edge + 1.5)) / 2.5).clamp(0.0, 1.0)
+            }
+        };
+        let scene: Vec<f64> = (0..w * h)
+            .map(|i| 128.0 - 25.0 * cover(i % w) - 10.0 * shade(i % w, i / w))
+            .collect();
+        for seed in 0..5 {
+            let image = expose(
+                &scene,
+                w,
+                h,
+                &Imaging {
+                    seed,
+                    ..Imaging::default()
+                },
+            );
+            let segs = SegmentDetector::new(w, h, &SegmentConfig::default(), 2.0)
+                .detect(&image)
+                .to_vec();
+            let s = segs
+                .iter()
+                .filter(|s| s.direction.y.abs() > 0.99 && s.length() > 150.0)
+                .min_by(|a, b| {
+                    (a.centre.x - edge)
+                        .abs()
+                        .total_cmp(&(b.centre.x - edge).abs())
+                })
+                .unwrap_or_else(|| panic!("seed {seed}: no edge in {segs:?}"));
+            let (err, sd) = ((s.direction.x / s.direction.y).atan(), s.var_angle.sqrt());
+            eprintln!("seed {seed}: angle error {err:+.5} rad, sigma {sd:.5} rad");
+            assert!(
+                err.abs() > 0.002,
+                "seed {seed}: the scene no longer leans the fit: {err}"
+            );
+            assert!(
+                err.abs() <= 3.0 * sd,
+                "seed {seed}: angle error {err:+.5} rad, sigma {sd:.5} rad"
             );
         }
     }
