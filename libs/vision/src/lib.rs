@@ -31,9 +31,9 @@
 //! camera, which every match starts from, while the opening's edge is lost against a background
 //! that matches the trim); median errors within 2 mm; median NEES 1.3-2.9; mean NEES 2-4 on 18
 //! worlds, 1.91 on decoy-same-wall and 1.99 on lab-door (conservative), none above 3.7. `cargo
-//! bench -p vision`: full detection 23-25 ms median per rendered paper-room triplet (2026-12-16, a
-//! slow day of this machine; 23.0 ms on 2026-12-18), 1.19 times the 20-21 ms of the detector before
-//! the fit window's cut, run alternately in one session.
+//! bench -p vision`: full detection 13.0-15.5 ms median per rendered paper-room triplet on
+//! 2026-12-19, against 12.3-14.0 ms without the halves' lean term, four runs of each alternating
+//! (23-25 ms on 2026-12-16 and 23.0 ms on 2026-12-18, slower days of this machine).
 //!
 //! Pure: no I/O, no clock, no iceoryx2. Images of the wrong size are an error, never a panic;
 //! each call is independent, so a missed frame is simply no observation.
