@@ -1028,21 +1028,23 @@ mod double_edge_tests {
         }
     }
 
-    /// A casing edge seen from 6 m (wall 128, trim 103) whose trim shades into the opening
-    /// (10 gray levels lower) over the 2.5 px beside it, with no gap to cut the window at:
-    /// the centroid is drawn about 0.6 px into the shading while the gradient peaks near the
-    /// edge (as in pillar-hall view 33, `SKEW_MIN_PX`). The line's sigma (0.45-0.5 px) covers
-    /// its error within 3 sigma on every seed; the fit's own (0.02 px) put it 30 sigma off
-    /// (checked).
-    #[test]
-    fn a_step_shading_off_on_one_side_has_its_bias_in_the_offset_variance() {
-        let (w, h, edge) = (120, 200, 50.3);
+    /// A vertical edge at x = 50.3 px (wall 128, trim 103) whose trim shades into the opening
+    /// (10 gray levels lower) over the 2.5 px beside it, in the rows where `shaded(y)`: the
+    /// scene of the two tests below, one detected line per seed.
+    fn shaded_edge(shaded: impl Fn(usize) -> bool) -> impl Iterator<Item = (u64, Segment2)> {
+        let (w, h, edge) = (120, 200, SHADED_EDGE_X);
         let cover = |x: usize| (x as f64 + 0.5 - edge).clamp(0.0, 1.0);
-        let shade = |x: usize| ((x as f64 - (edge + 1.5)) / 2.5).clamp(0.0, 1.0);
+        let shade = |x: usize, y: usize| {
+            if shaded(y) {
+                ((x as f64 - (edge + 1.5)) / 2.5).clamp(0.0, 1.0)
+            } else {
+                0.0
+            }
+        };
         let scene: Vec<f64> = (0..w * h)
-            .map(|i| 128.0 - 25.0 * cover(i % w) - 10.0 * shade(i % w))
+            .map(|i| 128.0 - 25.0 * cover(i % w) - 10.0 * shade(i % w, i / w))
             .collect();
-        for seed in 0..5 {
+        (0..5).map(move |seed| {
             let image = expose(
                 &scene,
                 w,
@@ -1063,8 +1065,23 @@ mod double_edge_tests {
                         .abs()
                         .total_cmp(&(b.centre.x - edge).abs())
                 })
+                .copied()
                 .unwrap_or_else(|| panic!("seed {seed}: no edge in {segs:?}"));
-            let (err, sd) = (s.centre.x - edge, s.var_offset.sqrt());
+            (seed, s)
+        })
+    }
+
+    const SHADED_EDGE_X: f64 = 50.3;
+
+    /// `shaded_edge` shaded in every row, a casing edge as seen from 6 m, with no gap beside it
+    /// to cut the window at: the centroid is drawn about 0.6 px into the shading while the gradient peaks near the
+    /// edge (as in pillar-hall view 33, `SKEW_MIN_PX`). The line's sigma (0.45-0.5 px) covers
+    /// its error within 3 sigma on every seed; the fit's own (0.02 px) put it 30 sigma off
+    /// (checked).
+    #[test]
+    fn a_step_shading_off_on_one_side_has_its_bias_in_the_offset_variance() {
+        for (seed, s) in shaded_edge(|_| true) {
+            let (err, sd) = (s.centre.x - SHADED_EDGE_X, s.var_offset.sqrt());
             eprintln!("seed {seed}: error {err:+.3} px, sigma {sd:.3} px");
             assert!(
                 err.abs() > 0.15,
@@ -1082,40 +1099,7 @@ mod double_edge_tests {
     /// sigma on every seed (1.0-1.2 sigma); the fit's own put it 12 sigma off (checked).
     #[test]
     fn shading_beside_half_an_edge_has_its_lean_in_the_angle_variance() {
-        let (w, h, edge) = (120, 200, 50.3);
-        let cover = |x: usize| (x as f64 + 0.5 - edge).clamp(0.0, 1.0);
-        let shade = |x: usize, y: usize| {
-            if y < h / 2 {
-                0.0
-            } else {
-                ((x as f64 - (edge + 1.5)) / 2.5).clamp(0.0, 1.0)
-            }
-        };
-        let scene: Vec<f64> = (0..w * h)
-            .map(|i| 128.0 - 25.0 * cover(i % w) - 10.0 * shade(i % w, i / w))
-            .collect();
-        for seed in 0..5 {
-            let image = expose(
-                &scene,
-                w,
-                h,
-                &Imaging {
-                    seed,
-                    ..Imaging::default()
-                },
-            );
-            let segs = SegmentDetector::new(w, h, &SegmentConfig::default(), 2.0)
-                .detect(&image)
-                .to_vec();
-            let s = segs
-                .iter()
-                .filter(|s| s.direction.y.abs() > 0.99 && s.length() > 150.0)
-                .min_by(|a, b| {
-                    (a.centre.x - edge)
-                        .abs()
-                        .total_cmp(&(b.centre.x - edge).abs())
-                })
-                .unwrap_or_else(|| panic!("seed {seed}: no edge in {segs:?}"));
+        for (seed, s) in shaded_edge(|y| y >= 100) {
             let (err, sd) = ((s.direction.x / s.direction.y).atan(), s.var_angle.sqrt());
             eprintln!("seed {seed}: angle error {err:+.5} rad, sigma {sd:.5} rad");
             assert!(
