@@ -807,8 +807,8 @@ const WINDOW_VALLEY: f64 = 0.75;
 /// mean NEES fell below 2 (cylinder-field to 1.8).
 const SKEW_MIN_PX: f64 = 0.2;
 
-/// The bias changes along a line where the shading beside it does (one end of a casing edge
-/// against a lighter background than the other): the fit then leans, and its angle is as
+/// The bias changes along a line where the step's asymmetry does (what is seen beside the
+/// edge changes along it): the fit then leans, and its angle is as
 /// wrong as the two halves' peak offsets differ over half its length. Where they differ by
 /// more than [`SKEW_MIN_PX`], that slope squared is added to the angle's variance, for halves
 /// of at least this many rows. pillar-hall view 56: one camera's casing edge leaned 0.4 px
