@@ -51,7 +51,8 @@ pub struct VisionEvalArgs {
     /// The camera rig (deploy/config/cameras.toml); the shipped rig without it.
     #[arg(long, value_name = "FILE")]
     pub cameras: Option<PathBuf>,
-    /// The detector's config (deploy/config/door-vision.toml `[vision]`); defaults without it.
+    /// door-vision's config file (deploy/config/door-vision.toml): the detector runs with its
+    /// `[vision]` table, as the process would; the detector's defaults without it.
     #[arg(long, value_name = "FILE")]
     pub vision_config: Option<PathBuf>,
     /// Write one JSON record per view, one per line.
@@ -151,12 +152,11 @@ pub fn summarize<'a>(records: impl IntoIterator<Item = &'a ViewRecord>) -> BandS
     }
 }
 
-/// The detector's config of `--vision-config`, or the defaults.
+/// The detector's config: the `[vision]` table of door-vision's config file at `path`, checked
+/// as door-vision checks it, or the defaults.
 pub fn load_vision_config(path: Option<&Path>) -> Result<vision::VisionConfig> {
-    Ok(runtime::config::load_validated(
-        path,
-        |c: vision::VisionConfig| c.validate(),
-    )?)
+    let cfg = runtime::config::load_validated(path, door_vision::Config::validate)?;
+    Ok(cfg.vision)
 }
 
 /// Whether nothing in the laser-independent 2D geometry lies between `a` and `b` (world frame),

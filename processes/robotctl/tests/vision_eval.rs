@@ -81,3 +81,30 @@ fn the_json_records_carry_the_documented_fields() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn the_detector_config_is_read_from_door_visions_own_file() {
+    use robotctl::vision_eval::load_vision_config;
+    let shipped = testkit::deploy("config/door-vision.toml");
+    // The shipped file states the defaults.
+    assert_eq!(
+        load_vision_config(Some(&shipped)).unwrap(),
+        load_vision_config(None).unwrap()
+    );
+    // A value in its [vision] table is the one the detector runs with.
+    let dir = std::env::temp_dir().join(format!("vision-eval-config-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let edited = dir.join("door-vision.toml");
+    let text = std::fs::read_to_string(&shipped).unwrap();
+    let text = text.replace("covariance_scale = 1.35", "covariance_scale = 1.2");
+    std::fs::write(&edited, text).unwrap();
+    assert_eq!(
+        load_vision_config(Some(&edited)).unwrap().covariance_scale,
+        1.2
+    );
+    // And a bad one is refused with door-vision's reason.
+    std::fs::write(&edited, "[vision]\ncovariance_scale = -1\n").unwrap();
+    let err = load_vision_config(Some(&edited)).unwrap_err().to_string();
+    assert!(err.contains("covariance_scale"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
