@@ -46,11 +46,14 @@ pub struct VisionConfig {
     /// Standard deviation of the image noise, gray levels (default 2.0, the camera's and the
     /// renderer's). Every covariance starts from it.
     pub pixel_noise_sigma: f64,
-    /// Factor on every propagated covariance (default 1.35). Calibrate it with the NEES of `P0`
-    /// over a Monte-Carlo run: a mean NEES of 3 (3 dof) means honest. 1.35 is `robotctl
-    /// vision-eval` on the `libs/sim` renderer, where the per-jamb NEES was 1.3x its 2 dof
-    /// uniformly from 1.5 to 6.5 m (the shape of the propagated covariance over distance is
-    /// right; only its level was low).
+    /// Factor on every propagated covariance (default 1.25). Calibrate it with the NEES of `P0`
+    /// over a Monte-Carlo run: a mean NEES of 3 (3 dof) means honest. 1.25 is `robotctl
+    /// vision-eval` on the `libs/sim` renderer, the 20 worlds of `deploy/worlds/` (100 views,
+    /// paper-room 200), seed 1: every world's mean NEES within 2-4 (2.01-3.89), pooled mean
+    /// 2.82 and median 2.08 (a chi-square of 3 dof: 3 and 2.37, so the bulk is still a little
+    /// conservative and the tail heavy). Seed 2, not used to choose it: 20 of 20 within 2-4
+    /// (2.10-3.64), pooled mean 2.89. It was 1.35 when the line fits' variance had none of the
+    /// skew and lean terms; with 1.35, 18 and 19 worlds (seeds 1 and 2) were within 2-4.
     pub covariance_scale: f64,
     /// Probability of every Mahalanobis gate (default 0.99; 0.90, 0.95, 0.99 or 0.999, the
     /// levels `geometry::chi2` tabulates).
@@ -64,7 +67,7 @@ impl Default for VisionConfig {
     fn default() -> Self {
         VisionConfig {
             pixel_noise_sigma: 2.0,
-            covariance_scale: 1.35,
+            covariance_scale: 1.25,
             gate_probability: 0.99,
             segments: SegmentConfig::default(),
             matching: MatchingConfig::default(),

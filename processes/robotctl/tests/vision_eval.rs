@@ -96,7 +96,7 @@ fn the_detector_config_is_read_from_door_visions_own_file() {
     std::fs::create_dir_all(&dir).unwrap();
     let edited = dir.join("door-vision.toml");
     let text = std::fs::read_to_string(&shipped).unwrap();
-    let text = text.replace("covariance_scale = 1.35", "covariance_scale = 1.2");
+    let text = text.replace("covariance_scale = 1.25", "covariance_scale = 1.2");
     std::fs::write(&edited, text).unwrap();
     assert_eq!(
         load_vision_config(Some(&edited)).unwrap().covariance_scale,
