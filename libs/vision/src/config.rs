@@ -48,12 +48,12 @@ pub struct VisionConfig {
     pub pixel_noise_sigma: f64,
     /// Factor on every propagated covariance (default 1.25). Calibrate it with the NEES of `P0`
     /// over a Monte-Carlo run: a mean NEES of 3 (3 dof) means honest. 1.25 is `robotctl
-    /// vision-eval` on the `libs/sim` renderer, the 20 worlds of `deploy/worlds/` (100 views,
-    /// paper-room 200), seed 1: every world's mean NEES within 2-4 (2.01-3.89), pooled mean
-    /// 2.82 and median 2.08 (a chi-square of 3 dof: 3 and 2.37, so the bulk is still a little
-    /// conservative and the tail heavy). Seed 2, not used to choose it: 20 of 20 within 2-4
-    /// (2.10-3.64), pooled mean 2.89. It was 1.35 when the line fits' variance had none of the
-    /// skew and lean terms; with 1.35, 18 and 19 worlds (seeds 1 and 2) were within 2-4.
+    /// vision-eval --world deploy/worlds --poses 100` on the `libs/sim` renderer, seed 1: every
+    /// world's mean NEES within 2-4 (2.01-3.89), pooled mean 2.83 and median 2.03 (a chi-square
+    /// of 3 dof: 3 and 2.37, so the bulk is still a little conservative and the tail heavy).
+    /// Seed 2, not used to choose it: 20 of 20 within 2-4 (2.10-3.64), pooled mean 2.90. It was
+    /// 1.35 when the line fits' variance had none of the skew and lean terms; with 1.35, 18 and
+    /// 19 worlds (seeds 1 and 2) were within 2-4.
     pub covariance_scale: f64,
     /// Probability of every Mahalanobis gate (default 0.99; 0.90, 0.95, 0.99 or 0.999, the
     /// levels `geometry::chi2` tabulates).

@@ -2,9 +2,9 @@
 //! (issue #7, DESIGN.md section 8), in this process, with the same libraries door-vision and
 //! robot-sim use (`sim` renders, `vision` detects).
 //!
-//! For each of `--poses N` random robot poses with the target door in view at 1.5-8 m (drawn
-//! per pose from the seed: the same seed gives the same poses and images), it renders the
-//! three images and runs the detector, then compares:
+//! For each of `--poses N` random robot poses of each world with the target door in view at
+//! 1.5-8 m (drawn per pose from the seed: the same seed gives the same poses and images), it
+//! renders the three images and runs the detector, then compares:
 //! - **detected**: the reported open door lies within `MATCH_RADIUS_M` of the target door's
 //!   centre; **false door**: a door was reported anywhere else (another opening, or none
 //!   there);
@@ -36,13 +36,24 @@ pub const MATCH_RADIUS_M: f64 = 0.2;
 pub const DISTANCE_M: (f64, f64) = (1.5, 8.0);
 /// Distance bands of the report.
 const BANDS: [(f64, f64); 3] = [(1.5, 3.0), (3.0, 5.0), (5.0, 8.0)];
+/// The detector's targets (issue #7), counted per world when several are evaluated: detection
+/// in this fraction of the fully visible views at least, median depth and lateral errors within
+/// 5 m at most these, false doors in this fraction of the views at most, and the mean NEES of
+/// `P0` within this band (3 dof: 3 when consistent).
+const TARGET_DETECTION: f64 = 0.9;
+const TARGET_DEPTH_M: f64 = 0.05;
+const TARGET_LATERAL_M: f64 = 0.02;
+const TARGET_FALSE_DOORS: f64 = 0.02;
+const TARGET_MEAN_NEES: (f64, f64) = (2.0, 4.0);
 
 #[derive(Debug, clap::Args)]
 pub struct VisionEvalArgs {
-    /// World file (deploy/worlds/*.toml).
-    #[arg(long, value_name = "FILE")]
-    pub world: PathBuf,
-    /// Views to render and evaluate.
+    /// World file (deploy/worlds/*.toml), or a folder meaning every `*.toml` in it (sorted by
+    /// name); repeat for several. Several worlds print one row each, the pooled figures and
+    /// how many worlds meet the targets.
+    #[arg(long, value_name = "FILE|DIR", required = true)]
+    pub world: Vec<PathBuf>,
+    /// Views to render and evaluate, per world.
     #[arg(long, default_value_t = 200)]
     pub poses: usize,
     /// Seed of the poses, the exposure and the sensor noise.
@@ -59,7 +70,7 @@ pub struct VisionEvalArgs {
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
     /// Also write each view's images as PGM triplets `NNNNNN_0.pgm` .. `_2.pgm` into DIR (what
-    /// `camera-capture --source pgm:DIR` replays).
+    /// `camera-capture --source pgm:DIR` replays); with several worlds, into `DIR/WORLD-NAME/`.
     #[arg(long, value_name = "DIR")]
     pub save: Option<PathBuf>,
 }
@@ -67,6 +78,8 @@ pub struct VisionEvalArgs {
 /// One evaluated view (the `--json` record).
 #[derive(Debug, Clone, Serialize)]
 pub struct ViewRecord {
+    /// The world's name (its file's `name`).
+    pub world: String,
     pub pose: usize,
     pub robot_in_world: [f64; 3],
     /// From the rig to the true door centre.
@@ -116,6 +129,7 @@ pub struct BandSummary {
     pub median_lateral_error_m: f64,
     pub p90_lateral_error_m: f64,
     pub mean_nees: f64,
+    pub median_nees: f64,
 }
 
 fn quantile(values: &mut [f64], q: f64) -> f64 {
@@ -131,6 +145,7 @@ pub fn summarize<'a>(records: impl IntoIterator<Item = &'a ViewRecord>) -> BandS
     let detected: Vec<&&ViewRecord> = records.iter().filter(|r| r.detected).collect();
     let mut depth: Vec<f64> = detected.iter().map(|r| r.depth_error_m.abs()).collect();
     let mut lateral: Vec<f64> = detected.iter().map(|r| r.lateral_error_m.abs()).collect();
+    let mut nees: Vec<f64> = detected.iter().map(|r| r.nees).collect();
     BandSummary {
         views: records.len(),
         fully_visible: records.iter().filter(|r| r.fully_visible).count(),
@@ -149,6 +164,7 @@ pub fn summarize<'a>(records: impl IntoIterator<Item = &'a ViewRecord>) -> BandS
         } else {
             detected.iter().map(|r| r.nees).sum::<f64>() / detected.len() as f64
         },
+        median_nees: quantile(&mut nees, 0.5),
     }
 }
 
@@ -294,6 +310,7 @@ fn evaluate_view(
         .detect([a, b, c])
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut record = ViewRecord {
+        world: world.name().to_string(),
         pose: index,
         robot_in_world: [robot.x, robot.y, robot.theta],
         distance_m: (truth.position() - eye).norm(),
@@ -448,51 +465,134 @@ pub fn table(records: &[ViewRecord]) -> String {
             cm(s.p90_depth_error_m),
             cm(s.median_lateral_error_m),
             cm(s.p90_lateral_error_m),
-            if s.mean_nees.is_nan() {
-                "-".into()
-            } else {
-                format!("{:.2}", s.mean_nees)
-            },
+            two(s.mean_nees),
         ));
     }
     out
+}
+
+fn two(x: f64) -> String {
+    if x.is_nan() {
+        "-".into()
+    } else {
+        format!("{x:.2}")
+    }
+}
+
+/// The header of the several-worlds report.
+const WORLDS_HEADER: &str = "| world | views | fully visible | detected (visible) | false doors | depth / lateral err median within 5 m (cm) | mean NEES | median NEES |\n\
+     |---|---|---|---|---|---|---|---|\n";
+
+/// One row of the several-worlds report: `name`'s views, the errors within 5 m.
+pub fn world_row(name: &str, records: &[ViewRecord]) -> String {
+    let s = summarize(records);
+    let near = summarize(records.iter().filter(|r| r.distance_m < 5.0));
+    format!(
+        "| {name} | {} | {} | {} | {} | {} / {} | {} | {} |\n",
+        s.views,
+        s.fully_visible,
+        pct(s.detected_visible, s.fully_visible),
+        pct(s.false_doors, s.views),
+        cm(near.median_depth_error_m),
+        cm(near.median_lateral_error_m),
+        two(s.mean_nees),
+        two(s.median_nees),
+    )
+}
+
+/// How many of `worlds` (each one's records) meet each target.
+pub fn targets_line(worlds: &[Vec<ViewRecord>]) -> String {
+    let sums: Vec<BandSummary> = worlds.iter().map(summarize).collect();
+    let near: Vec<BandSummary> = worlds
+        .iter()
+        .map(|w| summarize(w.iter().filter(|r| r.distance_m < 5.0)))
+        .collect();
+    let count = |ok: &dyn Fn(&BandSummary) -> bool| sums.iter().filter(|s| ok(s)).count();
+    let detection =
+        count(&|s| s.detected_visible as f64 >= TARGET_DETECTION * s.fully_visible as f64);
+    // NaN (nothing detected within 5 m) meets neither.
+    let errors = near
+        .iter()
+        .filter(|s| {
+            s.median_depth_error_m <= TARGET_DEPTH_M && s.median_lateral_error_m <= TARGET_LATERAL_M
+        })
+        .count();
+    let false_doors = count(&|s| s.false_doors as f64 <= TARGET_FALSE_DOORS * s.views as f64);
+    let nees = count(&|s| (TARGET_MEAN_NEES.0..=TARGET_MEAN_NEES.1).contains(&s.mean_nees));
+    let n = sums.len();
+    format!(
+        "worlds meeting the targets: detection >= {:.0} % on {detection} of {n}, median errors within 5 m <= {:.0} cm depth and {:.0} cm lateral on {errors} of {n}, false doors <= {:.0} % on {false_doors} of {n}, mean NEES {}-{} on {nees} of {n}\n",
+        100.0 * TARGET_DETECTION,
+        100.0 * TARGET_DEPTH_M,
+        100.0 * TARGET_LATERAL_M,
+        100.0 * TARGET_FALSE_DOORS,
+        TARGET_MEAN_NEES.0,
+        TARGET_MEAN_NEES.1,
+    )
 }
 
 pub fn run(args: &VisionEvalArgs) -> Result<()> {
     if args.poses == 0 {
         bail!("--poses must be at least 1");
     }
-    let world = World::load(&args.world).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let files = crate::experiment::world_files(&args.world)?;
     let rig = runtime::config::load_rig(args.cameras.as_deref())?;
     let cfg = load_vision_config(args.vision_config.as_deref())?;
-    if let Some(dir) = &args.save {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    let records = evaluate(
-        &world,
-        &rig,
-        &cfg,
-        args.seed,
-        args.poses,
-        args.save.as_deref(),
-    )?;
-    if let Some(path) = &args.json {
-        let mut f = std::io::BufWriter::new(
-            std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?,
+    let mut json = match &args.json {
+        Some(p) => Some(std::io::BufWriter::new(
+            std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?,
+        )),
+        None => None,
+    };
+    let several = files.len() > 1;
+    if several {
+        println!(
+            "vision-eval: {} views of each of {} worlds (seed {})\n",
+            args.poses,
+            files.len(),
+            args.seed
         );
-        for r in &records {
-            serde_json::to_writer(&mut f, r)?;
-            writeln!(f)?;
+        print!("{WORLDS_HEADER}");
+    }
+    let mut worlds = Vec::with_capacity(files.len());
+    for file in &files {
+        let world = World::load(file).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let save = match &args.save {
+            Some(dir) if several => Some(dir.join(world.name())),
+            other => other.clone(),
+        };
+        if let Some(dir) = &save {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         }
+        let records = evaluate(&world, &rig, &cfg, args.seed, args.poses, save.as_deref())?;
+        if let Some(f) = &mut json {
+            for r in &records {
+                serde_json::to_writer(&mut *f, r)?;
+                writeln!(f)?;
+            }
+        }
+        if several {
+            print!("{}", world_row(world.name(), &records));
+            std::io::stdout().flush()?;
+        } else {
+            println!(
+                "vision-eval: {} views of {} (seed {})\n",
+                records.len(),
+                world.name(),
+                args.seed
+            );
+            print!("{}", table(&records));
+        }
+        worlds.push(records);
+    }
+    if let Some(f) = &mut json {
         f.flush()?;
     }
-    println!(
-        "vision-eval: {} views of {} (seed {})\n",
-        records.len(),
-        world.name(),
-        args.seed
-    );
-    print!("{}", table(&records));
+    if several {
+        let pooled: Vec<ViewRecord> = worlds.iter().flatten().cloned().collect();
+        print!("{}", world_row("all (pooled)", &pooled));
+        print!("\n{}", targets_line(&worlds));
+    }
     Ok(())
 }
 
@@ -511,6 +611,45 @@ mod tests {
         let truth = Pose2::new(0.0, 4.0, 0.0);
         let (d, l, _) = errors(&truth, &Pose2::new(0.0, 4.1, 0.0), eye);
         assert!((d - 0.1).abs() < 1e-12 && l.abs() < 1e-12);
+    }
+
+    fn view(detected: bool, false_door: bool, nees: f64) -> ViewRecord {
+        ViewRecord {
+            world: "w".into(),
+            pose: 0,
+            robot_in_world: [0.0; 3],
+            distance_m: 3.0,
+            fully_visible: true,
+            detected,
+            false_door,
+            depth_error_m: if detected { 0.0 } else { f64::NAN },
+            lateral_error_m: if detected { 0.0 } else { f64::NAN },
+            angle_error_rad: if detected { 0.0 } else { f64::NAN },
+            nees: if detected { nees } else { f64::NAN },
+            truth_in_robot: [3.0, 0.0, 0.0],
+            doors: Vec::new(),
+            rejected: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn the_targets_are_counted_per_world() {
+        // 9 of 10 detected, none false, mean NEES 3: every target met.
+        let mut good: Vec<ViewRecord> = (0..9).map(|_| view(true, false, 3.0)).collect();
+        good.push(view(false, false, 0.0));
+        // 8 of 10 detected, 8 cm off in depth, one false door (10 %), mean NEES 1.5: none met.
+        let mut bad: Vec<ViewRecord> = (0..8)
+            .map(|_| ViewRecord {
+                depth_error_m: 0.08,
+                ..view(true, false, 1.5)
+            })
+            .collect();
+        bad.push(view(false, true, 0.0));
+        bad.push(view(false, false, 0.0));
+        assert_eq!(
+            targets_line(&[good, bad]),
+            "worlds meeting the targets: detection >= 90 % on 1 of 2, median errors within 5 m <= 5 cm depth and 2 cm lateral on 1 of 2, false doors <= 2 % on 1 of 2, mean NEES 2-4 on 1 of 2\n"
+        );
     }
 
     #[test]

@@ -108,3 +108,56 @@ fn the_detector_config_is_read_from_door_visions_own_file() {
     assert!(err.contains("covariance_scale"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_folder_of_worlds_gives_a_row_each_the_pooled_figures_and_the_targets_met() {
+    let dir = std::env::temp_dir().join(format!("vision-eval-worlds-{}", std::process::id()));
+    let worlds = dir.join("worlds");
+    std::fs::create_dir_all(&worlds).unwrap();
+    for name in ["paper-room.toml", "lab-door-0.85.toml"] {
+        std::fs::copy(
+            testkit::deploy(&format!("worlds/{name}")),
+            worlds.join(name),
+        )
+        .unwrap();
+    }
+    let json = dir.join("views.json");
+    let out = Command::new(env!("CARGO_BIN_EXE_robotctl"))
+        .args(["vision-eval", "--world"])
+        .arg(&worlds)
+        .args(["--poses", "2", "--json"])
+        .arg(&json)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // Sorted by file name: lab-door before paper-room.
+    let lab = stdout.find("| lab-door-0.85 | 2 |").expect(&stdout);
+    let paper = stdout.find("| paper-room | 2 |").expect(&stdout);
+    assert!(lab < paper, "{stdout}");
+    assert!(stdout.contains("| all (pooled) | 4 |"), "{stdout}");
+    assert!(
+        stdout.contains("worlds meeting the targets: detection >= 90 % on "),
+        "{stdout}"
+    );
+    assert!(stdout.contains("mean NEES 2-4 on "), "{stdout}");
+    let names: Vec<String> = std::fs::read_to_string(&json)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["world"].to_string())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "\"lab-door-0.85\"",
+            "\"lab-door-0.85\"",
+            "\"paper-room\"",
+            "\"paper-room\""
+        ]
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
