@@ -508,9 +508,12 @@ pub fn targets_line(worlds: &[Vec<ViewRecord>]) -> String {
         .map(|w| summarize(w.iter().filter(|r| r.distance_m < 5.0)))
         .collect();
     let count = |ok: &dyn Fn(&BandSummary) -> bool| sums.iter().filter(|s| ok(s)).count();
-    let detection =
-        count(&|s| s.detected_visible as f64 >= TARGET_DETECTION * s.fully_visible as f64);
-    // NaN (nothing detected within 5 m) meets neither.
+    // A world without the evidence (no fully visible view, nothing detected within 5 m: NaN)
+    // does not meet the target.
+    let detection = count(&|s| {
+        s.fully_visible > 0
+            && s.detected_visible as f64 >= TARGET_DETECTION * s.fully_visible as f64
+    });
     let errors = near
         .iter()
         .filter(|s| {
@@ -646,6 +649,12 @@ mod tests {
             .collect();
         bad.push(view(false, true, 0.0));
         bad.push(view(false, false, 0.0));
+        // A world with no fully visible view has no evidence of detection.
+        let unseen = vec![ViewRecord {
+            fully_visible: false,
+            ..view(true, false, 3.0)
+        }];
+        assert!(targets_line(&[unseen]).contains("detection >= 90 % on 0 of 1"));
         assert_eq!(
             targets_line(&[good, bad]),
             "worlds meeting the targets: detection >= 90 % on 1 of 2, median errors within 5 m <= 5 cm depth and 2 cm lateral on 1 of 2, false doors <= 2 % on 1 of 2, mean NEES 2-4 on 1 of 2\n"
