@@ -58,7 +58,7 @@ pub enum Command {
     Mission(mission::MissionArgs),
     /// Run the closed loop in this process on simulated time, over many seeds (Monte Carlo).
     Experiment(experiment::ExperimentArgs),
-    /// Measure the trinocular door detector on rendered views of a world against its truth.
+    /// Measure the trinocular door detector on rendered views of worlds against their truth.
     VisionEval(vision_eval::VisionEvalArgs),
 }
 
