@@ -7,6 +7,7 @@
 //! cargo bench -p runtime --bench ipc -- --fifo 40  # sender SCHED_FIFO 40, receiver 42
 //! cargo bench -p runtime --bench ipc -- --fifo 40 --cpus 1  # and both on CPU 1, as the robot's loop
 //! cargo bench -p runtime --bench ipc -- --fifo 40 --cpus 1 --wake-latency 0  # idle CPUs poll
+//! cargo bench -p runtime --bench ipc -- --slow-blocks 100  # 1000 samples each at 10 Hz (7 min)
 //! ```
 //! `cargo test -p runtime` runs the smoke mode too (this target has `test = true`, and only
 //! `cargo bench` passes `--bench`), so the benchmark cannot rot.
@@ -878,12 +879,18 @@ fn main() -> ExitCode {
     let quick = args.iter().any(|a| a == "--quick")
         || std::env::var_os("IPC_BENCH_QUICK").is_some()
         || !args.iter().any(|a| a == "--bench");
+    let flag = |name: &str| {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1))
+    };
     if let Some(dir) = std::env::var_os(SENDER_ENV) {
-        return run_sender(
-            Path::new(&dir),
-            if quick { Plan::QUICK } else { Plan::FULL },
-            quick,
-        );
+        let mut plan = if quick { Plan::QUICK } else { Plan::FULL };
+        // More 10 Hz samples, for a p99 decided by more than its three worst.
+        if let Some(n) = flag("--slow-blocks") {
+            plan.slow_blocks = n.parse().expect("--slow-blocks takes a count of blocks");
+        }
+        return run_sender(Path::new(&dir), plan, quick);
     }
     // The launcher: a scratch folder for the sockets and the ports' state files (sequence
     // reservations), removed afterwards.
@@ -892,11 +899,6 @@ fn main() -> ExitCode {
     for var in runtime::realtime::ENV_VARS {
         cmd.env_remove(var);
     }
-    let flag = |name: &str| {
-        args.iter()
-            .position(|a| a == name)
-            .and_then(|i| args.get(i + 1))
-    };
     for (name, var) in [
         ("--fifo", runtime::realtime::ENV_FIFO),
         ("--cpus", runtime::realtime::ENV_CPUS),
