@@ -456,11 +456,8 @@ pub fn table(records: &[ViewRecord]) -> String {
     rows.push(("all".into(), summarize(records)));
     for (name, s) in rows {
         out.push_str(&format!(
-            "| {name} | {} | {} | {} | {} | {} / {} | {} / {} | {} |\n",
-            s.views,
-            s.fully_visible,
-            pct(s.detected_visible, s.fully_visible),
-            pct(s.false_doors, s.views),
+            "| {name} | {} | {} / {} | {} / {} | {} |\n",
+            counts(&s),
             cm(s.median_depth_error_m),
             cm(s.p90_depth_error_m),
             cm(s.median_lateral_error_m),
@@ -469,6 +466,17 @@ pub fn table(records: &[ViewRecord]) -> String {
         ));
     }
     out
+}
+
+/// The views, fully visible views, detection rate and false-door rate cells of a row.
+fn counts(s: &BandSummary) -> String {
+    format!(
+        "{} | {} | {} | {}",
+        s.views,
+        s.fully_visible,
+        pct(s.detected_visible, s.fully_visible),
+        pct(s.false_doors, s.views)
+    )
 }
 
 fn two(x: f64) -> String {
@@ -488,11 +496,8 @@ pub fn world_row(name: &str, records: &[ViewRecord]) -> String {
     let s = summarize(records);
     let near = summarize(records.iter().filter(|r| r.distance_m < 5.0));
     format!(
-        "| {name} | {} | {} | {} | {} | {} / {} | {} | {} |\n",
-        s.views,
-        s.fully_visible,
-        pct(s.detected_visible, s.fully_visible),
-        pct(s.false_doors, s.views),
+        "| {name} | {} | {} / {} | {} | {} |\n",
+        counts(&s),
         cm(near.median_depth_error_m),
         cm(near.median_lateral_error_m),
         two(s.mean_nees),
