@@ -23,17 +23,17 @@
 //!
 //! Measured with `robotctl vision-eval` on the `libs/sim` renderer (seed 1). paper-room, 200 views:
 //! 100 % of the fully visible views detected, no false door, median depth / lateral error 1 mm /
-//! below 1 mm within 5 m, mean NEES of `P0` 2.82 (3.06 within 5 m, 1.66 at 5-8 m). The 20 worlds of
-//! `deploy/worlds/`, 100 views each: detection 88.5-100 %, 90 % or more on all but decoy-same-wall
-//! (88.5 %, whose misses are all the other of two equal doors in one wall reported, nothing to
-//! choose the exit by: 10 % false doors there, 0-2 % elsewhere); pillar-hall is lowest of the
-//! others (90.6 %: in 5 of its misses a pillar's outline hides one side's edge from the left
+//! below 1 mm within 5 m, mean NEES of `P0` 2.82 (3.06 within 5 m, 1.66 at 5-8 m). The 20 worlds
+//! (`--world deploy/worlds --poses 100`): detection 88.5-100 %, 90 % or more on all but
+//! decoy-same-wall (88.5 %, whose misses are all the other of two equal doors in one wall reported,
+//! nothing to choose the exit by: 10 % false doors there, 0-2 % elsewhere); pillar-hall is lowest
+//! of the others (90.6 %: in 5 of its misses a pillar's outline hides one side's edge from the left
 //! camera, which every match starts from, while the opening's edge is lost against a background
-//! that matches the trim); median errors within 2 mm; median NEES 1.3-2.8; mean NEES 2-4 on all
-//! 20 (2.01 on decoy-same-wall to 3.89 on pillar-hall; seed 2: 20 of 20, 2.10-3.64). `cargo
-//! bench -p vision`: full detection 13.0-15.5 ms median per rendered paper-room triplet on
-//! 2026-12-19, against 12.3-14.0 ms without the halves' lean term, four runs of each alternating
-//! (23-25 ms on 2026-12-16 and 23.0 ms on 2026-12-18, slower days of this machine).
+//! that matches the trim); median errors within 2 mm; median NEES 1.3-2.9; mean NEES 2-4 on all 20
+//! (2.01 on decoy-same-wall to 3.89 on pillar-hall; seed 2: 20 of 20, 2.10-3.64). `cargo bench -p
+//! vision`: full detection 13.0-15.5 ms median per rendered paper-room triplet on 2026-12-19,
+//! against 12.3-14.0 ms without the halves' lean term, four runs of each alternating (23-25 ms on
+//! 2026-12-16 and 23.0 ms on 2026-12-18, slower days of this machine).
 //!
 //! Pure: no I/O, no clock, no iceoryx2. Images of the wrong size are an error, never a panic;
 //! each call is independent, so a missed frame is simply no observation.
