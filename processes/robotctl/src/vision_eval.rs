@@ -6,8 +6,9 @@
 //! 1.5-8 m (drawn per pose from the seed: the same seed gives the same poses and images), it
 //! renders the three images and runs the detector, then compares:
 //! - **detected**: the reported open door lies within `MATCH_RADIUS_M` of the target door's
-//!   centre; **false door**: a door was reported anywhere else (another opening, or none
-//!   there);
+//!   centre; **false door**: a door was reported anywhere else (at another door of the world,
+//!   which the record's `false_door_at_other_door` and the tables count, or where there is
+//!   none);
 //! - **depth / lateral error**: the position error along / across the viewing ray from the rig
 //!   to the true door centre;
 //! - **NEES** of the reported pose `(x, y, phi)` under its `P0` (3 dof: 3 on average when `P0` is
@@ -87,6 +88,9 @@ pub struct ViewRecord {
     pub fully_visible: bool,
     pub detected: bool,
     pub false_door: bool,
+    /// The false door is another door of the world (within `MATCH_RADIUS_M` of its centre,
+    /// open or closed): a real door, not the exit.
+    pub false_door_at_other_door: bool,
     /// Signed errors of the reported door (NaN when not detected).
     pub depth_error_m: f64,
     pub lateral_error_m: f64,
@@ -124,6 +128,8 @@ pub struct BandSummary {
     /// Detected among all views.
     pub detected: usize,
     pub false_doors: usize,
+    /// Of them, at another door of the world.
+    pub false_at_other_doors: usize,
     pub median_depth_error_m: f64,
     pub p90_depth_error_m: f64,
     pub median_lateral_error_m: f64,
@@ -155,6 +161,10 @@ pub fn summarize<'a>(records: impl IntoIterator<Item = &'a ViewRecord>) -> BandS
             .count(),
         detected: detected.len(),
         false_doors: records.iter().filter(|r| r.false_door).count(),
+        false_at_other_doors: records
+            .iter()
+            .filter(|r| r.false_door_at_other_door)
+            .count(),
         median_depth_error_m: quantile(&mut depth, 0.5),
         p90_depth_error_m: quantile(&mut depth, 0.9),
         median_lateral_error_m: quantile(&mut lateral, 0.5),
@@ -317,6 +327,7 @@ fn evaluate_view(
         fully_visible: sim::door_fully_visible(world, robot, rig, target),
         detected: false,
         false_door: false,
+        false_door_at_other_door: false,
         depth_error_m: f64::NAN,
         lateral_error_m: f64::NAN,
         angle_error_rad: f64::NAN,
@@ -355,9 +366,20 @@ fn evaluate_view(
             record.nees = nees(&truth, &door.pose, &door.covariance);
         } else {
             record.false_door = true;
+            record.false_door_at_other_door = at_other_door(world, robot, &door.pose);
         }
     }
     Ok(record)
+}
+
+/// Whether `reported` (a door pose in the frame of the robot at `robot`) is a door of `world`
+/// other than the target: within `MATCH_RADIUS_M` of its centre.
+pub fn at_other_door(world: &World, robot: Pose2, reported: &Pose2) -> bool {
+    let target = world.target_door_index();
+    world.doors().iter().enumerate().any(|(i, d)| {
+        i != target
+            && (robot.relative(&d.pose).position() - reported.position()).norm() <= MATCH_RADIUS_M
+    })
 }
 
 fn save_triplet(dir: &Path, index: usize, images: [&[u8]; 3], rig: &Rig) -> Result<()> {
@@ -468,14 +490,23 @@ pub fn table(records: &[ViewRecord]) -> String {
     out
 }
 
-/// The views, fully visible views, detection rate and false-door rate cells of a row.
+/// The views, fully visible views, detection rate and false-door rate cells of a row (with
+/// how many of the false doors are other doors of the world).
 fn counts(s: &BandSummary) -> String {
+    let false_doors = if s.false_doors > 0 {
+        format!(
+            "{} ({} at other doors)",
+            pct(s.false_doors, s.views),
+            s.false_at_other_doors
+        )
+    } else {
+        pct(s.false_doors, s.views)
+    };
     format!(
-        "{} | {} | {} | {}",
+        "{} | {} | {} | {false_doors}",
         s.views,
         s.fully_visible,
         pct(s.detected_visible, s.fully_visible),
-        pct(s.false_doors, s.views)
     )
 }
 
@@ -630,6 +661,7 @@ mod tests {
             fully_visible: true,
             detected,
             false_door,
+            false_door_at_other_door: false,
             depth_error_m: if detected { 0.0 } else { f64::NAN },
             lateral_error_m: if detected { 0.0 } else { f64::NAN },
             angle_error_rad: if detected { 0.0 } else { f64::NAN },
@@ -638,6 +670,28 @@ mod tests {
             doors: Vec::new(),
             rejected: Vec::new(),
         }
+    }
+
+    #[test]
+    fn a_false_door_at_the_decoy_is_another_door_and_one_beside_it_is_not() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../deploy/worlds/decoy-same-wall-0.9.toml"
+        );
+        let world = World::load(path).unwrap();
+        let robot = Pose2::new(3.0, 2.5, 0.2);
+        let decoy = world.doors().iter().find(|d| !d.target).unwrap();
+        let at_decoy = robot.relative(&decoy.pose);
+        assert!(at_other_door(&world, robot, &at_decoy));
+        // A report 0.3 m along the wall from the decoy's centre is no door.
+        let beside = robot.relative(&Pose2::new(decoy.pose.x, decoy.pose.y - 0.3, 0.0));
+        assert!(!at_other_door(&world, robot, &beside));
+        // The target is not "another" door.
+        assert!(!at_other_door(
+            &world,
+            robot,
+            &robot.relative(&world.target().pose)
+        ));
     }
 
     #[test]
