@@ -91,12 +91,11 @@ fn the_detector_config_is_read_from_door_visions_own_file() {
         load_vision_config(Some(&shipped)).unwrap(),
         load_vision_config(None).unwrap()
     );
-    // A value in its [vision] table is the one the detector runs with.
+    // A value in the [vision] table of a door-vision config is the one the detector runs with.
     let dir = std::env::temp_dir().join(format!("vision-eval-config-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let edited = dir.join("door-vision.toml");
-    let text = std::fs::read_to_string(&shipped).unwrap();
-    let text = text.replace("covariance_scale = 1.25", "covariance_scale = 1.2");
+    let text = "frame_deadline_ms = 2000\n[vision]\ncovariance_scale = 1.2\n";
     std::fs::write(&edited, text).unwrap();
     assert_eq!(
         load_vision_config(Some(&edited)).unwrap().covariance_scale,
