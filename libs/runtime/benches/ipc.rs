@@ -7,6 +7,7 @@
 //! cargo bench -p runtime --bench ipc -- --fifo 40  # sender SCHED_FIFO 40, receiver 42
 //! cargo bench -p runtime --bench ipc -- --fifo 40 --cpus 1  # and both on CPU 1, as the robot's loop
 //! cargo bench -p runtime --bench ipc -- --fifo 40 --cpus 1 --wake-latency 0  # idle CPUs poll
+//! cargo bench -p runtime --bench ipc -- --fifo 40 --cpus 1 --wake-latency 0 --mlockall  # as the loop
 //! cargo bench -p runtime --bench ipc -- --slow-blocks 100  # 1000 samples each at 10 Hz (7 min)
 //! ```
 //! `cargo test -p runtime` runs the smoke mode too (this target has `test = true`, and only
@@ -680,8 +681,11 @@ fn print_table(results: &BTreeMap<(u32, Payload, Mech), Series>, took: Duration,
     let wake = std::env::var(runtime::realtime::ENV_WAKE_LATENCY)
         .map(|us| format!(", wake-up latency <= {us} us (best-effort)"))
         .unwrap_or_default();
+    let locked = std::env::var(runtime::realtime::ENV_MLOCKALL)
+        .map(|_| ", memory locked (best-effort)")
+        .unwrap_or_default();
     println!(
-        "\nIPC benchmark{}: two processes{fifo}{cpus}{wake}, {:.0} s; latency in microseconds (ping-pong: round trip)\n",
+        "\nIPC benchmark{}: two processes{fifo}{cpus}{wake}{locked}, {:.0} s; latency in microseconds (ping-pong: round trip)\n",
         if quick {
             " (quick smoke run: too few samples to mean anything)"
         } else {
@@ -908,6 +912,10 @@ fn main() -> ExitCode {
             cmd.env(var, value)
                 .env(runtime::realtime::ENV_MODE, "best-effort");
         }
+    }
+    if args.iter().any(|a| a == "--mlockall") {
+        cmd.env(runtime::realtime::ENV_MLOCKALL, "1")
+            .env(runtime::realtime::ENV_MODE, "best-effort");
     }
     let status = cmd
         .args(&args[1..])
