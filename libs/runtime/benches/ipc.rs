@@ -890,7 +890,7 @@ fn main() -> ExitCode {
     };
     if let Some(dir) = std::env::var_os(SENDER_ENV) {
         let mut plan = if quick { Plan::QUICK } else { Plan::FULL };
-        // More 10 Hz samples, for a p99 decided by more than its three worst.
+        // More 10 Hz samples: of the default 300, only three lie above the p99.
         if let Some(n) = flag("--slow-blocks") {
             plan.slow_blocks = n.parse().expect("--slow-blocks takes a count of blocks");
         }
