@@ -37,6 +37,8 @@ pub const MATCH_RADIUS_M: f64 = 0.2;
 pub const DISTANCE_M: (f64, f64) = (1.5, 8.0);
 /// Distance bands of the report.
 const BANDS: [(f64, f64); 3] = [(1.5, 3.0), (3.0, 5.0), (5.0, 8.0)];
+/// The issue's accuracy targets hold for views within this distance, m.
+const NEAR_M: f64 = 5.0;
 /// The detector's targets (issue #7), counted per world when several are evaluated: detection
 /// in this fraction of the fully visible views at least, median depth and lateral errors within
 /// 5 m at most these, false doors in this fraction of the views at most, and the mean NEES of
@@ -136,6 +138,11 @@ pub struct BandSummary {
     pub p90_lateral_error_m: f64,
     pub mean_nees: f64,
     pub median_nees: f64,
+}
+
+/// [`summarize`] of the views within [`NEAR_M`].
+fn summarize_near(records: &[ViewRecord]) -> BandSummary {
+    summarize(records.iter().filter(|r| r.distance_m < NEAR_M))
 }
 
 fn quantile(values: &mut [f64], q: f64) -> f64 {
@@ -471,10 +478,7 @@ pub fn table(records: &[ViewRecord]) -> String {
             )
         })
         .collect();
-    rows.push((
-        "within 5 m".into(),
-        summarize(records.iter().filter(|r| r.distance_m < 5.0)),
-    ));
+    rows.push(("within 5 m".into(), summarize_near(records)));
     rows.push(("all".into(), summarize(records)));
     for (name, s) in rows {
         out.push_str(&format!(
@@ -525,7 +529,7 @@ const WORLDS_HEADER: &str = "| world | views | fully visible | detected (visible
 /// One row of the several-worlds report: `name`'s views, the errors within 5 m.
 pub fn world_row(name: &str, records: &[ViewRecord]) -> String {
     let s = summarize(records);
-    let near = summarize(records.iter().filter(|r| r.distance_m < 5.0));
+    let near = summarize_near(records);
     format!(
         "| {name} | {} | {} / {} | {} | {} |\n",
         counts(&s),
@@ -539,10 +543,7 @@ pub fn world_row(name: &str, records: &[ViewRecord]) -> String {
 /// How many of `worlds` (each one's records) meet each target.
 pub fn targets_line(worlds: &[Vec<ViewRecord>]) -> String {
     let sums: Vec<BandSummary> = worlds.iter().map(summarize).collect();
-    let near: Vec<BandSummary> = worlds
-        .iter()
-        .map(|w| summarize(w.iter().filter(|r| r.distance_m < 5.0)))
-        .collect();
+    let near: Vec<BandSummary> = worlds.iter().map(|w| summarize_near(w)).collect();
     let count = |ok: &dyn Fn(&BandSummary) -> bool| sums.iter().filter(|s| ok(s)).count();
     // A world without the evidence (no fully visible view, nothing detected within 5 m: NaN)
     // does not meet the target.
