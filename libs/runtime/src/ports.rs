@@ -193,10 +193,21 @@ impl<T: Topic> Subscriber<T> {
         &self.listener
     }
 
-    /// The next valid sample, if any. Consumes pending notifications, so a WaitSet does not wake
-    /// again for what was already read.
+    /// The next valid sample, if any. Once none is left, it consumes the pending notifications,
+    /// so that a WaitSet does not wake again for what was already read, and looks once more, for
+    /// a sample sent before the notification it just consumed.
+    ///
+    /// Consuming is a syscall: done once the queue is empty, and not before every sample, it
+    /// stays out of the latency of the sample the wake-up was for.
     pub fn receive(&self) -> Result<Option<Received<T>>> {
+        if let Some(sample) = self.next_valid()? {
+            return Ok(Some(sample));
+        }
         let _ = self.listener.try_wait(|_| {});
+        self.next_valid()
+    }
+
+    fn next_valid(&self) -> Result<Option<Received<T>>> {
         loop {
             let sample = self.subscriber.receive().map_err(|e| Error::Receive {
                 service: self.service.clone(),

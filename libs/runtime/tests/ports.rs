@@ -2,7 +2,9 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use ipc_types::{Heartbeat, LidarScan, MotorCommand, ProcessState, Stage, Topic, TraceEvent};
+use ipc_types::{
+    Heartbeat, LidarScan, MotorCommand, Odometry, ProcessState, Stage, Topic, TraceEvent,
+};
 use runtime::{
     Context, Deadline, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once,
 };
@@ -48,6 +50,38 @@ fn subscriber_rejects_invalid_samples_without_crashing() {
     );
 }
 
+/// Once a subscriber has returned every sample, no notification is left pending: the WaitSet
+/// does not wake again for what was already read.
+#[test]
+fn reading_every_sample_leaves_no_wake_up_pending() {
+    let ctx = context("drained", None);
+    let mut publisher = Publisher::<Odometry>::new(&ctx).unwrap();
+    let subscriber = Subscriber::<Odometry>::new(&ctx).unwrap();
+    let waitset = ctx.waitset().unwrap();
+    let guard = waitset.attach_notification(subscriber.listener()).unwrap();
+    for x in [1.0, 2.0, 3.0] {
+        publisher.send(|o| o.v_mps = x).unwrap();
+    }
+    let mut woke = false;
+    wait_once(&waitset, Duration::from_secs(10), |id| {
+        woke |= id.has_event_from(&guard);
+    })
+    .unwrap();
+    assert!(woke);
+    let mut got = Vec::new();
+    while let Some(o) = subscriber.receive().unwrap() {
+        got.push(o.payload().v_mps);
+    }
+    assert_eq!(got, [1.0, 2.0, 3.0]);
+
+    let mut woke_again = false;
+    wait_once(&waitset, Duration::from_millis(200), |id| {
+        woke_again |= id.has_event_from(&guard);
+    })
+    .unwrap();
+    assert!(!woke_again, "a wake-up for samples already read");
+}
+
 /// A failing fill sends nothing.
 #[test]
 fn failed_fill_sends_nothing() {
@@ -87,6 +121,7 @@ fn an_input_taken_in_another_inputs_wake_up_meets_its_deadline() {
     assert!(woke_for_command);
     scans.send(|s| valid_scan(s, 2.0)).unwrap();
     assert!(command_in.receive().unwrap().is_some());
+    assert!(command_in.receive().unwrap().is_none());
     let taken_ns = clock::now_ns();
     assert!(scan_in.receive().unwrap().is_some());
     deadline.met(taken_ns);
