@@ -2,13 +2,13 @@
 //! Unix domain socket carrying postcard-serialized samples, between two processes, in one run.
 //!
 //! ```sh
-//! cargo bench -p runtime --bench ipc             # the full run (about 2.5 minutes), one table
+//! cargo bench -p runtime --bench ipc             # the full run (about 3 minutes), one table
 //! cargo bench -p runtime --bench ipc -- --quick  # a smoke run of a few seconds
 //! cargo bench -p runtime --bench ipc -- --fifo 40  # sender SCHED_FIFO 40, receiver 42
 //! cargo bench -p runtime --bench ipc -- --fifo 40 --cpus 1  # and both on CPU 1, as the robot's loop
 //! cargo bench -p runtime --bench ipc -- --fifo 40 --cpus 1 --wake-latency 0  # idle CPUs poll
 //! cargo bench -p runtime --bench ipc -- --fifo 40 --cpus 1 --wake-latency 0 --mlockall  # as the loop
-//! cargo bench -p runtime --bench ipc -- --slow-blocks 100  # 1000 samples each at 10 Hz (7 min)
+//! cargo bench -p runtime --bench ipc -- --slow-blocks 100  # 1000 samples each at 10 Hz (9 min)
 //! ```
 //! `cargo test -p runtime` runs the smoke mode too (this target has `test = true`, and only
 //! `cargo bench` passes `--bench`), so the benchmark cannot rot.
@@ -33,6 +33,9 @@
 //! - Blocks interleave A B A B (every mechanism and payload in turn, repeatedly), so the noise of
 //!   a shared machine hits all of them alike. The sender paces at 10 Hz or 1 kHz without
 //!   catch-up bursts.
+//! - Wake-up floor: the socket carries `t0` alone (8 bytes, no serialization) to a receiver
+//!   blocked in `read`. No mechanism that wakes its receiver delivers sooner, so below the table
+//!   the bench prints this floor's p99 next to the p99 that is 10 times below the socket's frame.
 //! - Ping-pong floor: a `MotorCommand` (304 bytes) there and back with both sides busy polling
 //!   (no wake-up); the round trip is reported.
 //!
@@ -70,6 +73,8 @@ enum Mech {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 enum Payload {
+    /// The send stamp alone (8 bytes, socket only): the wake-up floor of a blocking receiver.
+    Stamp,
     Scan,
     Frame,
     /// Ping-pong with busy polling.
@@ -100,6 +105,7 @@ impl Mech {
 impl Payload {
     fn name(self) -> &'static str {
         match self {
+            Payload::Stamp => "stamp only (the wake-up floor)",
             Payload::Scan => "LidarScan",
             Payload::Frame => "TrinocularFrame",
             Payload::Ping => "MotorCommand",
@@ -107,6 +113,7 @@ impl Payload {
     }
     fn code(self) -> &'static str {
         match self {
+            Payload::Stamp => "stamp",
             Payload::Scan => "scan",
             Payload::Frame => "frame",
             Payload::Ping => "ping",
@@ -114,6 +121,7 @@ impl Payload {
     }
     fn parse(s: &str) -> Payload {
         match s {
+            "stamp" => Payload::Stamp,
             "scan" => Payload::Scan,
             "frame" => Payload::Frame,
             _ => Payload::Ping,
@@ -133,7 +141,7 @@ struct Plan {
 }
 
 impl Plan {
-    /// 10 Hz: 30 blocks of 10 per mechanism and payload = 300 samples each, 120 s in all
+    /// 10 Hz: 30 blocks of 10 per mechanism and payload = 300 samples each, 150 s in all
     /// (with 60, the p99 was the maximum: one wake-up spike decided the ratio);
     /// 1 kHz: 10 blocks of 500 = 5000 samples each, about 20 s; ping-pong: 10 x 2000.
     const FULL: Plan = Plan {
@@ -468,6 +476,11 @@ impl Sender {
                 };
                 write_msg(&mut self.data, &msg, &mut self.buf) + 4
             }
+            (Mech::Uds, Payload::Stamp) => {
+                write_all_spin(&mut self.data, &clock::now_ns().to_le_bytes());
+                8
+            }
+            (Mech::Iox2, Payload::Stamp) => unreachable!("the wake-up floor is the socket's"),
             (_, Payload::Ping) => unreachable!("ping-pong has its own loop"),
         }
     }
@@ -626,13 +639,17 @@ fn run_sender(dir: &Path, plan: Plan, quick: bool) -> ExitCode {
         (1000.0, plan.fast_blocks, plan.fast_per_block),
     ] {
         for _ in 0..blocks {
-            for payload in [Payload::Scan, Payload::Frame] {
-                for mech in [Mech::Iox2, Mech::Uds] {
-                    let s = results
-                        .entry((hz as u32, payload, mech))
-                        .or_insert_with(Series::new);
-                    sender.send_block(mech, payload, hz, per_block, s);
-                }
+            for (mech, payload) in [
+                (Mech::Uds, Payload::Stamp),
+                (Mech::Iox2, Payload::Scan),
+                (Mech::Uds, Payload::Scan),
+                (Mech::Iox2, Payload::Frame),
+                (Mech::Uds, Payload::Frame),
+            ] {
+                let s = results
+                    .entry((hz as u32, payload, mech))
+                    .or_insert_with(Series::new);
+                sender.send_block(mech, payload, hz, per_block, s);
             }
         }
     }
@@ -720,7 +737,11 @@ fn print_table(results: &BTreeMap<(u32, Payload, Mech), Series>, took: Duration,
         let h = &s.latency;
         println!(
             "| {} | {} | {} | {rate} | {} | {} | {} | {} | {} | {} | {} | {ratio} |",
-            mech.name(),
+            if *payload == Payload::Stamp {
+                "uds"
+            } else {
+                mech.name()
+            },
             payload.name(),
             s.wire_bytes,
             h.len(),
@@ -731,6 +752,24 @@ fn print_table(results: &BTreeMap<(u32, Payload, Mech), Series>, took: Duration,
             us(h.max()),
             us(s.with_read.value_at_quantile(0.99)),
         );
+    }
+    // No blocking receiver gets its message sooner than the wake-up floor.
+    let p99 = |hz, payload, mech| {
+        results
+            .get(&(hz, payload, mech))
+            .map(|s: &Series| s.latency.value_at_quantile(0.99))
+    };
+    for hz in [10, 1000] {
+        if let (Some(floor), Some(frame)) = (
+            p99(hz, Payload::Stamp, Mech::Uds),
+            p99(hz, Payload::Frame, Mech::Uds),
+        ) {
+            println!(
+                "\n{hz} Hz: a wake-up alone has a p99 of {} us; a p99 10 times below the socket's frame means {} us or less",
+                us(floor),
+                us(frame / 10)
+            );
+        }
     }
 }
 
@@ -807,6 +846,18 @@ fn run_receiver(dir: &Path) -> ExitCode {
                     }
                 }
             }
+            (Mech::Uds, Payload::Stamp) => {
+                for _ in 0..n {
+                    let mut stamp = [0u8; 8];
+                    read_exact_spin(&mut data, &mut stamp);
+                    let t1 = clock::now_ns();
+                    let t0 = u64::from_le_bytes(stamp);
+                    lat.push(t1 - t0);
+                    read.push(t1 - t0);
+                    got += 1;
+                }
+            }
+            (Mech::Iox2, Payload::Stamp) => unreachable!("the wake-up floor is the socket's"),
             (Mech::Uds, Payload::Scan) => {
                 for _ in 0..n {
                     let bytes = read_msg(&mut data, &mut buf);
