@@ -34,8 +34,10 @@
 //!   a shared machine hits all of them alike. The sender paces at 10 Hz or 1 kHz without
 //!   catch-up bursts.
 //! - Wake-up floor: the socket carries `t0` alone (8 bytes, no serialization) to a receiver
-//!   blocked in `read`. No mechanism that wakes its receiver delivers sooner, so below the table
-//!   the bench prints this floor's p99 next to the p99 that is 10 times below the socket's frame.
+//!   blocked in `read`, which is what waking a process through a socket costs before any
+//!   payload. iceoryx2's event wakes its listener through a Unix datagram socket too (its
+//!   recommended event on Linux), so below the table the bench prints this floor's p99 next to
+//!   the p99 that is 10 times below the socket's frame.
 //! - Ping-pong floor: a `MotorCommand` (304 bytes) there and back with both sides busy polling
 //!   (no wake-up); the round trip is reported.
 //!
@@ -753,7 +755,7 @@ fn print_table(results: &BTreeMap<(u32, Payload, Mech), Series>, took: Duration,
             us(s.with_read.value_at_quantile(0.99)),
         );
     }
-    // No blocking receiver gets its message sooner than the wake-up floor.
+    // iceoryx2's listener is woken through a socket as well: it pays about this floor too.
     let p99 = |hz, payload, mech| {
         results
             .get(&(hz, payload, mech))
