@@ -198,7 +198,8 @@ impl<T: Topic> Subscriber<T> {
     /// a sample sent before the notification it just consumed.
     ///
     /// Consuming is a syscall: done once the queue is empty, and not before every sample, it
-    /// stays out of the latency of the sample the wake-up was for.
+    /// stays out of the latency of the sample the wake-up was for. So read until `None` (as
+    /// [`Self::latest`] does): a WaitSet wakes again at once for a caller that stops earlier.
     pub fn receive(&self) -> Result<Option<Received<T>>> {
         if let Some(sample) = self.next_valid()? {
             return Ok(Some(sample));
