@@ -8,7 +8,7 @@
 //! cargo bench -p runtime --bench ipc -- --fifo 40 --cpus 1  # and both on CPU 1, as the robot's loop
 //! cargo bench -p runtime --bench ipc -- --fifo 40 --cpus 1 --wake-latency 0  # idle CPUs poll
 //! cargo bench -p runtime --bench ipc -- --fifo 40 --cpus 1 --wake-latency 0 --mlockall  # as the loop
-//! cargo bench -p runtime --bench ipc -- --slow-blocks 100  # 1000 samples each at 10 Hz (9 min)
+//! cargo bench -p runtime --bench ipc -- --slow-blocks 100  # 1000 samples each at 10 Hz (8 min)
 //! ```
 //! `cargo test -p runtime` runs the smoke mode too (this target has `test = true`, and only
 //! `cargo bench` passes `--bench`), so the benchmark cannot rot.
@@ -143,7 +143,7 @@ struct Plan {
 }
 
 impl Plan {
-    /// 10 Hz: 30 blocks of 10 per mechanism and payload = 300 samples each, 150 s in all
+    /// 10 Hz: 30 blocks of 10 per mechanism and payload = 300 samples each, about 135 s in all
     /// (with 60, the p99 was the maximum: one wake-up spike decided the ratio);
     /// 1 kHz: 10 blocks of 500 = 5000 samples each, about 20 s; ping-pong: 10 x 2000.
     const FULL: Plan = Plan {
