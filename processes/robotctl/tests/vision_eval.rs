@@ -9,11 +9,21 @@
 //! random streams does not break the test, while a regression of the detector does.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use std::path::PathBuf;
-use std::process::Command;
+use std::path::{Path, PathBuf};
 
 fn world_path() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../deploy/worlds/paper-room.toml")
+    testkit::deploy("worlds/paper-room.toml")
+}
+
+/// `robotctl vision-eval --world WORLD --json JSON` with `extra` arguments; stdout once it passed.
+fn vision_eval(world: &Path, json: &Path, extra: &[&str]) -> String {
+    let (world, json) = (world.to_str().unwrap(), json.to_str().unwrap());
+    let mut args = vec!["vision-eval", "--world", world, "--json", json];
+    args.extend_from_slice(extra);
+    let out = testkit::run(env!("CARGO_BIN_EXE_robotctl"), &args);
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(out.status.success(), "{stdout}{}", testkit::stderr(&out));
+    stdout
 }
 
 #[test]
@@ -49,19 +59,7 @@ fn the_json_records_carry_the_documented_fields() {
     let dir = std::env::temp_dir().join(format!("vision-eval-json-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let json = dir.join("views.json");
-    let out = Command::new(env!("CARGO_BIN_EXE_robotctl"))
-        .args(["vision-eval", "--world"])
-        .arg(world_path())
-        .args(["--poses", "4", "--seed", "5", "--json"])
-        .arg(&json)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stdout = vision_eval(&world_path(), &json, &["--poses", "4", "--seed", "5"]);
     assert!(stdout.contains("| within 5 m |"), "{stdout}");
     let text = std::fs::read_to_string(&json).unwrap();
     let records: Vec<serde_json::Value> = text
@@ -121,19 +119,7 @@ fn a_folder_of_worlds_gives_a_row_each_the_pooled_figures_and_the_targets_met() 
         .unwrap();
     }
     let json = dir.join("views.json");
-    let out = Command::new(env!("CARGO_BIN_EXE_robotctl"))
-        .args(["vision-eval", "--world"])
-        .arg(&worlds)
-        .args(["--poses", "2", "--json"])
-        .arg(&json)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout}{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let stdout = vision_eval(&worlds, &json, &["--poses", "2"]);
     // Sorted by file name: lab-door before paper-room.
     let lab = stdout.find("| lab-door-0.85 | 2 |").expect(&stdout);
     let paper = stdout.find("| paper-room | 2 |").expect(&stdout);
