@@ -81,6 +81,17 @@ impl Drop for Proc {
     }
 }
 
+/// Writes an 8-bit binary PGM (`P5`), the format recorded camera triplets come in.
+pub fn write_pgm(path: &Path, width: usize, height: usize, pixel: impl Fn(usize, usize) -> u8) {
+    let mut bytes = format!("P5\n{width} {height}\n255\n").into_bytes();
+    bytes.extend(
+        (0..height)
+            .flat_map(|y| (0..width).map(move |x| (x, y)))
+            .map(|(x, y)| pixel(x, y)),
+    );
+    std::fs::write(path, bytes).unwrap_or_else(|e| panic!("writing {}: {e}", path.display()));
+}
+
 /// Runs `bin` with `args` to completion (without `RUST_LOG`, so only errors reach stderr).
 pub fn run(bin: &str, args: &[&str]) -> Output {
     Command::new(bin)

@@ -116,9 +116,8 @@ mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
 
-    fn write(path: &Path, w: u32, h: u32, value: u8) {
-        let img = image::GrayImage::from_pixel(w, h, image::Luma([value]));
-        img.save_with_format(path, image::ImageFormat::Pnm).unwrap();
+    fn write(path: &Path, w: usize, h: usize, value: u8) {
+        testkit::write_pgm(path, w, h, |_, _| value);
     }
 
     #[test]

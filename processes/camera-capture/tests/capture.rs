@@ -106,14 +106,12 @@ fn sim_source_splits_the_grabbed_frame_into_the_three_cameras() {
 fn pgm_source_replays_recorded_triplets() {
     let dir = tempfile::tempdir().unwrap();
     for c in 0..CAMERAS {
-        let img = image::GrayImage::from_fn(640, 480, |x, y| {
-            image::Luma([pixel((y * 640 + x) as usize, c, 3)])
-        });
-        img.save_with_format(
-            dir.path().join(format!("000001_{c}.pgm")),
-            image::ImageFormat::Pnm,
-        )
-        .unwrap();
+        testkit::write_pgm(
+            &dir.path().join(format!("000001_{c}.pgm")),
+            640,
+            480,
+            |x, y| pixel(y * 640 + x, c, 3),
+        );
     }
     let ns = unique_namespace("pgm");
     let ctx = Context::new(ns.clone(), "fixture", None, Shutdown::manual()).unwrap();

@@ -389,19 +389,23 @@ pub fn at_other_door(world: &World, robot: Pose2, reported: &Pose2) -> bool {
     })
 }
 
+/// Writes binary PGM (`P5`), which every image tool reads; the `image` crate's default PNM
+/// output is PAM (`P7`), which many do not.
 fn save_triplet(dir: &Path, index: usize, images: [&[u8]; 3], rig: &Rig) -> Result<()> {
+    use image::ImageEncoder as _;
+    use image::codecs::pnm::{PnmEncoder, PnmSubtype, SampleEncoding};
     for (c, (image, cam)) in images.iter().zip(&rig.cameras).enumerate() {
         let k = &cam.intrinsics;
         let path = dir.join(format!("{index:06}_{c}.pgm"));
-        image::save_buffer_with_format(
-            &path,
-            image,
-            k.width,
-            k.height,
-            image::ColorType::L8,
-            image::ImageFormat::Pnm,
-        )
-        .with_context(|| format!("writing {}", path.display()))?;
+        let write = || -> Result<()> {
+            let mut file = std::io::BufWriter::new(std::fs::File::create(&path)?);
+            PnmEncoder::new(&mut file)
+                .with_subtype(PnmSubtype::Graymap(SampleEncoding::Binary))
+                .write_image(image, k.width, k.height, image::ExtendedColorType::L8)?;
+            file.flush()?;
+            Ok(())
+        };
+        write().with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
 }

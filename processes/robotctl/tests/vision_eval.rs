@@ -55,6 +55,31 @@ fn paper_room_views_meet_the_detection_thresholds() {
 }
 
 #[test]
+fn saved_views_are_binary_pgm_triplets() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("views.json");
+    let views = dir.path().join("views");
+    let save = views.to_str().unwrap();
+    vision_eval(&world_path(), &json, &["--poses", "2", "--save", save]);
+    for name in ["000000", "000001"] {
+        for c in 0..3 {
+            let path = views.join(format!("{name}_{c}.pgm"));
+            let bytes = std::fs::read(&path).unwrap();
+            let header: Vec<&[u8]> = bytes.split(u8::is_ascii_whitespace).take(4).collect();
+            assert_eq!(
+                header,
+                [&b"P5"[..], b"640", b"480", b"255"],
+                "{}",
+                path.display()
+            );
+            let image = image::load_from_memory(&bytes).unwrap();
+            assert_eq!((image.width(), image.height()), (640, 480));
+            assert_eq!(image.color(), image::ColorType::L8);
+        }
+    }
+}
+
+#[test]
 fn the_json_records_carry_the_documented_fields() {
     let dir = std::env::temp_dir().join(format!("vision-eval-json-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
