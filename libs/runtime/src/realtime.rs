@@ -296,7 +296,10 @@ pub fn apply(settings: &Settings) -> Result<(), Error> {
 }
 
 fn set_affinity(cpus: &[usize]) -> Result<(), String> {
-    let want = cpu_list(cpus);
+    // In ascending order, as the kernel's answer is read back (a manifest may list `[1, 0]`).
+    let mut sorted = cpus.to_vec();
+    sorted.sort_unstable();
+    let want = cpu_list(&sorted);
     let mut set = CpuSet::new();
     for &cpu in cpus {
         set.set(cpu)
@@ -541,6 +544,21 @@ mod tests {
             ..Default::default()
         };
         assert!(s.validate().unwrap_err().contains("out of range 1..99"));
+    }
+
+    /// The kernel reports the pinning in ascending order; one listed otherwise is the same.
+    #[test]
+    fn cpus_listed_out_of_order_are_the_same_pinning() {
+        let allowed = allowed_cpus().unwrap();
+        let mut cpus: Vec<usize> = allowed.split(',').map(|c| c.parse().unwrap()).collect();
+        cpus.reverse();
+        // On this test's own thread: affinity is per thread, so no other test is moved.
+        std::thread::spawn(move || {
+            set_affinity(&cpus).unwrap();
+            assert_eq!(allowed_cpus().unwrap(), allowed);
+        })
+        .join()
+        .unwrap();
     }
 
     #[test]
