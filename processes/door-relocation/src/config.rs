@@ -106,9 +106,9 @@ impl Config {
             "must be at most 60000",
         )?;
         require(
-            self.max_observation_age_ms > 0,
+            (1..=60_000).contains(&self.max_observation_age_ms),
             "max_observation_age_ms",
-            "must be > 0",
+            "must be 1 to 60000",
         )?;
         require(
             (1..=10).contains(&self.confirm_observations),
@@ -116,9 +116,9 @@ impl Config {
             "must be 1 to 10",
         )?;
         require(
-            self.max_planar_age_ms > 0,
+            (1..=60_000).contains(&self.max_planar_age_ms),
             "max_planar_age_ms",
-            "must be > 0",
+            "must be 1 to 60000",
         )?;
         require(
             self.max_odometry_jump_m.is_finite() && self.max_odometry_jump_m > 0.0,

@@ -504,6 +504,12 @@ fn check_config_accepts_the_deploy_file_and_rejects_bad_ones() {
         ("[relocation]\ngate_probability = 0.5\n", "gate_probability"),
         ("save_perod_ms = 3\n", "unknown field"),
         ("odometry_deadline_ms = 0\n", "odometry_deadline_ms"),
+        // Milliseconds times 10^6 must not overflow the nanosecond clock.
+        (
+            "max_observation_age_ms = 9000000000000000000\n",
+            "max_observation_age_ms",
+        ),
+        ("max_planar_age_ms = 60001\n", "max_planar_age_ms"),
     ] {
         testkit::bad_config_is_one_line(bin, text, &[needle, "bad.toml"]);
     }
