@@ -20,7 +20,7 @@ pub struct EchoArgs {
     #[arg(long, conflicts_with = "json")]
     pub quiet: bool,
     /// Give up (exit 1) when no sample arrived for this many seconds.
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", value_parser = crate::seconds)]
     pub timeout: Option<f64>,
 }
 
@@ -37,11 +37,7 @@ fn echo<T: Topic + ToJson>(ctx: &Context, args: &EchoArgs) -> Result<()> {
             ctx.namespace()
         );
     }
-    let timeout = match args.timeout {
-        Some(s) if s.is_finite() && s > 0.0 => Some(Duration::from_secs_f64(s)),
-        Some(s) => bail!("--timeout must be a positive number of seconds, not {s}"),
-        None => None,
-    };
+    let timeout = args.timeout.map(Duration::from_secs_f64);
     let sub = Subscriber::<T>::new(ctx)?;
     let waitset = ctx.waitset()?;
     let _guard = waitset

@@ -37,7 +37,7 @@ pub const PERIOD_NS: u64 = 100_000_000;
 #[derive(Debug, clap::Args)]
 pub struct LatencyArgs {
     /// Seconds to measure.
-    #[arg(long, default_value_t = 30.0, value_name = "SECONDS")]
+    #[arg(long, default_value_t = 30.0, value_name = "SECONDS", value_parser = crate::seconds)]
     pub duration: f64,
     /// Write the report as JSON here.
     #[arg(long, value_name = "FILE")]
@@ -588,9 +588,6 @@ impl Perfetto {
 }
 
 pub fn run(ctx: &Context, args: &LatencyArgs) -> Result<()> {
-    if !(args.duration.is_finite() && args.duration > 0.0) {
-        bail!("--duration must be a positive number of seconds");
-    }
     let applied = Subscriber::<AppliedCommand>::new(ctx)?;
     let estimates = Subscriber::<DoorEstimate>::new(ctx)?;
     let beats = Subscriber::<Heartbeat>::new(ctx)?;

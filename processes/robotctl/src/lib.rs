@@ -28,6 +28,21 @@ pub mod vision_eval;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 use runtime::CommonArgs;
+use std::time::Duration;
+
+/// Parses a `SECONDS` argument: a positive number that a [`Duration`] can hold, so that every
+/// later conversion is safe (clap reports a bad value as a usage error, exit 2).
+pub fn seconds(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("expected a number of seconds, not {s:?}"))?;
+    match Duration::try_from_secs_f64(v) {
+        Ok(d) if !d.is_zero() => Ok(v),
+        Err(_) if v > 0.0 => Err(format!("{s} seconds is more than a duration can hold")),
+        _ => Err(format!("expected a positive number of seconds, not {s}")),
+    }
+}
 
 #[derive(Debug, Parser)]
 #[command(
@@ -132,4 +147,25 @@ macro_rules! with_topic {
             $unknown
         }
     }};
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn seconds_are_positive_and_fit_a_duration() {
+        assert_eq!(super::seconds("2.5"), Ok(2.5));
+        assert_eq!(super::seconds("1e-3"), Ok(1e-3));
+        for (bad, why) in [
+            ("0", "positive"),
+            ("-1", "positive"),
+            ("1e-300", "positive"),
+            ("nan", "positive"),
+            ("inf", "more than a duration"),
+            ("1e20", "more than a duration"),
+            ("ten", "a number of seconds"),
+        ] {
+            let e = super::seconds(bad).unwrap_err();
+            assert!(e.contains(why), "{bad}: {e}");
+        }
+    }
 }

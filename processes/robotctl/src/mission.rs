@@ -18,13 +18,13 @@ use std::time::{Duration, Instant};
 #[derive(Debug, clap::Args)]
 pub struct MissionArgs {
     /// Give up (failure) after this many seconds.
-    #[arg(long, default_value_t = 180.0, value_name = "SECONDS")]
+    #[arg(long, default_value_t = 180.0, value_name = "SECONDS", value_parser = crate::seconds)]
     pub timeout: f64,
     /// Write the summary as JSON here.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
     /// Seconds between two progress lines.
-    #[arg(long, default_value_t = 5.0, value_name = "SECONDS")]
+    #[arg(long, default_value_t = 5.0, value_name = "SECONDS", value_parser = crate::seconds)]
     pub progress: f64,
 }
 
@@ -52,9 +52,6 @@ fn pose2(p: &Pose) -> Pose2 {
 }
 
 pub fn run(ctx: &Context, args: &MissionArgs) -> Result<()> {
-    if !(args.timeout.is_finite() && args.timeout > 0.0) {
-        bail!("--timeout must be a positive number of seconds");
-    }
     let truth = Subscriber::<GroundTruth>::new(ctx)?;
     let estimates = Subscriber::<DoorEstimate>::new(ctx)?;
     let commands = Subscriber::<MotorCommand>::new(ctx)?;

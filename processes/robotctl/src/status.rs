@@ -16,7 +16,7 @@ pub struct StatusArgs {
     #[arg(long)]
     pub json: bool,
     /// Give up when the supervisor does not answer within this many seconds.
-    #[arg(long, value_name = "SECONDS", default_value_t = 2.0)]
+    #[arg(long, value_name = "SECONDS", default_value_t = 2.0, value_parser = crate::seconds)]
     pub timeout: f64,
 }
 
@@ -25,16 +25,8 @@ pub struct RestartArgs {
     /// The process to restart, as `robotctl status` names it.
     pub name: String,
     /// Give up when the new instance is not running within this many seconds.
-    #[arg(long, value_name = "SECONDS", default_value_t = 10.0)]
+    #[arg(long, value_name = "SECONDS", default_value_t = 10.0, value_parser = crate::seconds)]
     pub timeout: f64,
-}
-
-fn seconds(s: f64) -> Result<Duration> {
-    if s.is_finite() && s > 0.0 {
-        Ok(Duration::from_secs_f64(s))
-    } else {
-        bail!("--timeout must be a positive number of seconds, not {s}")
-    }
 }
 
 /// Sends one request and waits for the answer.
@@ -131,7 +123,11 @@ pub fn entry_json(e: &ProcessEntry) -> Value {
 }
 
 pub fn status(ctx: &Context, args: &StatusArgs) -> Result<()> {
-    let r = request(ctx, SupervisorRequest::status(), seconds(args.timeout)?)?;
+    let r = request(
+        ctx,
+        SupervisorRequest::status(),
+        Duration::from_secs_f64(args.timeout),
+    )?;
     if !r.is_ok() {
         bail!("supervisor: {}", r.message_text());
     }
@@ -185,7 +181,7 @@ pub fn status(ctx: &Context, args: &StatusArgs) -> Result<()> {
 
 /// Asks for the restart, then waits until a new instance of the process is running.
 pub fn restart(ctx: &Context, args: &RestartArgs) -> Result<()> {
-    let timeout = seconds(args.timeout)?;
+    let timeout = Duration::from_secs_f64(args.timeout);
     let ack = request(ctx, SupervisorRequest::restart(&args.name), timeout)?;
     if !ack.is_ok() {
         bail!("supervisor refused: {}", ack.message_text());
