@@ -2,6 +2,7 @@
 //! `deny_unknown_fields`, then the crate's own `validate()` with no I/O. Errors name the file.
 
 use geometry::camera::{Rig, RigConfig};
+use ipc_types::{IMAGE_HEIGHT, IMAGE_WIDTH};
 use serde::de::DeserializeOwned;
 use std::path::{Path, PathBuf};
 
@@ -37,17 +38,29 @@ pub fn parse<T: DeserializeOwned>(text: &str, path: &Path) -> Result<T, ConfigEr
 }
 
 /// The camera rig of `path` (deploy/config/cameras.toml), or the shipped rig
-/// ([`RigConfig::standard`]) without one; validated. Every process that renders or reconstructs
-/// images loads it here, so they all read the rig the same way.
+/// ([`RigConfig::standard`]) without one; validated, and every camera's images the size a
+/// `TrinocularFrame` carries. Every process that renders or reconstructs images loads it here,
+/// so they all read the rig the same way.
 pub fn load_rig(path: Option<&Path>) -> Result<Rig, ConfigError> {
     let cfg: RigConfig = match path {
         Some(p) => load(p)?,
         None => RigConfig::standard(),
     };
-    cfg.validate().map_err(|e| ConfigError::Invalid {
+    let invalid = |reason: String| ConfigError::Invalid {
         path: path.map_or_else(|| PathBuf::from("<standard rig>"), Path::to_owned),
-        reason: e.to_string(),
-    })
+        reason,
+    };
+    let rig = cfg.validate().map_err(|e| invalid(e.to_string()))?;
+    for (i, cam) in rig.cameras.iter().enumerate() {
+        let k = &cam.intrinsics;
+        if (k.width as usize, k.height as usize) != (IMAGE_WIDTH, IMAGE_HEIGHT) {
+            return Err(invalid(format!(
+                "camera {i}: {}x{} images, but a TrinocularFrame carries {IMAGE_WIDTH}x{IMAGE_HEIGHT}",
+                k.width, k.height
+            )));
+        }
+    }
+    Ok(rig)
 }
 
 /// Loads `path` if given, else the defaults; then validates with `validate`.
@@ -107,5 +120,27 @@ mod tests {
             .to_string();
         assert!(e.contains("missing.toml"), "{e}");
         assert!(load_validated(None, check).is_err());
+    }
+
+    /// A rig whose images are not the frame's size is refused at start, not at the first frame.
+    #[test]
+    fn a_rig_must_match_the_frame_size() {
+        assert!(load_rig(None).is_ok());
+        let shipped = std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/config/cameras.toml"),
+        )
+        .unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("cameras.toml");
+        std::fs::write(&p, &shipped).unwrap();
+        assert!(load_rig(Some(&p)).is_ok());
+        let small = shipped.replacen("width = 640, height = 480", "width = 320, height = 240", 1);
+        assert_ne!(small, shipped);
+        std::fs::write(&p, small).unwrap();
+        let e = load_rig(Some(&p)).unwrap_err().to_string();
+        assert!(
+            e.contains("cameras.toml") && e.contains("camera 0: 320x240") && e.contains("640x480"),
+            "{e}"
+        );
     }
 }
