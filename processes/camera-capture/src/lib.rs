@@ -16,8 +16,9 @@
 //!   unreadable triplet is skipped, counted (`bad_input`) and logged with the file and reason.
 //! - `v4l2:DEV`: a real RGB frame grabber. Not built in this version: no maintained V4L2 crate
 //!   builds here without libclang and the kernel headers, and it could not be tested without a
-//!   grabber. The process says so and exits 2; the channel split it would use is
-//!   [`ipc_types::split_channels`], shared with `sim` and unit-tested there.
+//!   grabber. `--source v4l2:DEV` is refused as a usage error (exit 2, `--check-config` too);
+//!   the channel split it would use is [`ipc_types::split_channels`], shared with `sim` and
+//!   unit-tested there.
 //!
 //! No frame (the grabber stopped): nothing is published, the ticks without a frame are counted
 //! (`no_frame`) and the heartbeat says degraded; door-vision then simply sees no new frame.
@@ -46,7 +47,6 @@ pub const PROCESS: &str = "camera-capture";
 pub enum Source {
     Sim,
     Pgm(PathBuf),
-    V4l2(PathBuf),
 }
 
 impl FromStr for Source {
@@ -63,10 +63,11 @@ impl FromStr for Source {
         match s.split_once(':') {
             None if s == "sim" => Ok(Source::Sim),
             Some(("pgm", p)) => path(p, "pgm").map(Source::Pgm),
-            Some(("v4l2", p)) => path(p, "v4l2").map(Source::V4l2),
-            _ => Err(format!(
-                "unknown source `{s}`: expected sim, pgm:DIR or v4l2:DEV"
+            Some(("v4l2", _)) => Err(format!(
+                "{s}: V4L2 capture is not built in this version (see the README); record frames \
+                 as PGM triplets and use pgm:DIR"
             )),
+            _ => Err(format!("unknown source `{s}`: expected sim or pgm:DIR")),
         }
     }
 }
@@ -159,11 +160,6 @@ pub fn run(
         Source::Pgm(dir) => Opened::Pgm(
             PgmTriplets::open(dir, cfg.pgm_loop)
                 .with_context(|| format!("opening pgm source {}", dir.display()))?,
-        ),
-        Source::V4l2(dev) => anyhow::bail!(
-            "v4l2:{}: V4L2 capture is not built in this version (see the README); \
-             record frames as PGM triplets and use pgm:DIR",
-            dev.display()
         ),
     };
     let mut frames = Publisher::<TrinocularFrame>::new(&ctx)?;
@@ -297,9 +293,11 @@ mod tests {
             "pgm:/data/run1".parse::<Source>().unwrap(),
             Source::Pgm("/data/run1".into())
         );
-        assert_eq!(
-            "v4l2:/dev/video0".parse::<Source>().unwrap(),
-            Source::V4l2("/dev/video0".into())
+        assert!(
+            "v4l2:/dev/video0"
+                .parse::<Source>()
+                .unwrap_err()
+                .contains("not built in this version")
         );
         assert!(
             "pgm:"

@@ -8,8 +8,9 @@ use std::process::ExitCode;
 #[derive(Debug, clap::Parser)]
 #[command(name = "camera-capture", version, about)]
 struct Cli {
-    /// Where frames come from: `sim` (robot-sim's frame grabber), `pgm:DIR` (recorded triplets
-    /// NAME_0.pgm, NAME_1.pgm, NAME_2.pgm, in name order) or `v4l2:DEV` (a real RGB grabber).
+    /// Where frames come from: `sim` (robot-sim's frame grabber) or `pgm:DIR` (recorded triplets
+    /// NAME_0.pgm, NAME_1.pgm, NAME_2.pgm, in name order). `v4l2:DEV`, a real RGB frame grabber,
+    /// is not built in this version (see the README).
     #[arg(long, value_name = "SOURCE", required_unless_present = "check_config")]
     source: Option<camera_capture::Source>,
     #[command(flatten)]

@@ -154,7 +154,7 @@ fn unusable_sources_and_configs_fail_at_start_with_one_line() {
         ),
         (
             vec!["--source".into(), "v4l2:/dev/video0".into()],
-            1,
+            2,
             "not built",
         ),
         (vec!["--source".into(), "usb".into()], 2, "unknown source"),
