@@ -113,6 +113,12 @@ const VERIFY_MODEL_SIGMA_PX: f64 = 0.25;
 /// residual above one sigma counted; detection unchanged but for one view of pillar-hall.
 const EXCESS_CHI2_1: f64 = 3.841;
 
+/// How many direction bins either side of a direction's own can hold a direction within
+/// `angle_deg` of it.
+fn bin_reach(angle_deg: f64) -> usize {
+    (angle_deg / (360.0 / ANGLE_BINS as f64)).ceil() as usize
+}
+
 fn angle_bin(d: &Vector2<f64>) -> usize {
     let a = d.y.atan2(d.x).rem_euclid(std::f64::consts::TAU);
     ((a / std::f64::consts::TAU * ANGLE_BINS as f64) as usize).min(ANGLE_BINS - 1)
@@ -485,9 +491,10 @@ impl TrinocularMatcher {
         }
         let u = (q1 - q0) / len;
         let bin = angle_bin(&u);
+        let reach = bin_reach(self.cfg.verify_angle_deg);
         let mut best: Option<(f64, usize)> = None;
-        for db in [ANGLE_BINS - 1, 0, 1] {
-            for &ic in &self.bins[k][(bin + db) % ANGLE_BINS] {
+        for db in 0..=2 * reach {
+            for &ic in &self.bins[k][(bin + ANGLE_BINS - reach + db) % ANGLE_BINS] {
                 let c = &segs[ic as usize];
                 if c.direction.dot(&u) < cos_verify {
                     continue;
@@ -728,4 +735,29 @@ pub fn triangulate_pair(
         pair: [x, y],
         verify_residual_px: 0.0,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every direction within `verify_angle_deg` of another lies in the bins `verify` searches
+    /// (up to the 45 degrees the config allows, not only the 10 of the neighbouring bins).
+    #[test]
+    fn the_searched_bins_hold_every_direction_within_the_verify_angle() {
+        let dir = |deg: f64| Vector2::new(deg.to_radians().cos(), deg.to_radians().sin());
+        for angle in [1.0, 3.0, 9.9, 10.0, 12.0, 25.0, 44.9] {
+            let reach = bin_reach(angle) as i64;
+            for step in 0..3600 {
+                let theta = step as f64 * 0.1 + 0.05;
+                let own = angle_bin(&dir(theta)) as i64;
+                for off in [-angle, -0.5 * angle, 0.5 * angle, angle] {
+                    let other = angle_bin(&dir(theta + off)) as i64;
+                    let d = (other - own).rem_euclid(ANGLE_BINS as i64);
+                    let d = d.min(ANGLE_BINS as i64 - d);
+                    assert!(d <= reach, "{angle} deg at {theta}: bin {other} vs {own}");
+                }
+            }
+        }
+    }
 }
