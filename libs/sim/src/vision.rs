@@ -1,6 +1,7 @@
-//! The vision error model, standing in for the trinocular door detector until it exists: the
-//! observed door pose is the true one plus Gaussian noise with the paper's magnitudes, and `P0`
-//! is that noise's covariance in the robot frame.
+//! The vision error model behind robot-sim's door hint (`DoorSource::Model`), the alternative
+//! to the trinocular detector that the default manifests no longer use: the observed door pose
+//! is the true one plus Gaussian noise with the paper's magnitudes, and `P0` is that noise's
+//! covariance in the robot frame.
 
 use crate::config::CameraConfig;
 use geometry::{Matrix3, Pose2, wrap_angle};

@@ -55,8 +55,9 @@ pub struct VisionConfig {
     /// 1.35 when the line fits' variance had none of the skew and lean terms; with 1.35, 18 and
     /// 19 worlds (seeds 1 and 2) were within 2-4.
     pub covariance_scale: f64,
-    /// Probability of every Mahalanobis gate (default 0.99; 0.90, 0.95, 0.99 or 0.999, the
-    /// levels `geometry::chi2` tabulates).
+    /// Probability of the door pattern's Mahalanobis gates (default 0.99; 0.90, 0.95, 0.99 or
+    /// 0.999, the levels `geometry::chi2` tabulates). The matcher's third-camera consistency
+    /// gate stays at 0.99 whatever this is: it was tuned with vision-eval at that level.
     pub gate_probability: f64,
     pub segments: SegmentConfig,
     pub matching: MatchingConfig,
@@ -178,8 +179,9 @@ pub struct DoorConfig {
     /// Image segments shorter than this on the door plane are neither lintels nor bottoms
     /// (default 0.15 m).
     pub min_horizontal_length_m: f64,
-    /// How far from vertical (or horizontal) a real door frame may be, one sigma: added to the
-    /// reconstruction covariance in the Mahalanobis tests (default 0.5 deg).
+    /// How far from vertical a real jamb may be, one sigma: added to the reconstruction
+    /// covariance in the jambs' verticality test (default 0.5 deg). Lintels and bottoms have
+    /// only the hard limit `max_tilt_deg`.
     pub tilt_sigma_deg: f64,
     /// Hard limit on the tilt of jambs, and of lintels and bottoms on the door plane (default
     /// 6 deg).

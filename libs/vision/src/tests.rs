@@ -462,7 +462,8 @@ fn wrong_image_sizes_are_errors() {
 }
 
 /// `cargo test -p vision --release -- --ignored --nocapture evaluation`: accuracy and NEES of
-/// `P0` over rendered doors (the figures quoted in lib.rs).
+/// `P0` over 60 synthetic `DoorScene`s, printed (a quick look while working on the detector;
+/// the figures in lib.rs and the notes come from `robotctl vision-eval` on the renderer).
 #[test]
 #[ignore]
 fn evaluation() {
