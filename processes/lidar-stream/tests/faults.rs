@@ -193,16 +193,15 @@ fn a_hung_and_a_babbling_laser_are_given_up_and_resumed() {
             recovery_s < 2.0,
             "{name}: data flowed again only {recovery_s:.3} s after the device recovered"
         );
+        // Each fault takes its own path: a silent device the read timeout, garbage the count
+        // of bad frames in a row (ten arrive within one scan's bytes, long before the timeout).
         let expect = if mode == HUNG {
-            "no reply"
+            "no scan"
         } else {
-            "bad frames"
+            "bad frames in a row"
         };
         let reasons = hb.reason_text();
-        assert!(
-            reasons.contains(expect) || reasons.contains("no scan"),
-            "{name}: reason {reasons:?}"
-        );
+        assert!(reasons.contains(expect), "{name}: reason {reasons:?}");
     }
     assert!(counter(&heartbeat_of(&health, lidar_stream::PROCESS), "bad_frames") > 0);
 }
