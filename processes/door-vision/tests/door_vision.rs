@@ -13,8 +13,8 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use geometry::Pose2;
 use geometry::camera::RigConfig;
+use geometry::{Matrix3, Pose2, Vector3, wrap_angle};
 use ipc_types::*;
 use runtime::{Namespace, Publisher, Subscriber, clock, topic_ports};
 use std::process::{Command, Stdio};
@@ -99,6 +99,20 @@ fn frames_give_the_door_or_none() {
     let err =
         ((o.door_in_robot.x_m - truth.x).powi(2) + (o.door_in_robot.y_m - truth.y).powi(2)).sqrt();
     assert!(err < 0.15, "door at {:?}, truth {truth:?}", o.door_in_robot);
+    let e = Vector3::new(
+        o.door_in_robot.x_m - truth.x,
+        o.door_in_robot.y_m - truth.y,
+        wrap_angle(o.door_in_robot.theta_rad - truth.theta),
+    );
+    assert!(
+        e.z.abs() < 0.05,
+        "door normal {:?}, truth {truth:?}",
+        o.door_in_robot
+    );
+    // P0 covers the error: chi-square, 3 dof, 0.999 (vision-eval's mean NEES is about 3).
+    let p0 = Matrix3::from_row_slice(&o.covariance);
+    let nees = (e.transpose() * p0.try_inverse().unwrap() * e)[0];
+    assert!(nees < 16.27, "NEES {nees:.1}: error {e:?}, P0 {p0:?}");
     assert!(
         (o.width_m - world.target().width).abs() < 0.1,
         "width {}",
