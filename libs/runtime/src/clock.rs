@@ -4,8 +4,9 @@ use nix::time::{ClockId, clock_gettime};
 
 /// Now, in `CLOCK_MONOTONIC` nanoseconds.
 pub fn now_ns() -> u64 {
-    // clock_gettime(CLOCK_MONOTONIC) cannot fail on Linux for a valid clock id; should it ever,
-    // 0 makes every deadline look missed, which stops the robot: the safe side.
+    // clock_gettime(CLOCK_MONOTONIC) cannot fail on Linux: its errors are an invalid clock id
+    // or pointer, neither possible here. The 0 is only there to avoid a panic path; no caller
+    // gives it a meaning.
     clock_gettime(ClockId::CLOCK_MONOTONIC)
         .map(|t| t.tv_sec() as u64 * 1_000_000_000 + t.tv_nsec() as u64)
         .unwrap_or(0)

@@ -35,9 +35,10 @@ impl Health {
         })
     }
 
-    /// Marks the process ready: `READY=1` to systemd, and a `running` heartbeat at once.
+    /// Marks the process ready: `READY=1` to systemd, and a `running` heartbeat at once, with
+    /// no reason (what degraded the start, e.g. "connecting", is over).
     pub fn ready(&mut self) -> Result<()> {
-        self.state = ProcessState::Running;
+        self.set_state(ProcessState::Running, "");
         systemd::notify_ready();
         self.beat()
     }

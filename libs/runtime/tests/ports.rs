@@ -144,7 +144,8 @@ fn an_input_taken_in_another_inputs_wake_up_meets_its_deadline() {
     }
 }
 
-/// The heartbeat carries the process's name, state, counters and reason.
+/// The heartbeat carries the process's name, state, counters and reason; ready clears the
+/// reason of a degraded start.
 #[test]
 fn heartbeat_reports_state_and_counters() {
     let ctx = context("health", None);
@@ -161,7 +162,12 @@ fn heartbeat_reports_state_and_counters() {
     assert_eq!(hb.process_name(), "health");
     assert_eq!(hb.pid, std::process::id());
     assert_eq!(hb.state(), Some(ProcessState::Running));
+    assert_eq!(hb.reason_text(), "");
     let counters: Vec<_> = hb.counters().collect();
     assert!(counters.contains(&("bad_frames".into(), 3)));
     assert!(counters.contains(&("missed_deadlines".into(), 1)));
+    health.stopping("SIGTERM").unwrap();
+    let hb = beats.latest().unwrap().expect("a stopping heartbeat");
+    assert_eq!(hb.payload().state(), Some(ProcessState::Stopping));
+    assert_eq!(hb.payload().reason_text(), "SIGTERM");
 }

@@ -35,9 +35,10 @@
 //! resumed.
 //!
 //! Missed deadline (no odometry for `odometry_deadline_ms`): counted (`missed_deadlines`),
-//! heartbeat degraded, and nothing is published, so the navigator's deadline on
-//! `door/estimate` stops the robot. Invalid samples are dropped by the subscribers, logged and
-//! counted as `bad_input`.
+//! heartbeat degraded, and nothing is published: the navigator stops the robot once its newest
+//! estimate is more than its `max_estimate_age_ms` older than the scan it steers by (checked at
+//! every scan). Invalid samples are dropped by the subscribers, logged and counted as
+//! `bad_input`.
 #![forbid(unsafe_code)]
 
 pub mod config;
