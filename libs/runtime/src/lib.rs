@@ -30,6 +30,7 @@ mod health;
 pub mod logging;
 mod namespace;
 mod ports;
+pub mod poses;
 pub mod process;
 pub mod realtime;
 pub mod serial;

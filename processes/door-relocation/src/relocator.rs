@@ -6,6 +6,7 @@ use geometry::{Matrix3, Pose2};
 use ipc_types::{DoorEstimate, DoorObservation, DoorSource, PlanarScan, Pose};
 use laser::{Beam, HoleDetector};
 use relocation::{DoorMeasurement, DoorTracker, EkfError, Flank, TrackerState};
+use runtime::poses::{pose, pose2};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
@@ -126,14 +127,6 @@ struct Candidate {
 /// The base's top speed (DESIGN.md section 5: 1 m/s), bounding how far the odometry can move
 /// between two samples.
 pub const MAX_SPEED_MPS: f64 = 1.0;
-
-fn pose2(p: &Pose) -> Pose2 {
-    Pose2::new(p.x_m, p.y_m, p.theta_rad)
-}
-
-fn pose(p: &Pose2) -> Pose {
-    Pose::new(p.x, p.y, p.theta)
-}
 
 /// `m` measured in a frame `t` (expressed in the current robot frame), in the current frame:
 /// `z' = t (+) z`, `R' = J R J^T` with `J = J2+(t)`. The uncertainty of `t` itself (odometry over

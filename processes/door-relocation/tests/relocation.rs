@@ -22,6 +22,7 @@
 use geometry::{Pose2, Vector2};
 use ipc_types::*;
 use rand_distr::{Distribution, Normal};
+use runtime::poses::pose2;
 use runtime::{Context, Namespace, Publisher, Shutdown, Subscriber, clock, topic_ports};
 use sim::{Sim, SimConfig, World};
 use std::path::{Path, PathBuf};
@@ -66,10 +67,6 @@ fn wait_ready(ctx: &Context) {
             && subscribed::<PlanarScan>(ctx)
             && subscribed::<DoorObservation>(ctx)
     });
-}
-
-fn p2(p: &Pose) -> Pose2 {
-    Pose2::new(p.x_m, p.y_m, p.theta_rad)
 }
 
 /// The test's stand-ins for motor-command, scan-correction and door-vision around a simulator.
@@ -273,7 +270,7 @@ impl Rig {
 }
 
 fn door_error(c: &Cycle) -> f64 {
-    (p2(&c.estimate.door_in_robot).position() - c.door_truth.position()).norm()
+    (pose2(&c.estimate.door_in_robot).position() - c.door_truth.position()).norm()
 }
 
 /// Runs the whole approach; returns every cycle.
@@ -327,7 +324,7 @@ fn relocation_pulls_the_estimate_onto_the_door_and_no_relocation_does_not() {
         for c in run {
             check_trace(c);
             assert!(c.estimate.validate().is_ok());
-            assert_eq!(p2(&c.estimate.robot_in_odom), c.odom_pose);
+            assert_eq!(pose2(&c.estimate.robot_in_odom), c.odom_pose);
         }
         // the vision fix is taken at the end of cycle 1: cycle 1's estimate has no door yet
         assert_eq!(run[0].estimate.status(), Some(DoorStatus::Unknown));
@@ -395,8 +392,8 @@ fn restart_after_sigkill_continues_the_estimate() {
     // what a process that never died would have: the last estimate, predicted through the
     // odometry increment from its pose to the new one
     let u = before.odom_pose.relative(&after.odom_pose);
-    let expect = u.inverse().compose(&p2(&before.estimate.door_in_robot));
-    let got = p2(&after.estimate.door_in_robot);
+    let expect = u.inverse().compose(&pose2(&before.estimate.door_in_robot));
+    let got = pose2(&after.estimate.door_in_robot);
     eprintln!(
         "restart: expected {expect:?}, got {got:?}, moved {:.2} m while dead",
         u.position().norm()

@@ -12,12 +12,14 @@
 //! continuous for the consumers (motion during the gap is unknown and taken as none; the base
 //! stops on its watchdog while nobody talks to it).
 
+use geometry::wrap_angle;
 use ipc_types::base_flags;
 use ipc_types::topics::Pose;
 use protocols::p2os::{
     POSITION_MODULUS, StandardSip, THETA_UNITS_PER_REV, position_delta_mm, theta_delta,
 };
-use std::f64::consts::{PI, TAU};
+use runtime::poses::{pose, pose2};
+use std::f64::consts::TAU;
 
 /// One SIP turned into odometry.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -97,7 +99,7 @@ impl OdometryTracker {
         let pose_odom = match &self.anchor {
             None => base_pose,
             Some((published, base_at_anchor)) => {
-                compose(published, &compose(&inverse(base_at_anchor), &base_pose))
+                pose(&pose2(published).compose(&pose2(base_at_anchor).relative(&pose2(&base_pose))))
             }
         };
         let (l, r) = (
@@ -144,37 +146,12 @@ fn signed_position(counter: u16) -> i64 {
     }
 }
 
-/// To (-pi, pi].
-pub fn wrap_angle(a: f64) -> f64 {
-    let w = a.rem_euclid(TAU);
-    if w > PI { w - TAU } else { w }
-}
-
-/// `a (+) b` (DESIGN.md section 5).
-fn compose(a: &Pose, b: &Pose) -> Pose {
-    let (s, c) = a.theta_rad.sin_cos();
-    Pose::new(
-        a.x_m + c * b.x_m - s * b.y_m,
-        a.y_m + s * b.x_m + c * b.y_m,
-        wrap_angle(a.theta_rad + b.theta_rad),
-    )
-}
-
-/// `(-) a`.
-fn inverse(a: &Pose) -> Pose {
-    let (s, c) = a.theta_rad.sin_cos();
-    Pose::new(
-        -a.x_m * c - a.y_m * s,
-        a.x_m * s - a.y_m * c,
-        wrap_angle(-a.theta_rad),
-    )
-}
-
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
     use protocols::p2os::{wrap_position_mm, wrap_theta};
+    use std::f64::consts::PI;
 
     fn sip(x_mm: i64, y_mm: i64, theta: i64, l: i16, r: i16) -> StandardSip {
         StandardSip {

@@ -25,22 +25,18 @@ pub mod config;
 pub use config::{Config, ConfigError};
 
 use anyhow::anyhow;
-use geometry::Pose2;
 use ipc_types::{
     DoorEstimate, DoorStatus, MotorCommand, Odometry, ProcessState, SectorScan, Stage, Topic,
-    TraceEvent, topics::Pose,
+    TraceEvent,
 };
 use nalgebra::Vector2;
 use navigation::{NavInputs, Navigator, Target};
+use runtime::poses::pose2;
 use runtime::{
     Context, Deadline, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once,
 };
 
 pub const PROCESS: &str = "navigator";
-
-fn pose2(p: &Pose) -> Pose2 {
-    Pose2::new(p.x_m, p.y_m, p.theta_rad)
-}
 
 /// Why the navigator commands a stop this cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -274,6 +270,7 @@ fn report(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ipc_types::topics::Pose;
 
     fn zeroed_sectors() -> Box<SectorScan> {
         // A SectorScan is 15 KB: build it on the heap from its JSON-free all-zero value.

@@ -27,11 +27,10 @@ use anyhow::{Context as _, Result, bail};
 use faults::{Device, LineNoise, Unplug, parse_rate};
 use geometry::Pose2;
 use grabber::Grabber;
-use ipc_types::{
-    DoorObservation, DoorSource, DoorState, GrabbedFrame, GroundTruth, Stage, topics::Pose,
-};
+use ipc_types::{DoorObservation, DoorSource, DoorState, GrabbedFrame, GroundTruth, Stage};
 use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
 use pty::VirtualPort;
+use runtime::poses::pose;
 use runtime::{CommonArgs, Context, Health, Publisher, Shutdown, clock};
 use sim::{BaseDevice, LaserDevice, Sim, SimConfig, World};
 use std::path::PathBuf;
@@ -319,17 +318,13 @@ fn clock_offset(seed: u64) -> u32 {
     (seed.wrapping_mul(2_654_435_761) % u64::from(1u32 << 23)) as u32
 }
 
-fn pose(p: Pose2) -> Pose {
-    Pose::new(p.x, p.y, p.theta)
-}
-
 fn publish_truth(truth: &mut Publisher<GroundTruth>, sim: &Sim, collision: bool) -> Result<()> {
     let odom = sim.odometry();
     let now = clock::now_ns();
     truth.send(|g| {
         g.header.stamp_ns = now;
-        g.robot_in_world = pose(sim.true_pose());
-        g.door_in_world = pose(sim.door_truth().pose);
+        g.robot_in_world = pose(&sim.true_pose());
+        g.door_in_world = pose(&sim.door_truth().pose);
         // The true velocity is the commanded wheel motion; the odometry's estimate of it is
         // within the slip noise, which is all evaluation needs.
         g.v_mps = odom.v;
@@ -349,7 +344,7 @@ fn publish_hint(hint: &mut Publisher<DoorObservation>, sim: &mut Sim) -> Result<
     let now = clock::now_ns();
     hint.send(|d| {
         d.header.stamp_ns = now;
-        d.door_in_robot = pose(obs.door_in_robot);
+        d.door_in_robot = pose(&obs.door_in_robot);
         d.covariance
             .copy_from_slice(obs.covariance.transpose().as_slice());
         d.width_m = width;

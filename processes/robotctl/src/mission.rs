@@ -6,10 +6,8 @@
 
 use crate::latency::{Latency, LatencyHistogram, PERIOD_NS};
 use anyhow::{Context as _, Result, bail};
-use geometry::Pose2;
-use ipc_types::{
-    DoorEstimate, GroundTruth, Heartbeat, MotorCommand, Stage, TraceEvent, topics::Pose,
-};
+use ipc_types::{DoorEstimate, GroundTruth, Heartbeat, MotorCommand, Stage, TraceEvent};
+use runtime::poses::pose2;
 use runtime::{Context, Subscriber, wait_once};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -45,10 +43,6 @@ pub struct MissionSummary {
     pub latency_scan_to_command: Latency,
     /// Deviation of command-to-command intervals from the 100 ms period.
     pub period_jitter: Latency,
-}
-
-fn pose2(p: &Pose) -> Pose2 {
-    Pose2::new(p.x_m, p.y_m, p.theta_rad)
 }
 
 pub fn run(ctx: &Context, args: &MissionArgs) -> Result<()> {

@@ -44,9 +44,10 @@ pub use odom::{LookupError, OdomHistory, OdomSample};
 use anyhow::{Context as _, anyhow};
 use geometry::Pose2;
 use ipc_types::{
-    LidarScan, Odometry, PlanarScan, Pose, ProcessState, SectorScan, Stage, Topic, TraceEvent,
+    LidarScan, Odometry, PlanarScan, ProcessState, SectorScan, Stage, Topic, TraceEvent,
 };
 use laser::{Beam, ScanCorrector, ScanGeometry, ScanIntegrator, Twist};
+use runtime::poses::pose;
 use runtime::{
     Context, Deadline, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once,
 };
@@ -189,10 +190,6 @@ impl Correction {
                 .is_multiple_of(u64::from(self.cfg.planar_every)),
         })
     }
-}
-
-fn pose(p: &Pose2) -> Pose {
-    Pose::new(p.x, p.y, p.theta)
 }
 
 /// Writes the integrated sectors into a loaned `scan/sectors` sample.
