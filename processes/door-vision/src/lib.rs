@@ -23,9 +23,9 @@
 use anyhow::anyhow;
 use geometry::camera::Rig;
 use ipc_types::{
-    DoorObservation, DoorSource, DoorState, Pose, ProcessState, Stage, Topic, TraceEvent,
-    TrinocularFrame,
+    DoorObservation, DoorSource, DoorState, ProcessState, Stage, Topic, TraceEvent, TrinocularFrame,
 };
+use runtime::poses::pose;
 use runtime::{
     Context, Deadline, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once,
 };
@@ -88,7 +88,7 @@ fn fill(out: &mut DoorObservation, frame: &TrinocularFrame, received_ns: u64, d:
     out.header.stamp_ns = frame.header.stamp_ns;
     match &d.door {
         Some(door) => {
-            out.door_in_robot = Pose::new(door.pose.x, door.pose.y, door.pose.theta);
+            out.door_in_robot = pose(&door.pose);
             // Row-major, and symmetric to the last bit (validate() checks it).
             let p = (door.covariance + door.covariance.transpose()) * 0.5;
             out.covariance.copy_from_slice(p.transpose().as_slice());

@@ -47,7 +47,7 @@ use ipc_types::{
     LidarScan, Odometry, PlanarScan, ProcessState, SectorScan, Stage, Topic, TraceEvent,
 };
 use laser::{Beam, ScanCorrector, ScanGeometry, ScanIntegrator, Twist};
-use runtime::poses::pose;
+use runtime::poses::{pose, pose2};
 use runtime::{
     Context, Deadline, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once,
 };
@@ -133,7 +133,7 @@ impl Correction {
     pub fn add_odometry(&mut self, o: &Odometry) -> bool {
         let sample = OdomSample {
             stamp_ns: o.header.stamp_ns,
-            pose: Pose2::new(o.pose_odom.x_m, o.pose_odom.y_m, o.pose_odom.theta_rad),
+            pose: pose2(&o.pose_odom),
             twist: Twist::new(o.v_mps, o.w_radps),
         };
         let reset = self.odom.push(sample, self.cfg.max_odometry_jump_m);

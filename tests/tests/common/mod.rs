@@ -5,7 +5,7 @@
 #![allow(dead_code)]
 
 use geometry::Pose2;
-use ipc_types::{DoorEstimate, GroundTruth, Heartbeat, Stage, TraceEvent, topics::Pose};
+use ipc_types::{DoorEstimate, GroundTruth, Heartbeat, Stage, TraceEvent};
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 use runtime::{Context, Namespace, Shutdown, Subscriber};
@@ -85,9 +85,7 @@ pub fn signal(pid: u32, sig: Signal) {
         .unwrap_or_else(|e| panic!("sending {sig} to pid {pid}: {e}"));
 }
 
-pub fn pose2(p: &Pose) -> Pose2 {
-    Pose2::new(p.x_m, p.y_m, p.theta_rad)
-}
+pub use runtime::poses::pose2;
 
 pub fn counter(hb: &Heartbeat, name: &str) -> Option<u64> {
     hb.counters().find(|(n, _)| n == name).map(|(_, v)| v)
