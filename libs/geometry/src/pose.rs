@@ -118,6 +118,13 @@ impl Pose2 {
         Matrix3::new(-c, -s, x * s - y * c, s, -c, x * c + y * s, 0.0, 0.0, -1.0)
     }
 
+    /// The pose a fraction `f` of the way from `self` to `b` along the relative motion between
+    /// them (`self` at 0, `b` at 1): how a pose between two odometry samples is taken.
+    pub fn interpolate(&self, b: &Pose2, f: f64) -> Pose2 {
+        let d = self.relative(b);
+        self.compose(&Pose2::new(f * d.x, f * d.y, f * d.theta))
+    }
+
     /// The difference `self - other` as a vector with the angle wrapped: the innovation of a
     /// pose measurement.
     pub fn difference(&self, other: &Pose2) -> Vector3<f64> {
@@ -229,6 +236,16 @@ mod tests {
         #[test]
         fn relative_undoes_compose(a in pose(), b in pose()) {
             prop_assert!(close(&a.relative(&a.compose(&b)), &b));
+        }
+
+        /// The ends are the two poses, and the heading turns linearly in between.
+        #[test]
+        fn interpolation_runs_from_one_pose_to_the_other(a in pose(), b in pose(), f in 0.0..1.0f64) {
+            prop_assert!(close(&a.interpolate(&b, 0.0), &a));
+            prop_assert!(close(&a.interpolate(&b, 1.0), &b));
+            let turn = wrap_angle(b.theta - a.theta);
+            let between = a.interpolate(&b, f);
+            prop_assert!(wrap_angle(between.theta - (a.theta + f * turn)).abs() < 1e-9);
         }
 
         #[test]

@@ -230,8 +230,7 @@ impl Relocator {
                 let (ta, a) = self.odometry[k - 1];
                 let (tb, b) = self.odometry[k];
                 let f = (t_ns - ta) as f64 / (tb - ta).max(1) as f64;
-                let d = a.relative(&b);
-                Some(a.compose(&Pose2::new(f * d.x, f * d.y, f * d.theta)))
+                Some(a.interpolate(&b, f))
             }
         }
     }

@@ -140,8 +140,7 @@ impl OdomHistory {
         } else {
             0.0
         };
-        let d = a.pose.relative(&b.pose);
-        let pose = a.pose.compose(&Pose2::new(f * d.x, f * d.y, f * d.theta));
+        let pose = a.pose.interpolate(&b.pose, f);
         let twist = Twist::new(
             a.twist.v_mps + f * (b.twist.v_mps - a.twist.v_mps),
             a.twist.w_radps + f * (b.twist.w_radps - a.twist.w_radps),
