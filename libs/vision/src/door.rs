@@ -930,13 +930,7 @@ impl DoorPattern {
             let f = cam.intrinsics.fx.max(cam.intrinsics.fy);
             for s in segs {
                 let hit = |uv: Vector2<f64>| {
-                    let r = cam.ray(uv.x, uv.y);
-                    let den = n3.dot(&r);
-                    if den.abs() < 1e-9 {
-                        return None;
-                    }
-                    let l = n3.dot(&(origin - cam.position)) / den;
-                    (l > 0.0).then(|| (cam.position + r * l, l))
+                    crate::stereo::ray_plane(&cam.position, &cam.ray(uv.x, uv.y), &origin, &n3)
                 };
                 let (Some((p, lp)), Some((q, lq))) = (hit(s.start()), hit(s.end())) else {
                     continue;

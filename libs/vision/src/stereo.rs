@@ -131,7 +131,7 @@ fn line_variance(s: &Segment2) -> f64 {
 
 /// Intersection of the ray `origin + lambda * dir` with the plane through `point` with
 /// `normal`; `lambda` must be positive.
-fn ray_plane(
+pub(crate) fn ray_plane(
     origin: &Vector3<f64>,
     dir: &Vector3<f64>,
     point: &Vector3<f64>,
@@ -714,16 +714,9 @@ pub fn triangulate_pair(
     sy: &Segment2,
 ) -> Option<Segment3> {
     let m = TrinocularMatcher::new(rig, cfg, endpoint_sigma_px, 1.0);
-    let plane = |c: usize, s: &Segment2| {
-        let p = (s.start(), s.end());
-        let cam = &rig.cameras[c];
-        Plane {
-            normal: cam
-                .ray(p.0.x, p.0.y)
-                .cross(&cam.ray(p.1.x, p.1.y))
-                .normalize(),
-            psi: [[0.0; 2]; RIG_CAMERAS],
-        }
+    let plane = |c: usize, s: &Segment2| Plane {
+        normal: plane_normal(&rig.cameras[c], s, LineParams::default()),
+        psi: [[0.0; 2]; RIG_CAMERAS],
     };
     let pair = m.pair(x, sx, &plane(x, sx), y, sy, &plane(y, sy))?;
     let covariance = m.covariance(x, sx, y, sy, pair.t0, pair.t1)?;
