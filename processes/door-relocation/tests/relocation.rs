@@ -512,9 +512,11 @@ fn check_config_accepts_the_deploy_file_and_rejects_bad_ones() {
     }
 }
 
-/// Not a check but a figure: what one atomic state save costs (JSON + write + rename), in the
-/// default state folder's file system and in /dev/shm (tmpfs), printed with `--nocapture`.
+/// Not a check but a figure, so not in the suite: what one atomic state save costs (JSON +
+/// write + rename), in the default state folder's file system and in /dev/shm (tmpfs).
+/// `cargo test --release -p door-relocation --test relocation -- --ignored --nocapture state_save_cost`
 #[test]
+#[ignore]
 fn state_save_cost() {
     let ns = unique_namespace("save");
     let mut r = door_relocation::Relocator::new(&door_relocation::Config {
