@@ -1,5 +1,5 @@
 use crate::{Context, Publisher, Result, clock, systemd};
-use ipc_types::{Heartbeat, ProcessState};
+use ipc_types::{Heartbeat, MAX_COUNTERS, ProcessState};
 use std::time::Duration;
 
 /// The process's health: its heartbeat on `health` (10 Hz), its event counters (bad input,
@@ -63,7 +63,7 @@ impl Health {
     pub fn count(&mut self, name: &'static str, n: u64) {
         match self.counters.iter_mut().find(|(k, _)| *k == name) {
             Some((_, v)) => *v += n,
-            None => self.counters.push((name, n)),
+            None => self.add_counter(name, n),
         }
     }
 
@@ -71,8 +71,21 @@ impl Health {
     pub fn set_counter(&mut self, name: &'static str, value: u64) {
         match self.counters.iter_mut().find(|(k, _)| *k == name) {
             Some((_, v)) => *v = value,
-            None => self.counters.push((name, value)),
+            None => self.add_counter(name, value),
         }
+    }
+
+    /// A new counter: kept and readable with [`Self::counter`], but the heartbeat carries only
+    /// the first [`MAX_COUNTERS`], so one beyond them says so once instead of vanishing.
+    fn add_counter(&mut self, name: &'static str, value: u64) {
+        if self.counters.len() == MAX_COUNTERS {
+            tracing::warn!(
+                counter = name,
+                max = MAX_COUNTERS,
+                "counter not in the heartbeat: it carries the first {MAX_COUNTERS} only"
+            );
+        }
+        self.counters.push((name, value));
     }
 
     pub fn counter(&self, name: &str) -> u64 {

@@ -144,6 +144,31 @@ fn an_input_taken_in_another_inputs_wake_up_meets_its_deadline() {
     }
 }
 
+/// The heartbeat has room for `MAX_COUNTERS`: the first ones are carried, a later one is still
+/// counted in the process (and logged once as missing from the heartbeat).
+#[test]
+fn counters_beyond_the_heartbeats_room_are_still_counted() {
+    const NAMES: [&str; 9] = ["c0", "c1", "c2", "c3", "c4", "c5", "c6", "c7", "c8"];
+    assert_eq!(NAMES.len(), ipc_types::MAX_COUNTERS + 1);
+    let ctx = context("counters", None);
+    let beats = Subscriber::<Heartbeat>::new(&ctx).unwrap();
+    let mut health = Health::new(&ctx).unwrap();
+    for (i, name) in NAMES.iter().enumerate() {
+        health.count(name, i as u64 + 1);
+    }
+    health.count("c8", 1);
+    assert_eq!(health.counter("c8"), 10);
+    health.ready().unwrap();
+    let hb = beats.latest().unwrap().expect("a heartbeat");
+    let carried: Vec<_> = hb.payload().counters().collect();
+    let expect: Vec<(String, u64)> = NAMES[..8]
+        .iter()
+        .enumerate()
+        .map(|(i, n)| (n.to_string(), i as u64 + 1))
+        .collect();
+    assert_eq!(carried, expect);
+}
+
 /// The heartbeat carries the process's name, state, counters and reason; ready clears the
 /// reason of a degraded start.
 #[test]
