@@ -76,9 +76,9 @@ impl Health {
     }
 
     /// A new counter: kept and readable with [`Self::counter`], but the heartbeat carries only
-    /// the first [`MAX_COUNTERS`], so one beyond them says so once instead of vanishing.
+    /// the first [`MAX_COUNTERS`], so each one beyond them says so once instead of vanishing.
     fn add_counter(&mut self, name: &'static str, value: u64) {
-        if self.counters.len() == MAX_COUNTERS {
+        if self.counters.len() >= MAX_COUNTERS {
             tracing::warn!(
                 counter = name,
                 max = MAX_COUNTERS,
