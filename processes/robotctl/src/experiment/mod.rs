@@ -28,7 +28,7 @@ pub struct ExperimentArgs {
     #[arg(long)]
     pub no_relocation: bool,
     /// Give up on a trial after this many simulated seconds.
-    #[arg(long, default_value_t = 120.0, value_name = "SECONDS")]
+    #[arg(long, default_value_t = 120.0, value_name = "SECONDS", value_parser = crate::seconds)]
     pub time_limit: f64,
     /// Write one JSON record per trial, one per line.
     #[arg(long, value_name = "FILE")]
@@ -112,9 +112,6 @@ pub fn world_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
 pub fn run(args: &ExperimentArgs) -> Result<()> {
     if args.seeds == 0 {
         bail!("--seeds must be at least 1");
-    }
-    if !(args.time_limit.is_finite() && args.time_limit > 0.0) {
-        bail!("--time-limit must be a positive number of seconds");
     }
     let cfg = TrialConfig {
         time_limit_s: args.time_limit,
