@@ -37,6 +37,10 @@ fn one_line(text: &str) -> String {
 }
 
 /// Runs a process that has a config file: logging, the config (defaults without `--config`),
+/// The exit code of a bad argument or config (clap's too). A restart cannot mend one, so the
+/// supervisor and the generated systemd units do not restart a process that exits with it.
+pub const USAGE_ERROR: u8 = 2;
+
 /// `--check-config`, the real-time settings, signal handlers, then `run(cfg, shutdown)`.
 pub fn run_with_config<C, E>(
     name: &str,
@@ -54,7 +58,7 @@ where
         Ok(cfg) => cfg,
         Err(e) => {
             eprintln!("{name}: {e}");
-            return ExitCode::from(2);
+            return ExitCode::from(USAGE_ERROR);
         }
     };
     if config.check_config {
@@ -85,7 +89,7 @@ where
 /// malformed variable, 1 for a required setting that is not permitted.
 pub fn apply_realtime(name: &str) -> Result<(), ExitCode> {
     let result = crate::realtime::Settings::from_env()
-        .map_err(|e| (e, ExitCode::from(2)))
+        .map_err(|e| (e, ExitCode::from(USAGE_ERROR)))
         .and_then(|s| crate::realtime::apply(&s).map_err(|e| (e, ExitCode::FAILURE)));
     result.map_err(|(e, code)| {
         eprintln!("{name}: {e}");

@@ -251,21 +251,30 @@ impl Supervisor {
             self.spawn(i, now);
             return;
         }
-        let restart = match slot.spec.restart {
-            RestartPolicy::Always => true,
-            RestartPolicy::OnFailure => failed,
-            RestartPolicy::Never => false,
-        };
+        let usage_error = inst.killed_because.is_none()
+            && status.code() == Some(i32::from(runtime::process::USAGE_ERROR));
+        let restart = !usage_error
+            && match slot.spec.restart {
+                RestartPolicy::Always => true,
+                RestartPolicy::OnFailure => failed,
+                RestartPolicy::Never => false,
+            };
         if !restart {
             slot.state = if failed {
                 SupervisedState::Failed
             } else {
                 SupervisedState::Exited
             };
-            slot.reason = format!(
-                "{what}; not restarted (restart = \"{}\")",
-                slot.spec.restart.name()
-            );
+            slot.reason = if usage_error {
+                format!(
+                    "{what}; not restarted: a bad argument or config, which a restart does not mend"
+                )
+            } else {
+                format!(
+                    "{what}; not restarted (restart = \"{}\")",
+                    slot.spec.restart.name()
+                )
+            };
             if failed {
                 tracing::error!(process = %name, pid = inst.pid, reason = %slot.reason, "process failed");
             } else {

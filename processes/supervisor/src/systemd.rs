@@ -3,7 +3,9 @@
 //!
 //! One `NAME.service` per process plus `robot.target`. The mapping:
 //! `ready = "heartbeat"` -> `Type=notify` (the processes send `READY=1`); `heartbeat_deadline_ms`
-//! -> `WatchdogSec` (they ping `WATCHDOG=1` from their loop); `restart` -> `Restart=`;
+//! -> `WatchdogSec` (they ping `WATCHDOG=1` from their loop); `restart` -> `Restart=`, with
+//! `RestartPreventExitStatus=2` (a bad argument or config is not restarted, as under the
+//! supervisor);
 //! `backoff_ms` -> `RestartSec`; `restart_limit` -> `StartLimitIntervalSec`/`StartLimitBurst`;
 //! `stop_timeout_ms` -> `TimeoutStopSec`; `after` -> `After=` + `Wants=`; `realtime` ->
 //! `Environment=ROBOT_RT_*` (the process applies its settings itself, as under the supervisor)
@@ -204,6 +206,14 @@ fn unit(m: &Manifest, p: &Process) -> (String, String) {
         RestartPolicy::Never => "no",
     };
     let _ = writeln!(u, "Restart={restart}");
+    if p.restart != RestartPolicy::Never {
+        // A bad argument or config: restarting cannot mend it (as under the supervisor).
+        let _ = writeln!(
+            u,
+            "RestartPreventExitStatus={}",
+            runtime::process::USAGE_ERROR
+        );
+    }
     let _ = writeln!(u, "RestartSec={}ms", p.backoff.as_millis());
     // The doubling back-off (RestartSteps=, RestartMaxDelaySec=) needs systemd 254; the robot's
     // Debian 12 has 252, so systemd restarts at the fixed initial back-off.

@@ -150,6 +150,7 @@ fn committed_units_are_what_the_generator_writes() {
                 "RuntimeDirectoryPreserve=yes",
                 "WatchdogSec=2000ms",
                 "Restart=always",
+                "RestartPreventExitStatus=2",
                 "RestartSec=100ms",
                 "StartLimitIntervalSec=60",
                 "StartLimitBurst=5",

@@ -65,6 +65,30 @@ fn restarts_within_one_second_after_exit_and_kill() {
     );
 }
 
+/// A process that exits 2 (a bad argument or config) is not restarted, even with
+/// `restart = "always"`: a restart cannot mend it.
+#[test]
+fn a_usage_error_is_not_restarted() {
+    let m = "[[process]]\nname = \"misconfigured\"\nbinary = \"fixture-crash-at-once\"\n\
+             args = [\"2\"]\nready = \"started\"\nrestart = \"always\"\nbackoff_ms = 20\n"
+        .to_owned()
+        + &heartbeat_entry("steady", "");
+    let sup = Sup::start("usage", &m);
+    let e = sup.wait_state("misconfigured", SupervisedState::Failed);
+    assert!(
+        e.reason_text().contains("a bad argument or config"),
+        "{}",
+        e.reason_text()
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    assert_eq!(
+        sup.entry("misconfigured").restarts,
+        0,
+        "restarted after exit 2"
+    );
+    assert_eq!(sup.entry("steady").state(), Some(SupervisedState::Running));
+}
+
 /// A process that crashes at once is restarted with a doubling back-off until the restart
 /// limit; then it is given up (`failed`, logged with the reason) and the others keep running.
 #[test]
