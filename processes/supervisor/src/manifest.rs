@@ -1,7 +1,7 @@
 //! The manifest: which processes to run, how, in which order, and what to do when they fail.
 //!
 //! Loaded in two steps (STYLE.md): TOML into [`RawManifest`] (`deny_unknown_fields`), then
-//! [`RawManifest::validate`] with no I/O beyond what [`Manifest::resolve_binaries`] does.
+//! [`RawManifest::validate`] with no I/O beyond what [`Manifest::resolve_binary`] does.
 //! Every error names the file, the process entry and the reason.
 
 use serde::Deserialize;
