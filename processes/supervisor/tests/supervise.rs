@@ -74,17 +74,20 @@ fn a_usage_error_is_not_restarted() {
         .to_owned()
         + &heartbeat_entry("steady", "");
     let sup = Sup::start("usage", &m);
-    let e = sup.wait_state("misconfigured", SupervisedState::Failed);
-    assert!(
-        e.reason_text().contains("a bad argument or config"),
-        "{}",
-        e.reason_text()
-    );
+    given_up(&sup, "misconfigured", "a bad argument or config", 0);
+}
+
+/// Waits until `name` has failed for `why` after `restarts` restarts, then checks that it
+/// stays so while `steady` keeps running.
+fn given_up(sup: &Sup, name: &str, why: &str, restarts: u32) {
+    let e = sup.wait_state(name, SupervisedState::Failed);
+    assert_eq!(e.restarts, restarts);
+    assert!(e.reason_text().contains(why), "{}", e.reason_text());
     std::thread::sleep(Duration::from_millis(300));
     assert_eq!(
-        sup.entry("misconfigured").restarts,
-        0,
-        "restarted after exit 2"
+        sup.entry(name).restarts,
+        restarts,
+        "restarted after failing"
     );
     assert_eq!(sup.entry("steady").state(), Some(SupervisedState::Running));
 }
@@ -98,20 +101,7 @@ fn restart_limit_stops_restarting_and_logs_it() {
              backoff_ms = 20\nrestart_limit = { count = 3, window_s = 60 }\n"
             .to_owned() + &heartbeat_entry("steady", "");
     let sup = Sup::start("limit", &m);
-    let e = sup.wait_state("crasher", SupervisedState::Failed);
-    assert_eq!(e.restarts, 3);
-    assert!(
-        e.reason_text().contains("restart limit reached"),
-        "{}",
-        e.reason_text()
-    );
-    std::thread::sleep(Duration::from_millis(300));
-    assert_eq!(
-        sup.entry("crasher").restarts,
-        3,
-        "no restart after the limit"
-    );
-    assert_eq!(sup.entry("steady").state(), Some(SupervisedState::Running));
+    given_up(&sup, "crasher", "restart limit reached", 3);
     let log = sup.log();
     assert!(
         log.contains("restart limit reached") && log.contains("process=crasher"),
