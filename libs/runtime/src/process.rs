@@ -36,11 +36,11 @@ fn one_line(text: &str) -> String {
     parts.join(" ").trim_start_matches("error: ").to_owned()
 }
 
-/// Runs a process that has a config file: logging, the config (defaults without `--config`),
 /// The exit code of a bad argument or config (clap's too). A restart cannot mend one, so the
 /// supervisor and the generated systemd units do not restart a process that exits with it.
 pub const USAGE_ERROR: u8 = 2;
 
+/// Runs a process that has a config file: logging, the config (defaults without `--config`),
 /// `--check-config`, the real-time settings, signal handlers, then `run(cfg, shutdown)`.
 pub fn run_with_config<C, E>(
     name: &str,

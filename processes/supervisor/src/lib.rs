@@ -14,8 +14,8 @@
 //!   or is killed is restarted by policy after its back-off (100 ms, doubling up to
 //!   `backoff_max_ms`, reset after a run of 1 s); more than `restart_limit.count` restarts in
 //!   `restart_limit.window_s` and it is given up (`failed`). One that exits 2 (a bad argument
-//!   or config, `runtime::process::USAGE_ERROR`) is not restarted at all. A process whose heartbeat is
-//!   missing for `heartbeat_deadline_ms` is hung: SIGKILL, then restart. Stale iceoryx2
+//!   or config, `runtime::process::USAGE_ERROR`) is not restarted at all. A process whose
+//!   heartbeat is missing for `heartbeat_deadline_ms` is hung: SIGKILL, then restart. Stale iceoryx2
 //!   resources of a dead node are cleaned before its restart.
 //! - Stop: `role = "base"` first (the base is brought to a stop before its command source
 //!   goes), then the rest in reverse start order, `role = "sim"` last; each SIGTERM, then SIGKILL
