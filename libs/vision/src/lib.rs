@@ -21,19 +21,22 @@
 //! [`DoorEdges`] records which pair gave the pose: a lone edge on one side is classified by its
 //! top, or the ambiguity is added to `P0`. Fragments of one edge are fused by information.
 //!
-//! Measured with `robotctl vision-eval` on the `libs/sim` renderer (seed 1). paper-room, 200 views:
-//! 100 % of the fully visible views detected, no false door, median depth / lateral error 1 mm /
-//! below 1 mm within 5 m, mean NEES of `P0` 2.82 (3.06 within 5 m, 1.66 at 5-8 m). The 20 worlds
-//! (`--world deploy/worlds --poses 100`): detection 88.5-100 %, 90 % or more on all but
-//! decoy-same-wall (88.5 %, whose misses are all the other of two equal doors in one wall reported,
-//! nothing to choose the exit by: 10 % false doors there, 0-2 % elsewhere); pillar-hall is lowest
-//! of the others (90.6 %: in 5 of its misses a pillar's outline hides one side's edge from the left
-//! camera, which every match starts from, while the opening's edge is lost against a background
-//! that matches the trim); median errors within 2 mm; median NEES 1.3-2.9; mean NEES 2-4 on all 20
-//! (2.01 on decoy-same-wall to 3.89 on pillar-hall; seed 2: 20 of 20, 2.10-3.64). `cargo bench -p
-//! vision`: full detection 13.0-15.5 ms median per rendered paper-room triplet on 2026-12-19,
-//! against 12.3-14.0 ms without the halves' lean term, four runs of each alternating (23-25 ms on
-//! 2026-12-16 and 23.0 ms on 2026-12-18, slower days of this machine).
+//! Measured with `robotctl vision-eval --world deploy/worlds --poses 200` on the `libs/sim`
+//! renderer, seeds 1 and 2 (2026-12-20). paper-room: 100 % of the fully visible views detected,
+//! no false door, median depth / lateral error 1 mm / below 1 mm within 5 m, mean NEES of `P0`
+//! 2.86 and 2.74. The 20 worlds pooled: 98.1 % and 98.0 % detected, 0.6 % and 0.8 % false doors.
+//! 90 % or more on every world but two:
+//! - decoy-same-wall (89.1 %, 88.5 %): two equal open doors in one wall, nothing to choose the
+//!   exit by; its false doors (9.0 %, 12.5 %) are all the other door;
+//! - pillar-hall on seed 2 (89.9 %, 89 of 99; 93.9 % on seed 1). 8 of its 10 misses are views
+//!   from 5.2-6.3 m. In view 59 the far jamb, hidden from the left camera by a pillar, leans
+//!   8.5 degrees as the right and top cameras alone triangulate it (matching step 6), over
+//!   `max_tilt_deg`; in view 7 a wrong fragment 40 cm behind it is merged into it.
+//!
+//! False doors 2 % or less elsewhere but hall-door (2.5 % on both seeds, at its other doors);
+//! median errors within 5 m 2 mm or less; mean NEES 2-4 on all 20 (2.38-3.74 and
+//! 2.11-3.54). `cargo bench -p vision`: full detection 11.8-12.8 ms median per rendered
+//! paper-room triplet on 2026-12-20 (matching 0.10 ms of it).
 //!
 //! Pure: no I/O, no clock, no iceoryx2. Images of the wrong size are an error, never a panic;
 //! each call is independent, so a missed frame is simply no observation.

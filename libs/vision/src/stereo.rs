@@ -17,10 +17,14 @@
 //!    When candidates of different 3D lines pass (the third camera cannot tell them apart,
 //!    e.g. a horizontal line cut by the image borders, level cameras side by side), the
 //!    segment is dropped rather than guessed (only consistent rivals count, see below; the
-//!    best must itself be consistent). Otherwise every other candidate on
-//!    the same 3D line whose third-camera residual is *consistent* (within the chi-square gate
-//!    of the three lines' propagated uncertainty, not just `verify_distance_px`) and covers a
-//!    part of `a` no better one took (abutting pieces may share their end pixels) is a piece
+//!    best must itself be consistent), unless cameras `p` and `k` each see the lines as
+//!    separate edges: then camera 0 sees two edges along one image line (a jamb just behind
+//!    a pillar's outline), and each is triangulated from its two edges in `p` and `k` alone,
+//!    camera 0's edge being the other's, or a mixture of both. Otherwise every other
+//!    candidate on the same 3D line whose third-camera residual is *consistent* (within the
+//!    chi-square gate of the three lines' propagated uncertainty, not just
+//!    `verify_distance_px`) and covers a part of `a` no better one took (abutting pieces may
+//!    share their end pixels) is a piece
 //!    of the same 3D segment: a low-contrast jamb edge breaks into fragments that differ from
 //!    camera to camera (what is seen behind it changes), and keeping only the best fragment
 //!    left 3D jambs too short to count.
@@ -34,6 +38,13 @@
 //!    worlds whose mean NEES was out of 2-4 (4909 vertical 3D segments): the depth error over
 //!    its propagated sigma had an RMS of 1.1 for residuals under 0.05 px, rising to 6.8-8.2
 //!    above 0.3 px; with the excess (before its significance gate), 0.8-1.1 in every band.
+//! 6. Edges hidden from one camera by a nearer edge are matched in the two others when the
+//!    hidden camera explains their absence (see `match_occluded`). With 3's two-edge rule,
+//!    vision-eval (20 worlds x 200 views, seeds 1 and 2) detected 93.9 % and 89.9 % of
+//!    pillar-hall's fully visible views instead of 89.9 % and 86.9 %, and more on three
+//!    other worlds (hall-door 92.1 -> 96.6 %, near-side-door 97.5 -> 100 %, office-door
+//!    97.6 -> 98.8 %). False doors only rose on hall-door, seed 1: 5 instead of 4 (2.5 %),
+//!    all at its other doors. Mean NEES moved by 0.27 at most (pillar-hall 3.36 -> 3.63).
 
 use crate::config::MatchingConfig;
 use crate::segments::Segment2;
@@ -50,11 +61,14 @@ pub struct Segment3 {
     pub end: Vector3<f64>,
     /// Joint covariance of `(start, end)`, m^2.
     pub covariance: Matrix6,
-    /// Index of the segment in each camera's list that made it.
+    /// Index of the segment in each camera's list that made it. The camera outside `pair`
+    /// names the edge it verified with, or, for a segment that camera could not see apart
+    /// (matching steps 3 and 6), the nearer edge it sees there instead.
     pub image_segments: [usize; RIG_CAMERAS],
     /// The two cameras that triangulated it.
     pub pair: [usize; 2],
-    /// Worst distance of the third camera's segment from the predicted line, px.
+    /// Worst distance of the verifying segment from the predicted line, px (step 6: how far
+    /// behind the nearer edge the segment projects in the camera that cannot see it).
     pub verify_residual_px: f64,
 }
 
@@ -112,6 +126,9 @@ const VERIFY_MODEL_SIGMA_PX: f64 = 0.25;
 /// 20 worlds x 100 poses (seed 1): mean NEES within 2-4 on 17 worlds, against 13 when every
 /// residual above one sigma counted; detection unchanged but for one view of pillar-hall.
 const EXCESS_CHI2_1: f64 = 3.841;
+
+/// An edge hides another in a camera only if it is this much nearer to it, m.
+const OCCLUSION_GAP_M: f64 = 0.3;
 
 /// How many direction bins either side of a direction's own can hold a direction within
 /// `angle_deg` of it.
@@ -176,6 +193,8 @@ pub struct TrinocularMatcher {
     verified: Vec<(f64, usize, usize, Pairing, bool)>,
     /// Parts of the current camera-0 segment already reconstructed (its line coordinate).
     taken: Vec<(f64, f64)>,
+    /// Indices into `verified` of the candidates that start a 3D line.
+    heads: Vec<usize>,
     out: Vec<Segment3>,
 }
 
@@ -187,6 +206,22 @@ struct Pairing {
     /// The overlap, in the first segment's line coordinate.
     t0: f64,
     t1: f64,
+}
+
+impl Pairing {
+    /// Whether the middle of this pairing lies on `line`'s 3D line, within the ambiguity
+    /// distance (`AMBIGUITY_M` plus `AMBIGUITY_PER_M` per metre of range).
+    fn on_line_of(&self, line: &Pairing) -> bool {
+        let dir = (line.end - line.start).normalize();
+        let mid = 0.5 * (self.start + self.end);
+        (mid - line.start).cross(&dir).norm() <= AMBIGUITY_M + AMBIGUITY_PER_M * mid.norm()
+    }
+}
+
+/// Whether two segments' epipolar-plane angle intervals (of one camera pair) overlap.
+fn epipolar_overlap(a: [f64; 2], b: [f64; 2]) -> bool {
+    const MARGIN_RAD: f64 = 1e-3;
+    b[0] <= a[1] + MARGIN_RAD && b[1] >= a[0] - MARGIN_RAD
 }
 
 /// The third camera's view of a pair, at the pair's two ends: the signed distance of its
@@ -245,6 +280,7 @@ impl TrinocularMatcher {
             bins: std::array::from_fn(|_| vec![Vec::new(); ANGLE_BINS]),
             verified: Vec::with_capacity(16),
             taken: Vec::with_capacity(8),
+            heads: Vec::with_capacity(4),
             out: Vec::with_capacity(256),
         }
     }
@@ -270,11 +306,9 @@ impl TrinocularMatcher {
                 continue;
             }
             let psi_a = self.planes[0][ia].psi[p];
-            let margin = 1e-3;
             self.verified.clear();
             for (ib, b) in segs[p].iter().enumerate() {
-                let psi_b = self.planes[p][ib].psi[0];
-                if psi_b[0] > psi_a[1] + margin || psi_b[1] < psi_a[0] - margin {
+                if !epipolar_overlap(psi_a, self.planes[p][ib].psi[0]) {
                     continue;
                 }
                 let Some(pair) = self.pair(0, a, &self.planes[0][ia], p, b, &self.planes[p][ib])
@@ -287,71 +321,227 @@ impl TrinocularMatcher {
                     self.verified.push((score, ib, ic, pair, consistent));
                 }
             }
-            let Some(&(score, ib, ic, best, best_consistent)) =
-                self.verified.iter().min_by(|x, y| x.0.total_cmp(&y.0))
-            else {
-                continue;
-            };
+            self.verified.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
             // The best must itself be consistent with the three lines' uncertainty:
             // `verify_distance_px` alone let through an occluder's edge 1.3 px from a jamb's in
             // one camera, a 3 cm error under a millimetre covariance (vision-eval: mean NEES
             // 3.1 instead of 42 on paper-room, 3.9 instead of 63 on u-trap-offset; one
             // side-wall-door view lost).
-            if !best_consistent {
+            if !self.verified.first().is_some_and(|v| v.4) {
                 continue;
             }
-            // Two different 3D lines pass: the third camera could not tell (a segment nearly
-            // parallel to its baseline with the pair's), so neither is trusted. Only consistent
-            // rivals count: `verify_distance_px` alone lets through a pairing with the
+            // The 3D lines the consistent candidates lie on, best first. Only consistent
+            // candidates count: `verify_distance_px` alone lets through a pairing with the
             // neighbouring parallel edge (a door casing's outer edge 5-7 cm away, 3-5 px at
             // 4-6 m) that the camera midway between the pair puts only half that distance off,
             // and dropping the jamb's true match for it lost whole jambs.
-            let dir = (best.end - best.start).normalize();
-            let ambiguous = self.verified.iter().any(|&(_, _, _, other, consistent)| {
-                let mid = 0.5 * (other.start + other.end);
-                let off = (mid - best.start).cross(&dir).norm();
-                consistent && off > AMBIGUITY_M + AMBIGUITY_PER_M * mid.norm()
+            self.heads.clear();
+            for (i, v) in self.verified.iter().enumerate() {
+                if v.4
+                    && self
+                        .heads
+                        .iter()
+                        .all(|&h| !v.3.on_line_of(&self.verified[h].3))
+                {
+                    self.heads.push(i);
+                }
+            }
+            // Two 3D lines pass. When the two other cameras each see them as separate edges,
+            // they are two edges that camera 0 sees along one line: a jamb right behind a
+            // pillar's outline, both taking `a`; each is kept. Otherwise the third camera could
+            // not tell (a segment nearly parallel to its baseline with the pair's), and
+            // neither is trusted.
+            let apart = |s: &[Segment2], i: usize, j: usize| {
+                i != j && s[i].signed_distance(&s[j].centre).abs() > self.cfg.verify_distance_px
+            };
+            let separate = self.heads.iter().enumerate().all(|(n, &h)| {
+                self.heads[n + 1..].iter().all(|&g| {
+                    let (vh, vg) = (&self.verified[h], &self.verified[g]);
+                    apart(segs[p], vh.1, vg.1) && apart(segs[k], vh.2, vg.2)
+                })
             });
-            if ambiguous {
+            if !separate {
                 continue;
             }
             // The partner camera may see the edge in fragments (its contrast changes with
-            // what is behind it): every confirmed fragment on the best's 3D line, over a part
+            // what is behind it): every confirmed fragment on a head's 3D line, over a part
             // of `a` no better one took, is a piece of the 3D segment (the door pattern merges
             // collinear pieces). Abutting fragments share their end pixels: an overlap within
             // the two ends' along-line uncertainty is no overlap (vision-eval: requiring none
             // lost a jamb's upper half whose fragment overlapped the lower one by a pixel,
             // and with it the door, in one view of pillar-hall and one of side-wall-door).
+            // Camera 0's edge then belongs to one of them at most, or is a mixture (a pillar's
+            // outline and a jamb a pixel apart make one image edge): each is triangulated from
+            // its own two edges.
+            let shared = self.heads.len() > 1;
             let abut = (2.0 * self.endpoint_var).sqrt();
-            self.verified.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
-            self.taken.clear();
-            for &(s, jb, jc, other, consistent) in &self.verified {
-                let mid = 0.5 * (other.start + other.end);
-                let off = (mid - best.start).cross(&dir).norm();
-                let same_line = off <= AMBIGUITY_M + AMBIGUITY_PER_M * mid.norm();
-                let first = jb == ib && jc == ic;
-                let piece = first || (same_line && consistent);
-                if !piece {
+            for n in 0..self.heads.len() {
+                let (score, ib, ic, best, _) = self.verified[self.heads[n]];
+                self.taken.clear();
+                for &(s, jb, jc, other, consistent) in &self.verified {
+                    let first = jb == ib && jc == ic;
+                    let piece = first || (consistent && other.on_line_of(&best));
+                    if !piece {
+                        continue;
+                    }
+                    let free = self
+                        .taken
+                        .iter()
+                        .all(|&(t0, t1)| other.t1 <= t0 + abut || other.t0 >= t1 - abut);
+                    if !free {
+                        continue;
+                    }
+                    self.taken.push((other.t0, other.t1));
+                    let mut idx = [0usize; RIG_CAMERAS];
+                    idx[0] = ia;
+                    idx[p] = jb;
+                    idx[k] = jc;
+                    let s3 = if shared {
+                        // Another segment of camera 0 may have found the same two edges.
+                        let pk = [p.min(k), p.max(k)];
+                        let known = self.out.iter().any(|o| {
+                            o.pair == pk && pk.iter().all(|&c| o.image_segments[c] == idx[c])
+                        });
+                        if known {
+                            continue;
+                        }
+                        self.two_view(segs, idx, pk, s.max(score))
+                    } else {
+                        self.reconstruct(segs, idx, s.max(score))
+                    };
+                    if let Some(s3) = s3 {
+                        self.out.push(s3);
+                    }
+                }
+            }
+        }
+        self.match_occluded(segs, cos_verify);
+        &self.out
+    }
+
+    /// Step 6: edges that one camera sees only where a nearer edge hides them. A jamb just
+    /// behind a pillar's outline in one camera leaves that camera a single image edge, which
+    /// the pillar's triple takes; the jamb's own edges in the two other cameras then have no
+    /// third view to verify them. A pair of unused segments of those two cameras is accepted
+    /// when the hidden camera shows why it cannot see it: a trinocular 3D segment nearer to
+    /// that camera by `OCCLUSION_GAP_M`, whose image edge there spans `min_overlap` of the
+    /// pair's projection, lies beside the pair's edge on the same side in both seeing cameras
+    /// (clear of it by `verify_distance_px`) and, in the hidden one, on the other side or
+    /// along it. The near edge shifts more between cameras than the far one (parallax), so
+    /// the far edge slides behind it; an edge in front of the occluder's outline, or on the
+    /// same side in all three cameras, is not explained. The pairing must be unique (every
+    /// candidate of the first segment on one 3D line); the 3D segment is triangulated from the
+    /// pair alone, with the pair's covariance, and names the occluder's edge in the hidden
+    /// camera.
+    fn match_occluded(&mut self, segs: [&[Segment2]; RIG_CAMERAS], cos_verify: f64) {
+        let trinocular = self.out.len();
+        let mut used: [Vec<bool>; RIG_CAMERAS] =
+            std::array::from_fn(|c| vec![false; segs[c].len()]);
+        for s in &self.out {
+            for (c, u) in used.iter_mut().enumerate() {
+                if let Some(u) = u.get_mut(s.image_segments[c]) {
+                    *u = true;
+                }
+            }
+        }
+        for hidden in 0..RIG_CAMERAS {
+            let [x, y] = match hidden {
+                0 => [1, 2],
+                1 => [0, 2],
+                _ => [0, 1],
+            };
+            let e = self.frames[x][y].e;
+            for (ix, sx) in segs[x].iter().enumerate() {
+                let px = &self.planes[x][ix];
+                if used[x][ix] || px.normal.dot(&e).abs() < self.cfg.min_transversality {
                     continue;
                 }
-                let free = self
-                    .taken
-                    .iter()
-                    .all(|&(t0, t1)| other.t1 <= t0 + abut || other.t0 >= t1 - abut);
-                if !free {
+                self.verified.clear();
+                for (iy, sy) in segs[y].iter().enumerate() {
+                    let py = &self.planes[y][iy];
+                    if used[y][iy] || !epipolar_overlap(px.psi[y], py.psi[x]) {
+                        continue;
+                    }
+                    let Some(pair) = self.pair(x, sx, px, y, sy, py) else {
+                        continue;
+                    };
+                    let hider = (0..trinocular).find_map(|o| {
+                        self.hidden_behind(&pair, hidden, (x, sx), (y, sy), o, segs, cos_verify)
+                    });
+                    if let Some((offset, ic)) = hider {
+                        self.verified.push((offset, iy, ic, pair, true));
+                    }
+                }
+                let Some(&(offset, iy, ic, best, _)) =
+                    self.verified.iter().min_by(|a, b| a.0.total_cmp(&b.0))
+                else {
+                    continue;
+                };
+                if !self.verified.iter().all(|v| v.3.on_line_of(&best)) {
                     continue;
                 }
-                self.taken.push((other.t0, other.t1));
-                let mut idx = [0usize; RIG_CAMERAS];
-                idx[0] = ia;
-                idx[p] = jb;
-                idx[k] = jc;
-                if let Some(s3) = self.reconstruct(segs, idx, s.max(score)) {
+                let mut idx = [0; RIG_CAMERAS];
+                idx[x] = ix;
+                idx[y] = iy;
+                idx[hidden] = ic;
+                if let Some(s3) = self.two_view(segs, idx, [x, y], offset) {
+                    used[x][ix] = true;
+                    used[y][iy] = true;
                     self.out.push(s3);
                 }
             }
         }
-        &self.out
+    }
+
+    /// Whether the trinocular 3D segment `self.out[o]` hides `pair` (from `sx` of camera `x`
+    /// and `sy` of `y`) from camera `hidden`, as [`Self::match_occluded`] explains:
+    /// `(how far behind the occluder's edge the pair projects, px; that edge's index)`.
+    #[allow(clippy::too_many_arguments)]
+    fn hidden_behind(
+        &self,
+        pair: &Pairing,
+        hidden: usize,
+        (x, sx): (usize, &Segment2),
+        (y, sy): (usize, &Segment2),
+        o: usize,
+        segs: [&[Segment2]; RIG_CAMERAS],
+        cos_verify: f64,
+    ) -> Option<(f64, usize)> {
+        let occluder = &self.out[o];
+        let cam = &self.cameras[hidden];
+        let depth = |s: &Vector3<f64>, e: &Vector3<f64>| (0.5 * (s + e) - cam.position).norm();
+        if depth(&occluder.start, &occluder.end) + OCCLUSION_GAP_M > depth(&pair.start, &pair.end) {
+            return None;
+        }
+        let edge = |c: usize| segs[c].get(occluder.image_segments[c]);
+        let (ex, ey, eh) = (edge(x)?, edge(y)?, edge(hidden)?);
+        // The side of the occluder's edge the pair's edge is seen on, in both seeing cameras.
+        let clear = self.cfg.verify_distance_px;
+        let side = |e: &Segment2, s: &Segment2| {
+            let d = e.signed_distance(&s.centre);
+            (d.abs() > clear && e.direction.dot(&s.direction) >= cos_verify).then(|| d.signum())
+        };
+        let seen = side(ex, sx)?;
+        if side(ey, sy)? != seen {
+            return None;
+        }
+        let q0 = cam.project(&pair.start)?;
+        let q1 = cam.project(&pair.end)?;
+        let len = (q1 - q0).norm();
+        if len < 3.0 || eh.direction.dot(&((q1 - q0) / len)) < cos_verify {
+            return None;
+        }
+        let u = (q1 - q0) / len;
+        let (s0, s1) = ((eh.start() - q0).dot(&u), (eh.end() - q0).dot(&u));
+        let (o0, o1) = (s0.min(s1).max(0.0), s0.max(s1).min(len));
+        if o1 - o0 < self.cfg.min_overlap * len {
+            return None;
+        }
+        let behind = [o0, o1].map(|t| -seen * eh.signed_distance(&(q0 + u * t)));
+        behind
+            .iter()
+            .all(|&b| b >= -clear)
+            .then(|| (behind[0].min(behind[1]), occluder.image_segments[hidden]))
     }
 
     fn prepare(&mut self, cam: usize, segs: &[Segment2]) {
@@ -514,6 +704,34 @@ impl TrinocularMatcher {
             }
         }
         best
+    }
+
+    /// Triangulates segments `idx` of the two cameras `[x, y]` alone, with the pair's
+    /// covariance (the third camera's segment is named, not used).
+    fn two_view(
+        &self,
+        segs: [&[Segment2]; RIG_CAMERAS],
+        idx: [usize; RIG_CAMERAS],
+        [x, y]: [usize; 2],
+        residual: f64,
+    ) -> Option<Segment3> {
+        let (sx, sy) = (&segs[x][idx[x]], &segs[y][idx[y]]);
+        let pair = self.pair(
+            x,
+            sx,
+            &self.planes[x][idx[x]],
+            y,
+            sy,
+            &self.planes[y][idx[y]],
+        )?;
+        Some(Segment3 {
+            start: pair.start,
+            end: pair.end,
+            covariance: self.covariance(x, sx, y, sy, pair.t0, pair.t1)?,
+            image_segments: idx,
+            pair: [x, y],
+            verify_residual_px: residual,
+        })
     }
 
     /// Triangulates a verified triple with its most transverse pair, with covariance.
