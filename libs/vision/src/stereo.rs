@@ -67,8 +67,10 @@ pub struct Segment3 {
     pub image_segments: [usize; RIG_CAMERAS],
     /// The two cameras that triangulated it.
     pub pair: [usize; 2],
-    /// Worst distance of the verifying segment from the predicted line, px (step 6: how far
-    /// behind the nearer edge the segment projects in the camera that cannot see it).
+    /// Worst distance of the verifying segment from the predicted line, px (step 3's
+    /// two-camera segments: camera `k`'s residual from the prediction by cameras 0 and `p`;
+    /// step 6: how far behind the nearer edge the segment projects in the camera that cannot
+    /// see it, down to `-verify_distance_px` for one along it).
     pub verify_residual_px: f64,
 }
 
@@ -374,6 +376,7 @@ impl TrinocularMatcher {
             // outline and a jamb a pixel apart make one image edge): each is triangulated from
             // its own two edges.
             let shared = self.heads.len() > 1;
+            let pk = [p.min(k), p.max(k)];
             let abut = (2.0 * self.endpoint_var).sqrt();
             for n in 0..self.heads.len() {
                 let (score, ib, ic, best, _) = self.verified[self.heads[n]];
@@ -391,20 +394,20 @@ impl TrinocularMatcher {
                     if !free {
                         continue;
                     }
-                    self.taken.push((other.t0, other.t1));
                     let mut idx = [0usize; RIG_CAMERAS];
                     idx[0] = ia;
                     idx[p] = jb;
                     idx[k] = jc;
-                    let s3 = if shared {
-                        // Another segment of camera 0 may have found the same two edges.
-                        let pk = [p.min(k), p.max(k)];
-                        let known = self.out.iter().any(|o| {
+                    // Another segment of camera 0 may have found the same two edges.
+                    let known = shared
+                        && self.out.iter().any(|o| {
                             o.pair == pk && pk.iter().all(|&c| o.image_segments[c] == idx[c])
                         });
-                        if known {
-                            continue;
-                        }
+                    if known {
+                        continue;
+                    }
+                    self.taken.push((other.t0, other.t1));
+                    let s3 = if shared {
                         self.two_view(segs, idx, pk, s.max(score))
                     } else {
                         self.reconstruct(segs, idx, s.max(score))
@@ -429,10 +432,13 @@ impl TrinocularMatcher {
     /// (clear of it by `verify_distance_px`) and, in the hidden one, on the other side or
     /// along it. The near edge shifts more between cameras than the far one (parallax), so
     /// the far edge slides behind it; an edge in front of the occluder's outline, or on the
-    /// same side in all three cameras, is not explained. The pairing must be unique (every
-    /// candidate of the first segment on one 3D line); the 3D segment is triangulated from the
-    /// pair alone, with the pair's covariance, and names the occluder's edge in the hidden
-    /// camera.
+    /// same side in all three cameras, is not explained. The edges must run the same way in
+    /// the image (`verify_angle_deg`, which includes the gradient's polarity, as every match
+    /// does). Among the pairings of the first segment that are so explained, all must lie on
+    /// one 3D line (pairings without an explanation do not count); segments are taken in
+    /// order, the first to be explained keeps its partner. The 3D segment is triangulated
+    /// from the pair alone, with the pair's covariance, and names the occluder's edge in the
+    /// hidden camera.
     fn match_occluded(&mut self, segs: [&[Segment2]; RIG_CAMERAS], cos_verify: f64) {
         let trinocular = self.out.len();
         let mut used: [Vec<bool>; RIG_CAMERAS] =
@@ -707,7 +713,8 @@ impl TrinocularMatcher {
     }
 
     /// Triangulates segments `idx` of the two cameras `[x, y]` alone, with the pair's
-    /// covariance (the third camera's segment is named, not used).
+    /// covariance (the third camera's segment is named, not used); none when either plane is
+    /// within `min_transversality` of the pair's baseline.
     fn two_view(
         &self,
         segs: [&[Segment2]; RIG_CAMERAS],
@@ -715,6 +722,13 @@ impl TrinocularMatcher {
         [x, y]: [usize; 2],
         residual: f64,
     ) -> Option<Segment3> {
+        let e = self.frames[x][y].e;
+        let transverse = [x, y]
+            .iter()
+            .all(|&c| self.planes[c][idx[c]].normal.dot(&e).abs() >= self.cfg.min_transversality);
+        if !transverse {
+            return None;
+        }
         let (sx, sy) = (&segs[x][idx[x]], &segs[y][idx[y]]);
         let pair = self.pair(
             x,

@@ -861,16 +861,16 @@ fn abutting_fragments_in_one_camera_make_the_whole_3d_segment() {
     );
 }
 
-/// A pillar's outline 3 m ahead and a jamb 6 m ahead, the jamb `lag_px` to the pillar's side
-/// of its outline in camera 0 (the left camera; negative: behind the pillar), where camera 0
-/// shows the pillar's edge only. Cameras 1 and 2 see both edges apart (the near one shifts
-/// more between cameras): in camera 1, 22.5 px more to the jamb's side than in camera 0, in
-/// camera 2 half that. `(pillar, jamb)` as the matcher reconstructs them.
+/// A pillar's outline 3 m ahead of the robot and a jamb 6 m ahead, the jamb `lag_px` to the
+/// pillar's side of its outline in camera 0 (the left camera; negative: behind the pillar),
+/// where camera 0 shows the pillar's edge only. Cameras 1 and 2 see both edges apart (the near
+/// one shifts more between cameras): in camera 1 about 23 px more to the jamb's side than in
+/// camera 0, in camera 2 half that. The matcher's 3D segments.
 fn pillar_and_jamb(lag_px: f64) -> Vec<Segment3> {
     let rig = rig();
     let cfg = MatchingConfig::default();
     let var = (0.02f64.powi(2), 1e-5f64.powi(2));
-    let (pillar, jamb) = ((v(3.0, 0.0, 0.0), v(3.0, 0.0, 2.5)), jamb_beside(lag_px));
+    let (pillar, jamb) = (PILLAR, jamb_beside(lag_px));
     let seg = |c: usize, l: &(Vector3<f64>, Vector3<f64>)| {
         exact_segment(&rig.cameras[c], &l.0, &l.1, var)
     };
@@ -881,12 +881,25 @@ fn pillar_and_jamb(lag_px: f64) -> Vec<Segment3> {
     matcher.match_segments([&left, &right, &top]).to_vec()
 }
 
-/// The jamb of [`pillar_and_jamb`]: at x = 6 m, `lag_px` from the pillar's outline in camera 0
-/// (at y = 0.15 m, fx 450), z 0.1-2.0 m.
+const PILLAR: (Vector3<f64>, Vector3<f64>) =
+    (Vector3::new(3.0, 0.0, 0.0), Vector3::new(3.0, 0.0, 2.5));
+
+/// The jamb of [`pillar_and_jamb`]: at x = 6 m, z 0.1-2.0 m, projecting `lag_px` from the
+/// pillar's outline in camera 0 (a level camera looking along x).
 fn jamb_beside(lag_px: f64) -> (Vector3<f64>, Vector3<f64>) {
-    // The pillar's outline projects 22.5 px right of the centre: the jamb's y for 22.5 + lag.
-    let y = 0.15 - (22.5 + lag_px) * 6.0 / 450.0;
-    (v(6.0, y, 0.1), v(6.0, y, 2.0))
+    let cam = &rig().cameras[0];
+    let fx = cam.intrinsics.fx;
+    let outline = cam.project(&PILLAR.0).unwrap().x;
+    // Image x grows to the right, robot y to the left: u = cx - fx (y - y_cam) / (x - x_cam).
+    let pillar_u = outline - cam.intrinsics.cx;
+    let y = cam.position.y - (pillar_u + lag_px) * (6.0 - cam.position.x) / fx;
+    let jamb = (v(6.0, y, 0.1), v(6.0, y, 2.0));
+    let u = cam.project(&jamb.0).unwrap().x;
+    assert!(
+        (u - outline - lag_px).abs() < 1e-9,
+        "{u} vs {outline} + {lag_px}"
+    );
+    jamb
 }
 
 #[test]
@@ -895,28 +908,28 @@ fn an_edge_behind_a_nearer_outline_in_one_camera_is_matched_in_the_two_others() 
         let mid = 0.5 * (s.start + s.end);
         (mid.x - p.x).hypot(mid.y - p.y) < 0.01
     };
-    // On the outline in camera 0 (one image edge, two 3D edges) and hidden 4.5 px behind it:
-    // the jamb comes from cameras 1 and 2 alone, the pillar is kept too.
+    let find = |out: &[Segment3], p: &Vector3<f64>, what: &str| -> Segment3 {
+        *out.iter()
+            .find(|s| near(s, p))
+            .unwrap_or_else(|| panic!("no {what} in {out:?}"))
+    };
+    // Exactly on the outline in camera 0 (one image edge, two 3D edges: step 3) and hidden
+    // 4.5 px behind it (step 6): the jamb comes from cameras 1 and 2 alone, over its whole
+    // height, and the pillar is kept too.
     for lag in [0.0, -4.5] {
         let out = pillar_and_jamb(lag);
-        let (jamb, _) = jamb_beside(lag);
-        let found = out.iter().find(|s| near(s, &jamb));
-        let found = found.unwrap_or_else(|| panic!("lag {lag}: no jamb in {out:?}"));
-        assert_eq!(found.pair, [1, 2], "lag {lag}");
-        assert!(
-            found.start.z < 0.15 && found.end.z > 1.95,
-            "lag {lag}: z {:.2}-{:.2}",
-            found.start.z,
-            found.end.z
-        );
-        assert!(
-            out.iter().any(|s| near(s, &v(3.0, 0.0, 0.0))),
-            "lag {lag}: no pillar in {out:?}"
-        );
+        let jamb = find(&out, &jamb_beside(lag).0, "jamb");
+        assert_eq!(jamb.pair, [1, 2], "lag {lag}");
+        let (lo, hi) = (jamb.start.z.min(jamb.end.z), jamb.start.z.max(jamb.end.z));
+        assert!(lo < 0.15 && hi > 1.95, "lag {lag}: z {lo:.2}-{hi:.2}");
+        let pillar = find(&out, &PILLAR.0, "pillar");
+        // On the outline, camera 0's edge is the pillar's and the jamb's at once: step 3
+        // triangulates both from cameras 1 and 2. Behind it, the pillar's triple stands.
+        let expected = if lag == 0.0 { [1, 2] } else { [0, 1] };
+        assert_eq!(pillar.pair, expected, "lag {lag}");
     }
     // 4.5 px in front of the outline camera 0 would see the jamb apart: its absence there is
     // not explained, and the pair of cameras 1 and 2 alone is no evidence.
     let out = pillar_and_jamb(4.5);
-    let (jamb, _) = jamb_beside(4.5);
-    assert!(!out.iter().any(|s| near(s, &jamb)), "{out:?}");
+    assert!(!out.iter().any(|s| near(s, &jamb_beside(4.5).0)), "{out:?}");
 }
