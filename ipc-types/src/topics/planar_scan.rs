@@ -7,12 +7,15 @@ use iceoryx2::prelude::ZeroCopySend;
 /// the hole detector.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("robot::PlanarScan/v1")]
+#[type_name("robot::PlanarScan/v2")]
 pub struct PlanarScan {
     pub header: Header,
     /// Odometry pose of the robot at `header.stamp_ns`: relocation aligns the scan with its
     /// odometry-driven prediction through it.
     pub robot_in_odom: Pose,
+    /// The laser frame the ranges are in, in the robot frame (the mount `x_RL` of
+    /// scan-correction's config, the one place it is configured).
+    pub laser_in_robot: Pose,
     pub count: u32,
     pub first_angle_rad: f32,
     pub angle_step_rad: f32,
@@ -22,7 +25,7 @@ pub struct PlanarScan {
     pub _reserved: u32,
 }
 
-const _: () = assert!(core::mem::size_of::<PlanarScan>() == 280 + 24 + 16 + 4 * MAX_BEAMS + 4);
+const _: () = assert!(core::mem::size_of::<PlanarScan>() == 280 + 48 + 16 + 4 * MAX_BEAMS + 4);
 const _: () = assert!(core::mem::align_of::<PlanarScan>() == 8);
 
 impl PlanarScan {
@@ -36,6 +39,7 @@ topic!(PlanarScan, "scan/planar", Qos::STREAM);
 impl PlanarScan {
     fn check(&self) -> Result<(), Invalid> {
         self.robot_in_odom.validate("robot_in_odom")?;
+        self.laser_in_robot.validate("laser_in_robot")?;
         let n = check_count("count", self.count, MAX_BEAMS)?;
         check_finite(
             "geometry",

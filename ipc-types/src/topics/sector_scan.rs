@@ -13,11 +13,14 @@ pub const MAX_SECTOR_POINTS: usize = MAX_SECTORS * MAX_SCANS_INTEGRATED;
 /// Published by scan-correction for every scan (10 Hz).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("robot::SectorScan/v1")]
+#[type_name("robot::SectorScan/v2")]
 pub struct SectorScan {
     pub header: Header,
     /// Odometry pose of the robot at the reference time of the newest scan.
     pub robot_in_odom: Pose,
+    /// The laser frame the points are in, in the robot frame (the mount `x_RL` of
+    /// scan-correction's config, the one place it is configured).
+    pub laser_in_robot: Pose,
     /// Sectors per scan.
     pub sectors: u32,
     /// Scans integrated into `point`.
@@ -29,7 +32,7 @@ pub struct SectorScan {
     pub point: [Point2; MAX_SECTOR_POINTS],
 }
 
-const _: () = assert!(core::mem::size_of::<SectorScan>() == 280 + 24 + 16 + 8 * MAX_SECTOR_POINTS);
+const _: () = assert!(core::mem::size_of::<SectorScan>() == 280 + 48 + 16 + 8 * MAX_SECTOR_POINTS);
 const _: () = assert!(core::mem::align_of::<SectorScan>() == 8);
 
 impl SectorScan {
@@ -43,6 +46,7 @@ topic!(SectorScan, "scan/sectors", Qos::STREAM);
 impl SectorScan {
     fn check(&self) -> Result<(), Invalid> {
         self.robot_in_odom.validate("robot_in_odom")?;
+        self.laser_in_robot.validate("laser_in_robot")?;
         check_count("sectors", self.sectors, MAX_SECTORS)?;
         check_count("scans", self.scans, MAX_SCANS_INTEGRATED)?;
         let n = check_count("count", self.count, MAX_SECTOR_POINTS)?;

@@ -52,6 +52,12 @@ impl HoleDetector {
         })
     }
 
+    /// Sets the laser mount `x_RL` of the next detections: a process that takes the mount from
+    /// the scans it is given (door-relocation) instead of from its config.
+    pub fn set_mount(&mut self, mount: Pose2) {
+        self.mount = mount;
+    }
+
     /// Finds every hole of door width in `beams`.
     ///
     /// `beams` is one planar scan in the **laser** frame, in beam order (angle increasing), as

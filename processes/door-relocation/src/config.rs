@@ -1,7 +1,7 @@
 //! The process config: serde structs with `deny_unknown_fields` and documented defaults, then
 //! [`Config::validate`] without I/O (STYLE.md, "Errors and config").
 
-use laser::{HoleConfig, LaserConfig, LaserMount};
+use laser::{HoleConfig, LaserConfig};
 use relocation::RelocationConfig;
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
@@ -30,6 +30,9 @@ fn require(ok: bool, field: &'static str, reason: &'static str) -> Result<(), Co
 
 /// `deploy/config/door-relocation.toml`. Every key is optional; the defaults are documented on
 /// each field.
+///
+/// The laser mount `x_RL` is not here: every `scan/planar` sample names it (`laser_in_robot`,
+/// from scan-correction's config, the one place it is configured).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
@@ -63,8 +66,6 @@ pub struct Config {
     /// Odometry samples kept to place a door observation at its own time (default 64: 6.4 s at
     /// 10 Hz).
     pub odometry_history: usize,
-    /// The laser mount `x_RL` (default 0.15 m forward); must be the one scan-correction uses.
-    pub mount: LaserMount,
     /// The hole detector (default: 0.3 m margin beyond the door line, median of 3, holes of
     /// 0.7 to 1.1 m).
     pub holes: HoleConfig,
@@ -84,7 +85,6 @@ impl Default for Config {
             max_planar_age_ms: 1000,
             max_odometry_jump_m: 1.0,
             odometry_history: 64,
-            mount: LaserMount::default(),
             holes: HoleConfig::default(),
             relocation: RelocationConfig::default(),
         }
@@ -133,10 +133,10 @@ impl Config {
         Ok(self)
     }
 
-    /// The laser crate's config (its integration part is unused here).
+    /// The laser crate's config (its integration part is unused here, and the hole detector's
+    /// mount is set from each scan's `laser_in_robot`).
     pub fn laser(&self) -> LaserConfig {
         LaserConfig {
-            mount: self.mount,
             holes: self.holes,
             ..LaserConfig::default()
         }

@@ -378,6 +378,7 @@ impl Relocator {
         self.on_scan(
             scan.header.stamp_ns,
             pose2(&scan.robot_in_odom),
+            pose2(&scan.laser_in_robot),
             f64::from(scan.first_angle_rad),
             f64::from(scan.angle_step_rad),
             scan.ranges(),
@@ -385,11 +386,13 @@ impl Relocator {
     }
 
     /// [`Self::on_planar`] on the scan's fields: ranges on the grid `first + i * step` (laser
-    /// frame, 0 = no return), taken at `stamp_ns` from `robot_in_odom`.
+    /// frame `laser_in_robot`, the mount the scan names; 0 = no return), taken at `stamp_ns`
+    /// from `robot_in_odom`.
     pub fn on_scan(
         &mut self,
         stamp_ns: u64,
         robot_in_odom: Pose2,
+        laser_in_robot: Pose2,
         first: f64,
         step: f64,
         ranges: &[f32],
@@ -414,6 +417,7 @@ impl Relocator {
                 rho_m: f64::from(r),
                 theta_rad: first + i as f64 * step,
             }));
+        self.detector.set_mount(laser_in_robot);
         let holes = self.detector.detect(&self.beams, Some(&predicted_at_scan));
         out.holes = holes.len();
         self.holes_seen = self.holes_seen.saturating_add(holes.len() as u32);
@@ -422,12 +426,11 @@ impl Relocator {
         }
         self.measurements.clear();
         self.widths.clear();
-        let mount = self.cfg.mount.pose();
         for h in holes {
             let m = DoorMeasurement::from_flanks(
                 Flank::new(h.start.rho_m, h.start.theta_rad),
                 Flank::new(h.end.rho_m, h.end.theta_rad),
-                &mount,
+                &laser_in_robot,
                 &self.cfg.relocation.laser,
             )
             .and_then(|m| re_express(&m, &scan_in_robot));
@@ -698,6 +701,56 @@ mod tests {
             None
         );
         assert!(r.tracker().unwrap().door().x.abs() < 1e-9);
+    }
+
+    /// The hole detector and the measurement place the holes through the mount the scan names
+    /// (scan-correction's, the one configured): a scan of a door 3 m ahead taken by a laser
+    /// 0.15 m forward relocates the door when it says so, and not when it names a mount 0.5 m
+    /// off.
+    #[test]
+    fn holes_are_placed_through_the_mount_the_scan_names() {
+        let (first, step) = (-1.4, 0.005);
+        let laser_x = 0.15;
+        // A wall 3 m ahead of the robot from y = -3 to 3 m with a 0.9 m opening at its middle.
+        let ranges: Vec<f32> = (0..560)
+            .map(|i| {
+                let a: f64 = first + i as f64 * step;
+                let d = (3.0 - laser_x) / a.cos();
+                let y = d * a.sin();
+                if y.abs() <= 0.45 || y.abs() > 3.0 {
+                    0.0
+                } else {
+                    d as f32
+                }
+            })
+            .collect();
+        let scan = |mount_x: f64| {
+            let mut r = relocator();
+            drive(&mut r, 0, 1000);
+            r.on_observation(&observation(1000, Pose2::new(3.0, 0.0, 0.0)))
+                .unwrap();
+            let out = r.on_scan(
+                1000 * MS,
+                Pose2::new(1.0, 0.0, 0.0),
+                Pose2::new(mount_x, 0.0, 0.0),
+                first,
+                step,
+                &ranges,
+            );
+            (out, r.tracker().unwrap().door())
+        };
+        let (named, door) = scan(laser_x);
+        assert_eq!(named.holes, 1, "{named:?}");
+        assert!(named.relocated, "{named:?}");
+        assert!(
+            (door.x - 3.0).abs() < 0.01 && door.y.abs() < 0.01,
+            "{door:?}"
+        );
+        // Through a mount 0.5 m forward the wall lies 0.5 m beyond the predicted door line, and
+        // the distance filter drops all of it: no hole.
+        let (off, _) = scan(laser_x + 0.5);
+        assert_eq!(off.holes, 0, "{off:?}");
+        assert!(!off.relocated, "{off:?}");
     }
 
     /// A hole measured from an older robot pose lands, re-expressed, where the door is in the

@@ -179,6 +179,8 @@ impl Rig {
             .send(|s| {
                 s.header.stamp_ns = stamp;
                 s.robot_in_odom = Pose::new(odom.x, odom.y, odom.theta);
+                let mount = lc.mount_pose();
+                s.laser_in_robot = Pose::new(mount.x, mount.y, mount.theta);
                 s.count = ranges.len() as u32;
                 s.first_angle_rad = lc.first_angle_deg.to_radians() as f32;
                 s.angle_step_rad = lc.step_deg.to_radians() as f32;
@@ -500,6 +502,8 @@ fn check_config_accepts_the_deploy_file_and_rejects_bad_ones() {
     for (text, needle) in [
         ("[relocation]\ngate_probability = 0.5\n", "gate_probability"),
         ("save_perod_ms = 3\n", "unknown field"),
+        // The mount comes with each scan now (scan-correction's): an old file says so.
+        ("[mount]\nx_m = 0.15\n", "unknown field `mount`"),
         ("odometry_deadline_ms = 0\n", "odometry_deadline_ms"),
         // Milliseconds times 10^6 must not overflow the nanosecond clock.
         (

@@ -1,7 +1,6 @@
 //! The navigator's config: serde structs with `deny_unknown_fields` and documented defaults,
 //! then [`Config::validate`] without I/O.
 
-use laser::LaserMount;
 use navigation::NavConfig;
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
@@ -10,8 +9,6 @@ use std::time::Duration;
 pub enum ConfigError {
     #[error("nav: {0}")]
     Nav(#[from] navigation::ConfigError),
-    #[error("mount: {0}")]
-    Mount(#[from] laser::ConfigError),
     #[error("{field}: {reason}")]
     OutOfRange {
         field: &'static str,
@@ -20,6 +17,9 @@ pub enum ConfigError {
 }
 
 /// `deploy/config/navigator.toml`. Every key is optional.
+///
+/// The laser mount `x_RL` is not here: every `scan/sectors` sample names it (`laser_in_robot`,
+/// from scan-correction's config, the one place it is configured).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
@@ -31,9 +31,6 @@ pub struct Config {
     pub command_validity_ms: u64,
     /// A door estimate older than this (relative to the scan) is stale: stop (default 500 ms).
     pub max_estimate_age_ms: u64,
-    /// The laser frame in the robot frame (`x_RL`), to bring the sector points to the robot
-    /// frame: the same as scan-correction's (default 0.15 m forward).
-    pub mount: LaserMount,
     /// The potential field, wall following and door passing (see `navigation::NavConfig`).
     pub nav: NavConfig,
 }
@@ -44,7 +41,6 @@ impl Default for Config {
             deadline_ms: 150,
             command_validity_ms: 300,
             max_estimate_age_ms: 500,
-            mount: LaserMount::default(),
             nav: NavConfig::default(),
         }
     }
@@ -75,7 +71,6 @@ impl Config {
             "max_estimate_age_ms",
             "must be 10 to 60000",
         )?;
-        self.mount.validate()?;
         self.nav = self.nav.validate()?;
         Ok(self)
     }

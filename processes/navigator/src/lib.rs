@@ -136,7 +136,9 @@ impl Pilot {
         let door = robot_at_scan
             .relative(&robot_at_estimate)
             .compose(&pose2(&est.door_in_robot));
-        let mount = self.cfg.mount.pose();
+        // The sample names the laser frame its points are in: the mount is configured in
+        // scan-correction only.
+        let mount = pose2(&sectors.laser_in_robot);
         self.points.clear();
         self.points.extend(
             sectors
@@ -277,6 +279,7 @@ mod tests {
         let mut s: Box<SectorScan> = Box::new(SectorScan {
             header: Default::default(),
             robot_in_odom: Pose::default(),
+            laser_in_robot: Pose::new(0.15, 0.0, 0.0),
             sectors: 72,
             scans: 1,
             count: 0,

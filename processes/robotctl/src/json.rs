@@ -171,6 +171,7 @@ impl ToJson for SectorScan {
         object! {
             "header" => self.header,
             "robot_in_odom" => self.robot_in_odom,
+            "laser_in_robot" => self.laser_in_robot,
             "sectors" => self.sectors,
             "scans" => self.scans,
             "count" => self.count,
@@ -184,6 +185,7 @@ impl ToJson for PlanarScan {
         object! {
             "header" => self.header,
             "robot_in_odom" => self.robot_in_odom,
+            "laser_in_robot" => self.laser_in_robot,
             "count" => self.count,
             "first_angle_rad" => self.first_angle_rad,
             "angle_step_rad" => self.angle_step_rad,

@@ -103,6 +103,7 @@ impl Known for SectorScan {
     fn fill(s: &mut Self, k: u64) {
         header(&mut s.header, k);
         s.robot_in_odom = pose(k, 1.0);
+        s.laser_in_robot = topics::Pose::new(0.15, 0.01 * k as f64, 0.0);
         s.sectors = 72;
         s.scans = 10;
         s.count = 700 + k as u32;
@@ -117,6 +118,7 @@ impl Known for PlanarScan {
     fn fill(s: &mut Self, k: u64) {
         header(&mut s.header, k);
         s.robot_in_odom = pose(k, 2.0);
+        s.laser_in_robot = topics::Pose::new(0.15, -0.01 * k as f64, 0.0);
         s.count = 1000 + k as u32;
         s.first_angle_rad = -2.0;
         s.angle_step_rad = 0.004;

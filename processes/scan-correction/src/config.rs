@@ -49,7 +49,9 @@ pub struct Config {
     /// When no scan was corrected for this long, the integrated history is dropped: its
     /// obstacles may have moved (default 1000 ms).
     pub integration_reset_gap_ms: u64,
-    /// The laser mount `x_RL` (default 0.15 m forward).
+    /// The laser mount `x_RL` (default 0.15 m forward). The one place it is configured: every
+    /// `scan/sectors` and `scan/planar` sample carries it (`laser_in_robot`) to the navigator
+    /// and door-relocation.
     pub mount: LaserMount,
     /// Sectors per scan and scans integrated (default 72 sectors, 10 scans). At most
     /// `MAX_SECTORS` (180) sectors and `MAX_SCANS_INTEGRATED` (10) scans: what `SectorScan` holds.

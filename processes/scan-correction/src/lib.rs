@@ -91,6 +91,8 @@ pub struct Corrected<'a> {
     pub stamp_ns: u64,
     /// Robot in the odom frame at `stamp_ns`.
     pub robot_in_odom: Pose2,
+    /// The laser mount `x_RL`: the frame of `beams` and `sectors` in the robot frame.
+    pub laser_in_robot: Pose2,
     pub twist: Twist,
     /// Every beam, corrected, in the laser frame at `stamp_ns`.
     pub beams: &'a [Beam],
@@ -181,6 +183,7 @@ impl Correction {
         Ok(Corrected {
             stamp_ns: corrected.stamp_ns,
             robot_in_odom: pose,
+            laser_in_robot: self.cfg.mount.pose(),
             twist,
             beams: &corrected.beams,
             sectors: self.integrator.last(),
@@ -199,6 +202,7 @@ fn fill_sectors(out: &mut SectorScan, scan: &LidarScan, received_ns: u64, c: &Co
         .stamp(Stage::ScanCorrection, TraceEvent::Received, received_ns);
     out.header.stamp_ns = c.stamp_ns;
     out.robot_in_odom = pose(&c.robot_in_odom);
+    out.laser_in_robot = pose(&c.laser_in_robot);
     out.sectors = c.sectors.layout().count() as u32;
     out.scans = c.scans as u32;
     let mut n = 0;
@@ -223,6 +227,7 @@ fn fill_planar(
         .stamp(Stage::ScanCorrection, TraceEvent::Received, received_ns);
     out.header.stamp_ns = c.stamp_ns;
     out.robot_in_odom = pose(&c.robot_in_odom);
+    out.laser_in_robot = pose(&c.laser_in_robot);
     let n = scan.ranges().len();
     out.count = n as u32;
     out.first_angle_rad = scan.first_angle_rad;

@@ -274,6 +274,17 @@ fn corrects_integrates_and_traces_every_scan() {
             p.difference(&odom_truth).amax() < 5e-3,
             "scan {k}: {p:?} vs {odom_truth:?}"
         );
+        // The mount the points are in, from scan-correction's config (the simulated robot's).
+        let mount = rig.sim.laser().config().mount_pose();
+        let named = Pose2::new(
+            s.laser_in_robot.x_m,
+            s.laser_in_robot.y_m,
+            s.laser_in_robot.theta_rad,
+        );
+        assert!(
+            named.difference(&mount).amax() < 1e-12,
+            "{named:?} vs {mount:?}"
+        );
         assert_eq!(s.sectors, 72);
         assert_eq!(s.scans as usize, (k + 1).min(10));
         assert!(s.count > 30, "scan {k}: only {} sector points", s.count);
@@ -302,6 +313,7 @@ fn corrects_integrates_and_traces_every_scan() {
                     .is_some()
             );
             assert_eq!(pl.robot_in_odom, s.robot_in_odom);
+            assert_eq!(pl.laser_in_robot, s.laser_in_robot);
             assert_eq!(pl.count as usize, beams);
             for (i, &r) in pl.ranges().iter().enumerate() {
                 if r > 0.0 {
