@@ -10,6 +10,7 @@
 # - deploy/udev/*.rules into /etc/udev/rules.d (the robot group may write /dev/cpu_dma_latency,
 #   the wake-up latency request of the manifest's realtime settings), then applied
 #
+# Kept configs that the new binaries refuse (`--check-config`) stop it before anything changes.
 # Idempotent: running it again changes only what differs. --dry-run prints every action instead.
 # It does not start anything: `systemctl start robot.target` does.
 set -euo pipefail
@@ -18,7 +19,7 @@ DRY_RUN=0
 for arg in "$@"; do
     case "$arg" in
         --dry-run) DRY_RUN=1 ;;
-        -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,15p' "$0"; exit 0 ;;
         *) echo "install-robot.sh: unknown argument $arg (try --help)" >&2; exit 2 ;;
     esac
 done
@@ -64,6 +65,20 @@ for b in $BINARIES; do
     fi
 done
 [ "$missing" = 0 ] || [ "$DRY_RUN" = 1 ] || exit 1
+
+# Configs kept from an earlier install must still be accepted by the new binaries (a key may have
+# gone: the laser mount is scan-correction's only). Checked before anything is changed.
+refused=0
+for b in $PROCESSES; do
+    kept="$CONFIG_DIR/$b.toml"
+    if [ -x "$RELEASE/$b" ] && [ -e "$kept" ] \
+        && ! err=$("$RELEASE/$b" --config "$kept" --check-config 2>&1 >/dev/null); then
+        echo "install-robot.sh: $kept is refused by the new $b: $err" >&2
+        echo "  compare it with $ROOT/deploy/config/$b.toml, mend it, then run this again" >&2
+        refused=1
+    fi
+done
+[ "$refused" = 0 ] || exit 1
 
 # The user: one for every robot process, so they share iceoryx2's /tmp/iceoryx2 and /dev/shm.
 if getent passwd robot >/dev/null; then

@@ -237,6 +237,9 @@ mod tests {
         s.count = 2;
         s.point[1].x_m = f32::NAN;
         assert_eq!(reason(&*s), "not finite");
+        s.point[1].x_m = 1.0;
+        s.laser_in_robot.theta_rad = 4.0;
+        assert_eq!(reason(&*s), "angle not wrapped to (-pi, pi]");
 
         let mut p = zeroed::<PlanarScan>();
         assert_eq!(reason(&*p), "degenerate scan geometry");
@@ -245,6 +248,9 @@ mod tests {
         p.count = 2;
         p.range_m[0] = -0.5;
         assert_eq!(reason(&*p), "negative range");
+        p.range_m[0] = 0.5;
+        p.laser_in_robot.x_m = f64::NAN;
+        assert_eq!(reason(&*p), "not finite");
 
         let mut g = zeroed::<GroundTruth>();
         assert_eq!(reason(&*g), "ok");

@@ -12,10 +12,10 @@
 //!   poses of consecutive samples, and publishes an estimate.
 //! - `scan/planar` ([`PlanarScan`], 1 Hz): the hole detector runs on it with the predicted door
 //!   (for its distance filter); each hole becomes a `DoorMeasurement` from its flanks, measured
-//!   at the scan's robot pose and re-expressed in the robot frame of the latest odometry (the
-//!   frame the EKF state is in) through the odometry between the two; the chi-square-gated
-//!   update follows. With `--no-relocation` the scans are counted (and their holes) but never
-//!   update the tracker.
+//!   through the laser mount the scan names (`laser_in_robot`) at the scan's robot pose and
+//!   re-expressed in the robot frame of the latest odometry (the frame the EKF state is in)
+//!   through the odometry between the two; the chi-square-gated update follows. With
+//!   `--no-relocation` the scans are counted (and their holes) but never update the tracker.
 //!
 //! Writes `door/estimate` ([`DoorEstimate`], one per odometry sample, 10 Hz): the door in the
 //! robot frame, covariance, goal beyond the door, status (tracker unknown -> `Predicted`, open,

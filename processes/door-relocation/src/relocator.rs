@@ -705,12 +705,12 @@ mod tests {
 
     /// The hole detector and the measurement place the holes through the mount the scan names
     /// (scan-correction's, the one configured): a scan of a door 3 m ahead taken by a laser
-    /// 0.15 m forward relocates the door when it says so, and not when it names a mount 0.5 m
-    /// off.
+    /// 0.4 m forward (not the 0.15 m default the detector starts with) relocates the door when
+    /// it says so, and not when it names a mount 0.5 m off.
     #[test]
     fn holes_are_placed_through_the_mount_the_scan_names() {
         let (first, step) = (-1.4, 0.005);
-        let laser_x = 0.15;
+        let laser_x = 0.4;
         // A wall 3 m ahead of the robot from y = -3 to 3 m with a 0.9 m opening at its middle.
         let ranges: Vec<f32> = (0..560)
             .map(|i| {

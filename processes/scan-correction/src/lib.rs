@@ -13,9 +13,11 @@
 //! sectors them together with the last scans. Writes:
 //! - `scan/sectors` ([`SectorScan`], every scan, 10 Hz): the nearest point per sector of the
 //!   last `integration.scans` scans, in the current laser frame, with the robot's odometry pose
-//!   at the reference time;
+//!   at the reference time and the laser mount (`laser_in_robot`, from `[mount]`: the one place
+//!   it is configured, for the navigator and door-relocation too);
 //! - `scan/planar` ([`PlanarScan`], every `planar_every`-th scan, default 1 Hz): the corrected
-//!   scan resampled onto the device's angular grid (see [`planar`] for why and how).
+//!   scan resampled onto the device's angular grid (see [`planar`] for why and how), with the
+//!   same pose and mount.
 //!
 //! Both carry the scan's trace plus this stage's `received` and `published` stamps, and
 //! `header.stamp_ns` is the reference time of the corrected scan.

@@ -25,6 +25,10 @@ use std::time::{Duration, Instant};
 
 const WATCHDOG: Duration = Duration::from_secs(30);
 
+/// The simulated laser's mount (x, y m, theta deg), off the 0.15 m default so that the process
+/// must take it from its config file (written with it by [`spawn`]) into every sample.
+const MOUNT: [f64; 3] = [0.25, 0.04, 3.0];
+
 fn unique_namespace(tag: &str) -> Namespace {
     testkit::unique_namespace("sc", tag)
 }
@@ -41,9 +45,25 @@ impl Drop for Proc {
     }
 }
 
+/// Starts scan-correction with the deploy config, its `[mount]` set to [`MOUNT`].
 fn spawn(ns: &Namespace) -> Proc {
     let state = tempfile::tempdir().unwrap();
-    let config = testkit::repo().join("deploy/config/scan-correction.toml");
+    let shipped =
+        std::fs::read_to_string(testkit::repo().join("deploy/config/scan-correction.toml"))
+            .unwrap();
+    let default_mount = "[mount]\nx_m = 0.15\ny_m = 0.0\ntheta_rad = 0.0\n";
+    assert!(
+        shipped.contains(default_mount),
+        "the deploy file's [mount] changed"
+    );
+    let mount = format!(
+        "[mount]\nx_m = {}\ny_m = {}\ntheta_rad = {}\n",
+        MOUNT[0],
+        MOUNT[1],
+        MOUNT[2].to_radians()
+    );
+    let config = state.path().join("scan-correction.toml");
+    std::fs::write(&config, shipped.replace(default_mount, &mount)).unwrap();
     let child = Command::new(env!("CARGO_BIN_EXE_scan-correction"))
         .args(["--namespace", ns.as_str(), "--config"])
         .arg(&config)
@@ -91,6 +111,7 @@ impl Rig {
         // tests is the correction, not the simulator's noise.
         cfg.odometry = OdometryConfig::perfect();
         cfg.lidar.spurious_rate = 0.0;
+        cfg.lidar.mount = MOUNT;
         cfg.lidar.range_sigma = 0.01;
         let mut sim = Sim::new(world, 7, &cfg).unwrap();
         // Stamps are `base_ns + t`: start late enough that a scan's first beam is after t = 0.
@@ -274,7 +295,7 @@ fn corrects_integrates_and_traces_every_scan() {
             p.difference(&odom_truth).amax() < 5e-3,
             "scan {k}: {p:?} vs {odom_truth:?}"
         );
-        // The mount the points are in, from scan-correction's config (the simulated robot's).
+        // The mount the points are in: scan-correction's config, set to the simulated robot's.
         let mount = rig.sim.laser().config().mount_pose();
         let named = Pose2::new(
             s.laser_in_robot.x_m,
