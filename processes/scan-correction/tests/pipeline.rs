@@ -18,6 +18,7 @@
 
 use geometry::{Pose2, Vector2};
 use ipc_types::*;
+use runtime::poses::pose2;
 use runtime::{Context, Namespace, Publisher, Shutdown, Subscriber, clock, topic_ports};
 use sim::{OdometryConfig, Sim, SimConfig, World, point_segment_distance_sq};
 use std::process::{Child, Command, Stdio};
@@ -286,22 +287,14 @@ fn corrects_integrates_and_traces_every_scan() {
             .robot()
             .start
             .relative(&rig.sim.pose_at(t_ref));
-        let p = Pose2::new(
-            s.robot_in_odom.x_m,
-            s.robot_in_odom.y_m,
-            s.robot_in_odom.theta_rad,
-        );
+        let p = pose2(&s.robot_in_odom);
         assert!(
             p.difference(&odom_truth).amax() < 5e-3,
             "scan {k}: {p:?} vs {odom_truth:?}"
         );
         // The mount the points are in: scan-correction's config, set to the simulated robot's.
         let mount = rig.sim.laser().config().mount_pose();
-        let named = Pose2::new(
-            s.laser_in_robot.x_m,
-            s.laser_in_robot.y_m,
-            s.laser_in_robot.theta_rad,
-        );
+        let named = pose2(&s.laser_in_robot);
         assert!(
             named.difference(&mount).amax() < 1e-12,
             "{named:?} vs {mount:?}"
