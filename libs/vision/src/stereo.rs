@@ -197,6 +197,8 @@ pub struct TrinocularMatcher {
     taken: Vec<(f64, f64)>,
     /// Indices into `verified` of the candidates that start a 3D line.
     heads: Vec<usize>,
+    /// Per camera, whether each segment is in a 3D segment already (matching step 6).
+    used: [Vec<bool>; RIG_CAMERAS],
     out: Vec<Segment3>,
 }
 
@@ -283,6 +285,7 @@ impl TrinocularMatcher {
             verified: Vec::with_capacity(16),
             taken: Vec::with_capacity(8),
             heads: Vec::with_capacity(4),
+            used: std::array::from_fn(|_| Vec::with_capacity(512)),
             out: Vec::with_capacity(256),
         }
     }
@@ -441,10 +444,12 @@ impl TrinocularMatcher {
     /// hidden camera.
     fn match_occluded(&mut self, segs: [&[Segment2]; RIG_CAMERAS], cos_verify: f64) {
         let trinocular = self.out.len();
-        let mut used: [Vec<bool>; RIG_CAMERAS] =
-            std::array::from_fn(|c| vec![false; segs[c].len()]);
+        for (u, s) in self.used.iter_mut().zip(segs) {
+            u.clear();
+            u.resize(s.len(), false);
+        }
         for s in &self.out {
-            for (c, u) in used.iter_mut().enumerate() {
+            for (c, u) in self.used.iter_mut().enumerate() {
                 if let Some(u) = u.get_mut(s.image_segments[c]) {
                     *u = true;
                 }
@@ -459,13 +464,13 @@ impl TrinocularMatcher {
             let e = self.frames[x][y].e;
             for (ix, sx) in segs[x].iter().enumerate() {
                 let px = &self.planes[x][ix];
-                if used[x][ix] || px.normal.dot(&e).abs() < self.cfg.min_transversality {
+                if self.used[x][ix] || px.normal.dot(&e).abs() < self.cfg.min_transversality {
                     continue;
                 }
                 self.verified.clear();
                 for (iy, sy) in segs[y].iter().enumerate() {
                     let py = &self.planes[y][iy];
-                    if used[y][iy] || !epipolar_overlap(px.psi[y], py.psi[x]) {
+                    if self.used[y][iy] || !epipolar_overlap(px.psi[y], py.psi[x]) {
                         continue;
                     }
                     let Some(pair) = self.pair(x, sx, px, y, sy, py) else {
@@ -491,8 +496,8 @@ impl TrinocularMatcher {
                 idx[y] = iy;
                 idx[hidden] = ic;
                 if let Some(s3) = self.two_view(segs, idx, [x, y], offset) {
-                    used[x][ix] = true;
-                    used[y][iy] = true;
+                    self.used[x][ix] = true;
+                    self.used[y][iy] = true;
                     self.out.push(s3);
                 }
             }
