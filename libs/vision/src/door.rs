@@ -862,13 +862,23 @@ impl DoorPattern {
                 ..d
             }
         };
-        // The casing's top: tops are only ever cut short, so the highest of its lower bounds
-        // (the lintel's highest line, the outer edge's top, the inner edge's top plus the
-        // casing width; the lintel may lack the casing's line, either edge be cut).
-        let casing_top = d.head_top_m.max(outer.z_max).max(inner.z_max + casing_m);
+        // The casing's top: tops are only ever cut short, so at least the outer edge's top
+        // and the inner edge's top plus the casing width. The lintel's highest line is the
+        // casing's top when the lintel shows both lines. When it shows one, that line is the
+        // casing's top or the opening's, even odds: taking it for the casing's made a lone
+        // opening edge that reached the opening's top a casing edge, certain (vision-eval,
+        // u-trap-offset-1.0 seed 4, view 68: the centre 3 cm off under a sub-millimetre
+        // `P0`, NEES 3e5).
+        let bound = outer.z_max.max(inner.z_max + casing_m);
         let lone_side = usize::from(right_has);
         let ends = d.head_ends_m.map(|e| (e[lone_side], d.width_m));
-        let w = self.casing_probability(&lone, casing_top - casing_m, casing_m, ends);
+        let weight = |casing_top: f64| {
+            self.casing_probability(&lone, casing_top.max(bound) - casing_m, casing_m, ends)
+        };
+        let w = match d.head_casing_m {
+            Some(_) => weight(d.head_top_m),
+            None => 0.5 * (weight(d.head_top_m) + weight(d.head_top_m + casing_m)),
+        };
         if w == 0.0 {
             return d;
         }

@@ -622,6 +622,29 @@ fn a_lone_edge_is_classified_against_the_lintel_not_a_cut_opening_edge() {
 }
 
 #[test]
+fn a_lintel_of_one_line_leaves_a_lone_edge_reaching_it_ambiguous() {
+    // Right side: the opening edge cut at 1.9 m and the casing edge 7 cm outside cut at
+    // 1.88; left side: only the opening edge, up to the opening's top at 2.0; the lintel
+    // shows only that top (the casing's, at 2.07, not seen). The line may be either top: the
+    // lone edge is the opening's or the casing's. Taking the line for the casing's made it
+    // the casing's, certain: the centre 3.5 cm off under a millimetre P0.
+    let lines = vec![
+        (v(5.0, -0.5, 0.05), v(5.0, -0.5, 1.9)),
+        (v(5.0, -0.57, 0.05), v(5.0, -0.57, 1.88)),
+        (v(5.0, 0.5, 0.05), v(5.0, 0.5, 2.0)),
+        (v(5.0, -0.49, 2.0), v(5.0, 0.49, 2.0)),
+    ];
+    let d = first_door(&lines);
+    assert_eq!(d.edges, DoorEdges::Ambiguous);
+    let sigma = d.covariance[(1, 1)].sqrt();
+    assert!(
+        d.pose.y.abs() < 0.02 && d.pose.y.abs() < 2.0 * sigma,
+        "centre {} (sigma {sigma})",
+        d.pose.y
+    );
+}
+
+#[test]
 fn a_lone_casing_edge_cut_at_the_openings_top_is_told_by_the_lintels_ends() {
     // As `a_lone_casing_edge_is_paired_with_the_other_sides_casing_edge`, but the lone left
     // casing edge is seen only up to 2.01 m, as an opening edge would be: by its top alone it
