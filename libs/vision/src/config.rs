@@ -183,9 +183,15 @@ pub struct DoorConfig {
     /// covariance in the jambs' verticality test (default 0.5 deg). Lintels and bottoms have
     /// only the hard limit `max_tilt_deg`.
     pub tilt_sigma_deg: f64,
-    /// Hard limit on the tilt of jambs, and of lintels and bottoms on the door plane (default
-    /// 6 deg).
+    /// Hard limit on the tilt of lintels and bottoms on the door plane, and the tilt up to which
+    /// a jamb is taken as reconstructed (default 6 deg).
     pub max_tilt_deg: f64,
+    /// Hard limit on the tilt of jambs (default 9 deg). A vertical leaning more than
+    /// `max_tilt_deg` is still a jamb up to this, but its lean is taken for a bias of the
+    /// reconstruction (an edge partly hidden, or merged with a neighbour, in one image; common
+    /// from 5 m on, where a pixel of disparity is 20-30 cm of depth): its position is anywhere
+    /// between its ends, one sigma half their horizontal distance.
+    pub max_jamb_tilt_deg: f64,
     /// A jamb's visible top may end this far below the lintel (default 0.6 m: what is seen
     /// through the door changes behind the jamb's edge and breaks it) ...
     pub jamb_top_below_m: f64,
@@ -247,6 +253,7 @@ impl Default for DoorConfig {
             min_horizontal_length_m: 0.15,
             tilt_sigma_deg: 0.5,
             max_tilt_deg: 6.0,
+            max_jamb_tilt_deg: 9.0,
             jamb_top_below_m: 0.6,
             jamb_top_above_m: 0.2,
             plane_sigma_m: 0.04,
@@ -349,6 +356,12 @@ impl VisionConfig {
         )?;
         let mt = positive("door.max_tilt_deg", g.max_tilt_deg)?;
         check(mt < 45.0, "door.max_tilt_deg", "must be below 45")?;
+        let mj = finite("door.max_jamb_tilt_deg", g.max_jamb_tilt_deg)?;
+        check(
+            (mt..45.0).contains(&mj),
+            "door.max_jamb_tilt_deg",
+            "must be at least max_tilt_deg and below 45",
+        )?;
         positive("door.jamb_top_below_m", g.jamb_top_below_m)?;
         positive("door.jamb_top_above_m", g.jamb_top_above_m)?;
         finite("door.plane_sigma_m", g.plane_sigma_m)?;

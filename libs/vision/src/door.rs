@@ -3,7 +3,8 @@
 //!
 //! 1. Jambs: vertical 3D segments, at least `min_jamb_length_m` long; the horizontal part of
 //!    `end - start` must be zero (chi-square, 2 dof, tilt tolerance `tilt_sigma_deg` added) and
-//!    the tilt below `max_tilt_deg`. The floor position of a jamb is the generalised
+//!    the tilt below `max_jamb_tilt_deg` (past `max_tilt_deg`, the lean is added to the
+//!    position's covariance). The floor position of a jamb is the generalised
 //!    least-squares common `(x, y)` of its two endpoints, with its 2x2 covariance, plus
 //!    `jamb_model_sigma_m`. Collinear fragments (same position within the gate) are merged
 //!    first (by information when they come from different image segments; sharing one, the
@@ -369,7 +370,8 @@ impl DoorPattern {
             return None;
         }
         let g = Vector2::new(d.x, d.y);
-        if g.norm().atan2(d.z) > self.cfg.max_tilt_deg.to_radians() {
+        let lean = g.norm().atan2(d.z);
+        if lean > self.cfg.max_jamb_tilt_deg.to_radians() {
             return None;
         }
         let cross = xy_block(&block3(c, 0, 1));
@@ -411,6 +413,15 @@ impl DoorPattern {
                 Vector2::new(0.5 * (lo.x + hi.x), 0.5 * (lo.y + hi.y)),
                 (xy_block(&clo) + xy_block(&chi)) * 0.25,
             ),
+        };
+        // A lean past what lintels may show is a biased reconstruction: the position is
+        // anywhere between the ends. Counted, this kept P0 consistent (vision-eval seed 2,
+        // door-clutter-0.8: mean NEES 3.3 with it, 5.1 without, with the 9 degree limit;
+        // 3.2 with 6 degrees, where such jambs were refused).
+        let cov = if lean > self.cfg.max_tilt_deg.to_radians() {
+            cov + g * g.transpose() * 0.25
+        } else {
+            cov
         };
         // The model tolerance is added once the fragments are fused (it is common to them).
         Some(Jamb {

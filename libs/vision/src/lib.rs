@@ -22,21 +22,22 @@
 //! top, or the ambiguity is added to `P0`. Fragments of one edge are fused by information.
 //!
 //! Measured with `robotctl vision-eval --world deploy/worlds --poses 200` on the `libs/sim`
-//! renderer, seeds 1 and 2 (2026-12-20). paper-room: 100 % of the fully visible views detected,
+//! renderer, seeds 1 and 2 (2026-12-24). paper-room: 100 % of the fully visible views detected,
 //! no false door, median depth / lateral error 1 mm / below 1 mm within 5 m, mean NEES of `P0`
-//! 2.86 and 2.74. The 20 worlds pooled: 98.1 % and 98.0 % detected, 0.6 % and 0.7 % false doors.
-//! 90 % or more on every world but two:
-//! - decoy-same-wall (89.1 %, 88.5 %): two equal open doors in one wall, nothing to choose the
-//!   exit by; its false doors (9.0 %, 12.5 %) are all the other door;
-//! - pillar-hall on seed 2 (89.9 %, 89 of 99; 93.9 % on seed 1). 8 of its 10 misses are views
-//!   from 5.2-6.3 m. In view 59 the far jamb, hidden from the left camera by a pillar, leans
-//!   8.5 degrees as the right and top cameras alone triangulate it (matching step 6), over
-//!   `max_tilt_deg`; in view 7 a wrong fragment 40 cm behind it is merged into it.
+//! 2.86 and 2.74. The 20 worlds pooled: 98.3 % detected on both seeds, 0.5 % and 0.8 % false
+//! doors. 90 % or more on every world but decoy-same-wall (89.1 %, 87.2 %): two equal open
+//! doors in one wall, nothing to choose the exit by; its false doors (9.0 %, 13.0 %) are all
+//! the other door. pillar-hall (93.9 %, 92.9 %) misses most in views where a pillar's outline
+//! runs beside a jamb, a few pixels off in every camera.
 //!
 //! False doors 2 % or less on every other world (hall-door 1.5 % on both seeds: its side
 //! doorway, in views where the exit is hidden); median errors within 5 m 2 mm or less; mean
-//! NEES 2-4 on all 20 (2.38-3.74 and 2.11-3.54). `cargo bench -p vision`: full detection
-//! 11.8-12.8 ms median per rendered paper-room triplet on 2026-12-20 (matching 0.10 ms of it).
+//! NEES 2-4 on all 20 (2.39-3.74 and 2.11-3.50). Seeds 3 and 4, where nothing was tuned (seed
+//! 4 showed a lone edge misclassified under a lintel of one line): 98.5 % and 98.4 %
+//! pooled, decoy-same-wall the only world under 90 %, mean NEES 2-4 on 19 and 18 of 20
+//! (corner-door 4.06 and 4.41, pillar-hall 4.08 on seed 4). `cargo bench -p vision`: full
+//! detection 11.8-12.8 ms median per rendered paper-room triplet on 2026-12-20 (matching
+//! 0.10 ms of it).
 //!
 //! Pure: no I/O, no clock, no iceoryx2. Images of the wrong size are an error, never a panic;
 //! each call is independent, so a missed frame is simply no observation.

@@ -622,6 +622,42 @@ fn a_lone_edge_is_classified_against_the_lintel_not_a_cut_opening_edge() {
 }
 
 #[test]
+fn a_jamb_leaning_past_max_tilt_has_its_lean_in_its_position() {
+    // A jamb 6 m ahead reconstructed with its top 20 cm farther than its foot (7.1 degrees),
+    // within its ends' depth sigmas: 5 cm common to both, 7 cm each alone.
+    let mut c = crafted(&[(v(6.0, 0.45, 0.1), v(6.0, 0.45, 1.7))]);
+    let s = &mut c.segments[0];
+    s.end.x += 0.2;
+    s.covariance = stereo::Matrix6::identity() * 1e-4;
+    for (i, j) in [(0, 0), (3, 3), (0, 3), (3, 0)] {
+        s.covariance[(i, j)] = 0.05f64.powi(2);
+    }
+    for i in [0, 3] {
+        s.covariance[(i, i)] += 0.07f64.powi(2);
+    }
+    let jambs = |max_tilt_deg: f64, max_jamb_tilt_deg: f64| {
+        let mut cfg = VisionConfig::default();
+        cfg.door.max_tilt_deg = max_tilt_deg;
+        cfg.door.max_jamb_tilt_deg = max_jamb_tilt_deg;
+        let mut p = DoorPattern::new(&rig(), &cfg.door, cfg.gates().unwrap());
+        p.find(&c.segments, [&c.images[0], &c.images[1], &c.images[2]]);
+        p.jambs().to_vec()
+    };
+    let leaning = jambs(6.0, 9.0);
+    let upright = jambs(8.0, 9.0);
+    assert_eq!((leaning.len(), upright.len()), (1, 1));
+    // Its lean, 0.2 m along x, is half that one sigma more.
+    let extra = leaning[0].covariance - upright[0].covariance;
+    assert!((extra[(0, 0)] - 0.01).abs() < 1e-9, "{extra}");
+    assert!(
+        extra[(0, 1)].abs() < 1e-9 && extra[(1, 1)].abs() < 1e-9,
+        "{extra}"
+    );
+    assert_eq!(leaning[0].position, upright[0].position);
+    assert!(jambs(6.0, 7.0).is_empty());
+}
+
+#[test]
 fn a_lintel_of_one_line_leaves_a_lone_edge_reaching_it_ambiguous() {
     // Right side: the opening edge cut at 1.9 m and the casing edge 7 cm outside cut at
     // 1.88; left side: only the opening edge, up to the opening's top at 2.0; the lintel
