@@ -64,6 +64,10 @@ impl LidarScan {
         if self.angle_step_rad == 0.0 {
             return Err(Invalid::new("angle_step_rad", "zero angular step"));
         }
+        // Motion correction places each beam at its own time.
+        if self.beam_dt_ns == 0 || self.scan_period_ns == 0 {
+            return Err(Invalid::new("beam_dt_ns", "zero beam or scan period"));
+        }
         if !(self.max_range_m > 0.0
             && self.min_range_m >= 0.0
             && self.min_range_m < self.max_range_m)
@@ -73,6 +77,14 @@ impl LidarScan {
         check_finite_f32("range_m", &self.range_m[..n])?;
         if self.range_m[..n].iter().any(|&r| r < 0.0) {
             return Err(Invalid::new("range_m", "negative range"));
+        }
+        // The publisher turns readings outside the limits into 0, no return.
+        let limits = self.min_range_m..=self.max_range_m;
+        if self.range_m[..n]
+            .iter()
+            .any(|r| *r != 0.0 && !limits.contains(r))
+        {
+            return Err(Invalid::new("range_m", "range outside the sensor's limits"));
         }
         Ok(())
     }

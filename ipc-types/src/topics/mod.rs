@@ -145,7 +145,19 @@ mod tests {
         s.angle_step_rad = 0.01;
         s.max_range_m = 6.5;
         s.range_m[..3].copy_from_slice(&[1.0, 0.0, 2.0]);
+        assert_eq!(reason(&*s), "zero beam or scan period");
+        s.beam_dt_ns = 97_656;
+        assert_eq!(reason(&*s), "zero beam or scan period");
+        s.scan_period_ns = 100_000_000;
         assert_eq!(reason(&*s), "ok");
+        s.min_range_m = 0.02;
+        s.range_m[2] = 6.5;
+        assert_eq!(reason(&*s), "ok");
+        s.range_m[2] = 6.6;
+        assert_eq!(reason(&*s), "range outside the sensor's limits");
+        s.range_m[2] = 0.01;
+        assert_eq!(reason(&*s), "range outside the sensor's limits");
+        s.range_m[2] = 2.0;
         s.range_m[1] = f32::INFINITY;
         assert_eq!(reason(&*s), "not finite");
         s.range_m[1] = -1.0;
@@ -172,6 +184,9 @@ mod tests {
         o.flags = 1 << 20;
         assert_eq!(reason(&*o), "unknown flag bits");
         o.flags = base_flags::MOTORS_ENABLED;
+        o.battery_v = -0.1;
+        assert_eq!(reason(&*o), "negative battery voltage");
+        o.battery_v = 12.5;
         o.v_mps = f64::NAN;
         assert_eq!(reason(&*o), "not finite");
 
@@ -244,10 +259,11 @@ mod tests {
         assert_eq!(reason(&*s), "angle not wrapped to (-pi, pi]");
 
         let mut p = zeroed::<PlanarScan>();
+        assert_eq!(reason(&*p), "empty scan");
+        p.count = 2;
         assert_eq!(reason(&*p), "degenerate scan geometry");
         p.angle_step_rad = 0.004;
         p.max_range_m = 6.5;
-        p.count = 2;
         p.range_m[0] = -0.5;
         assert_eq!(reason(&*p), "negative range");
         p.range_m[0] = 0.5;

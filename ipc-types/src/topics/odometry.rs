@@ -56,6 +56,9 @@ impl Odometry {
             "velocity",
             &[self.v_mps, self.w_radps, self.battery_v.into()],
         )?;
+        if self.battery_v < 0.0 {
+            return Err(Invalid::new("battery_v", "negative battery voltage"));
+        }
         if self.flags & !base_flags::ALL != 0 {
             return Err(Invalid::new("flags", "unknown flag bits"));
         }

@@ -41,6 +41,9 @@ impl PlanarScan {
         self.robot_in_odom.validate("robot_in_odom")?;
         self.laser_in_robot.validate("laser_in_robot")?;
         let n = check_count("count", self.count, MAX_BEAMS)?;
+        if n == 0 {
+            return Err(Invalid::new("count", "empty scan"));
+        }
         check_finite(
             "geometry",
             &[

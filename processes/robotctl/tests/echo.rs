@@ -43,10 +43,10 @@ impl Known for LidarScan {
         s.scan_period_ns = 100_000_000;
         s.first_angle_rad = -2.356;
         s.angle_step_rad = 0.004_363;
-        s.min_range_m = 0.02;
+        s.min_range_m = 0.01;
         s.max_range_m = 6.5;
         for (i, r) in s.range_m.iter_mut().enumerate() {
-            *r = ((i as u64 + k) % 650) as f32 * 0.01;
+            *r = ((i as u64 + k) % 649 + 1) as f32 * 0.01; // 0.01-6.49 m
         }
     }
 }
