@@ -7,6 +7,7 @@
 
 use crate::config::{BaseConfig, LidarConfig};
 use crate::sim::OdometryReading;
+use geometry::Pose2;
 use protocols::p2os::{self, Command as BaseCommand, RobotIdentity, StandardSip};
 use protocols::scip::{
     self, Command, ContinuousScan, IncomingCommand, ScanMode, SensorParameters, SensorState,
@@ -291,7 +292,8 @@ enum Link {
 
 /// The simulated Pioneer: SYNC handshake, OPEN/CLOSE, ENABLE, VEL/RVEL/VEL2/STOP/E_STOP and
 /// PULSE, a standard SIP every 100 ms from the drifting odometry, and the base's watchdog
-/// (no command for [`BaseDevice::WATCHDOG_S`]: the wheels stop).
+/// (no command for [`BaseDevice::WATCHDOG_S`]: the wheels stop). Its counters run on across
+/// connections, or restart at the origin on every OPEN ([`BaseDevice::resetting_odometry`]).
 #[derive(Debug)]
 pub struct BaseDevice {
     decoder: p2os::CommandDecoder,
@@ -303,6 +305,9 @@ pub struct BaseDevice {
     wheelbase_m: f64,
     last_command_s: f64,
     watchdog_tripped: bool,
+    resets_on_open: bool,
+    /// The odometry pose the counters count from; `None`: take the next SIP's (just opened).
+    origin: Option<Pose2>,
     out: Vec<u8>,
     pub bad_packets: u64,
 }
@@ -323,9 +328,18 @@ impl BaseDevice {
             wheelbase_m: cfg.wheelbase,
             last_command_s: 0.0,
             watchdog_tripped: false,
+            resets_on_open: false,
+            origin: Some(Pose2::IDENTITY),
             out: Vec::new(),
             bad_packets: 0,
         }
+    }
+
+    /// A base that restarts its counters at (0, 0, 0) on every OPEN (`on`), as one that
+    /// rebooted would, or keeps them running (the default).
+    pub fn resetting_odometry(mut self, on: bool) -> BaseDevice {
+        self.resets_on_open = on;
+        self
     }
 
     pub fn is_open(&self) -> bool {
@@ -388,7 +402,12 @@ impl BaseDevice {
                 self.last_command_s = now_s;
                 self.watchdog_tripped = false;
                 match cmd.as_connected() {
-                    BaseCommand::Open => self.link = Link::Open,
+                    BaseCommand::Open => {
+                        self.link = Link::Open;
+                        if self.resets_on_open {
+                            self.origin = None;
+                        }
+                    }
                     BaseCommand::Close => self.close(),
                     BaseCommand::Enable(on) => {
                         self.motors_enabled = on;
@@ -468,11 +487,13 @@ impl BaseDevice {
             return;
         }
         let units_per_rad = f64::from(p2os::THETA_UNITS_PER_REV) / std::f64::consts::TAU;
+        let origin = *self.origin.get_or_insert(odom.pose);
+        let counted = origin.relative(&odom.pose);
         let sip = StandardSip {
             moving: odom.left_wheel != 0.0 || odom.right_wheel != 0.0,
-            x_mm: p2os::wrap_position_mm((odom.pose.x * 1000.0).round() as i64),
-            y_mm: p2os::wrap_position_mm((odom.pose.y * 1000.0).round() as i64),
-            theta: p2os::wrap_theta((odom.pose.theta * units_per_rad).round() as i64),
+            x_mm: p2os::wrap_position_mm((counted.x * 1000.0).round() as i64),
+            y_mm: p2os::wrap_position_mm((counted.y * 1000.0).round() as i64),
+            theta: p2os::wrap_theta((counted.theta * units_per_rad).round() as i64),
             left_vel_mm_s: (odom.left_wheel * 1000.0).round() as i16,
             right_vel_mm_s: (odom.right_wheel * 1000.0).round() as i16,
             battery_dv: (battery_v * 10.0).round().clamp(0.0, 255.0) as u8,
@@ -500,6 +521,7 @@ mod tests {
     use super::*;
     use protocols::p2os::{HostDecoder, ServerPacket};
     use protocols::scip::{Reply, ReplyDecoder, Request};
+    use std::f64::consts::FRAC_PI_2;
 
     fn sync(base: &mut BaseDevice) {
         for c in [
@@ -546,6 +568,53 @@ mod tests {
         base.receive(&BaseCommand::Close.encode().unwrap(), 3.1);
         assert!(!base.is_open());
         assert_eq!(base.wheel_command(3.1).left_mps, 0.0);
+    }
+
+    #[test]
+    fn a_resetting_base_counts_from_where_it_was_opened() {
+        let reading = |x: f64, y: f64, theta: f64| OdometryReading {
+            t_s: 0.0,
+            pose: Pose2::new(x, y, theta),
+            v: 0.0,
+            w: 0.0,
+            left_wheel: 0.0,
+            right_wheel: 0.0,
+        };
+        let sips = |bytes: &[u8]| {
+            let mut host = HostDecoder::new();
+            host.push(bytes);
+            std::iter::from_fn(|| host.next_packet())
+                .filter_map(|p| match p {
+                    Ok(ServerPacket::Sip(s)) => Some((s.x_mm, s.y_mm, s.theta)),
+                    _ => None,
+                })
+                .collect::<Vec<_>>()
+        };
+        // Opened at (2, 1) heading a quarter turn, then 0.1 m ahead: the counters read the
+        // origin, then 100 mm along their own x. Reopened there: the origin again.
+        let run = |mut b: BaseDevice| {
+            sync(&mut b);
+            b.take_output();
+            b.sip(&reading(2.0, 1.0, FRAC_PI_2), false, 12.0);
+            b.sip(&reading(2.0, 1.1, FRAC_PI_2), false, 12.0);
+            let mut out = b.take_output();
+            b.receive(&BaseCommand::Close.encode().unwrap(), 0.0);
+            sync(&mut b);
+            b.take_output();
+            b.sip(&reading(2.0, 1.1, FRAC_PI_2), false, 12.0);
+            out.extend(b.take_output());
+            sips(&out)
+        };
+        let cfg = BaseConfig::default();
+        assert_eq!(
+            run(BaseDevice::new(&cfg).resetting_odometry(true)),
+            [(0, 0, 0), (100, 0, 0), (0, 0, 0)]
+        );
+        // A base that keeps its counters reports the pose it dead-reckons.
+        assert_eq!(
+            run(BaseDevice::new(&cfg)),
+            [(2000, 1000, 1024), (2000, 1100, 1024), (2000, 1100, 1024)]
+        );
     }
 
     #[test]

@@ -42,9 +42,15 @@
 //! (`reconnects`, every reopening attempt; bad packets in `bad_frames`), the heartbeat
 //! degraded with the reason, the command in force dropped (a new connection starts stopped),
 //! and the port reopened with a back-off (100 ms doubling to 1 s) and the handshake redone.
-//! While nobody talks to it, the base stops on its own watchdog (about 2 s). Every connection has a new
-//! packet decoder, so no byte from before a reconnect reaches a sample. The odometry pose
-//! continues from the last one published (see [`odometry`]).
+//! While nobody talks to it, the base stops on its own watchdog (about 2 s). Every connection
+//! has a new packet decoder, so no byte from before a reconnect reaches a sample.
+//!
+//! The `odom` frame continues across reconnects and across restarts of the process: each SIP's
+//! counters and published pose ([`odometry::Continuity`]) are kept and saved
+//! (`runtime::state::StateStore`, [`STATE_KEY`]) once the cycle's velocities are written; the
+//! next connection's first SIP continues them, or is anchored on the last pose when the base
+//! restarted its counters (see [`odometry`]). The stop line reports `odometry_saves` and
+//! `max_save_us`.
 //!
 //! SIGTERM, SIGINT or SIGHUP: zero velocity, `ENABLE 0`, `CLOSE`, exit 0 (well within 1 s).
 #![forbid(unsafe_code)]
@@ -59,11 +65,11 @@ pub use config::{Config, ConfigError};
 use anyhow::Context as _;
 use deadman::{Accepted, Deadman};
 use device::{BasePort, LinkError};
-use ipc_types::topics::Pose;
 use ipc_types::{AppliedCommand, Header, MotorCommand, Odometry, ProcessState, Stage, TraceEvent};
-use odometry::OdometryTracker;
+use odometry::{Continuity, OdometryTracker};
 use protocols::p2os::{Command, HostDecoder, ServerPacket};
 use runtime::serial::Port;
+use runtime::state::StateStore;
 use runtime::{Context, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -80,10 +86,76 @@ struct Driver<'a> {
     applied: Publisher<AppliedCommand>,
     health: Health,
     deadman: Deadman,
-    last_pose: Option<Pose>,
+    /// The `odom` frame at the last SIP: what the next connection continues.
+    last: Option<Continuity>,
+    continuity: Persistence,
     /// The trace of the command in force (with this stage's `received` stamp), for the
     /// `motor/applied` sample of its deadman stop.
     obeyed: Option<Header>,
+}
+
+/// The key of the saved [`Continuity`] in the process's [`StateStore`].
+pub const STATE_KEY: &str = "odometry.json";
+
+/// Saves the odometry's [`Continuity`] at every SIP, so a restarted process continues the
+/// `odom` frame, and measures what it costs.
+#[derive(Debug)]
+struct Persistence {
+    store: StateStore,
+    saves: u64,
+    errors: u64,
+    max_us: u64,
+}
+
+impl Persistence {
+    fn new(store: StateStore) -> Self {
+        Persistence {
+            store,
+            saves: 0,
+            errors: 0,
+            max_us: 0,
+        }
+    }
+
+    /// The saved state, if there is a readable one (a bad one is logged and ignored).
+    fn load(&self) -> Option<Continuity> {
+        let json = self.store.load(STATE_KEY)?;
+        let dir = self.store.dir().display();
+        match serde_json::from_str::<Continuity>(&json) {
+            Ok(c) if c.pose_odom.iter().all(|v| v.is_finite()) => {
+                tracing::info!(%dir, pose_odom = ?c.pose_odom, "continuing the saved odom frame");
+                Some(c)
+            }
+            Ok(_) => {
+                tracing::warn!(%dir, "saved odom frame not finite: starting a new one");
+                None
+            }
+            Err(e) => {
+                tracing::warn!(%dir, error = %e, "saved odom frame unreadable: starting a new one");
+                None
+            }
+        }
+    }
+
+    fn save(&mut self, c: &Continuity) {
+        let t = Instant::now();
+        let written = serde_json::to_string(c)
+            .map_err(|e| e.to_string())
+            .and_then(|json| self.store.save(STATE_KEY, &json).map_err(|e| e.to_string()));
+        match written {
+            Ok(()) => {
+                self.saves += 1;
+                self.max_us = self.max_us.max(t.elapsed().as_micros() as u64);
+            }
+            Err(e) => {
+                self.errors += 1;
+                if self.errors.is_power_of_two() {
+                    tracing::warn!(dir = %self.store.dir().display(), error = %e, total = self.errors,
+                        "cannot save the odom frame: a restart would start a new one");
+                }
+            }
+        }
+    }
 }
 
 /// Runs the driver on `port` until SIGTERM, SIGINT or SIGHUP (see the crate documentation).
@@ -106,9 +178,11 @@ pub fn run(
             cfg.max_w_radps,
             cfg.max_command_validity_ms * 1_000_000,
         ),
-        last_pose: None,
+        last: None,
+        continuity: Persistence::new(StateStore::new(ctx.namespace(), PROCESS)),
         obeyed: None,
     };
+    driver.last = driver.continuity.load();
     for counter in [
         "commands",
         "sips",
@@ -159,6 +233,8 @@ pub fn run(
         commands = driver.health.counter("commands"),
         deadman_stops = driver.health.counter("deadman_stops"),
         reconnects = driver.health.counter("reconnects"),
+        odometry_saves = driver.continuity.saves,
+        max_save_us = driver.continuity.max_us,
         "motor-command stopped"
     );
     Ok(())
@@ -230,12 +306,13 @@ impl Driver<'_> {
             Err(e) => return attach("the cycle interval", &e),
         };
         let mut decoder = HostDecoder::new();
-        let mut tracker = OdometryTracker::new(cfg.wheelbase_m, self.last_pose);
+        let mut tracker = OdometryTracker::new(cfg.wheelbase_m, self.last);
         let mut buf = vec![0u8; 4096];
         let mut last_sip = Instant::now();
         let mut last_send: Option<Instant> = None;
         let mut last_pulse = Instant::now();
         let mut bad_in_row = 0u32;
+        let mut unsaved = false;
         let shutdown = self.ctx.shutdown().clone();
         loop {
             let now_ns = clock::now_ns();
@@ -279,7 +356,8 @@ impl Driver<'_> {
                             }) {
                                 return e.into();
                             }
-                            self.last_pose = Some(o.pose_odom);
+                            self.last = tracker.continuity(&o.pose_odom);
+                            unsaved = true;
                             *sips += 1;
                             if *sips == 1 {
                                 self.health.set_state(ProcessState::Running, "");
@@ -354,6 +432,11 @@ impl Driver<'_> {
                 {
                     return e.into();
                 }
+            }
+            // Off the command's path: after the velocities are written.
+            if unsaved && let Some(c) = &self.last {
+                self.continuity.save(c);
+                unsaved = false;
             }
             if last_pulse.elapsed() >= cfg.pulse() {
                 if let Err(e) = port.send(&Command::Pulse) {

@@ -6,11 +6,19 @@
 //! the pose never jumps when a counter wraps (valid while the robot moves less than 16 m and
 //! turns less than half a turn between two SIPs, i.e. at 100 ms, always).
 //!
-//! The first SIP of the first connection defines the pose as the base reports it (its counters
-//! read as signed). After a reconnect the base may have rebooted and restarted its counters, so
-//! the new connection's first SIP is anchored on the last pose published: the `odom` frame stays
-//! continuous for the consumers (motion during the gap is unknown and taken as none; the base
-//! stops on its watchdog while nobody talks to it).
+//! The very first SIP (no [`Continuity`]) defines the pose as the base reports it (its counters
+//! read as signed). Every later connection, after a reconnect or a restart of the process (the
+//! driver saves the [`Continuity`] of each SIP), continues the `odom` frame of the last SIP:
+//! - a base that kept its counters (its first SIP does not read the origin, or the last one
+//!   did too) continues them: the motion while nobody listened is counted;
+//! - a base that restarted them (a reboot; some firmware on every `OPEN`) reads the origin
+//!   (within [`ORIGIN_MM`] and [`ORIGIN_UNITS`]) at the new connection's first SIP: that SIP is
+//!   anchored on the last pose published, the motion during the gap unknown and taken as none
+//!   (the base stops on its watchdog while nobody talks to it).
+//!
+//! A base that restarts its counters anywhere else than the origin cannot be told from one
+//! that moved: the pose then jumps, and the consumers' jump test
+//! (`runtime::poses::odometry_jumped`) is what catches it.
 
 use geometry::wrap_angle;
 use ipc_types::base_flags;
@@ -19,7 +27,25 @@ use protocols::p2os::{
     POSITION_MODULUS, StandardSip, THETA_UNITS_PER_REV, position_delta_mm, theta_delta,
 };
 use runtime::poses::{pose, pose2};
+use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
+
+/// A first SIP within this of the origin, on both position counters, reads the origin, mm.
+pub const ORIGIN_MM: i64 = 2;
+/// ... and within this on the heading counter, units of 1/4096 turn.
+pub const ORIGIN_UNITS: i64 = 1;
+
+/// Where the `odom` frame stood at a SIP: what a new connection continues from.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Continuity {
+    /// The SIP's raw counters: x, y (mm, 15 bits), heading (1/4096 turn).
+    pub raw: [u16; 3],
+    /// Those counters unwrapped: x and y mm, heading units.
+    pub counters: [i64; 3],
+    /// The pose published for it (x, y, theta).
+    pub pose_odom: [f64; 3],
+}
 
 /// One SIP turned into odometry.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -40,6 +66,15 @@ struct Counters {
 }
 
 impl Counters {
+    /// Raw counters read as they stand: positions signed, the heading within a turn.
+    fn signed((x, y, theta): (u16, u16, u16)) -> Counters {
+        Counters {
+            x_mm: signed_position(x),
+            y_mm: signed_position(y),
+            theta: signed_heading(theta),
+        }
+    }
+
     fn pose(&self) -> Pose {
         let units = f64::from(THETA_UNITS_PER_REV);
         Pose::new(
@@ -56,13 +91,16 @@ pub struct OdometryTracker {
     wheelbase_m: f64,
     last_raw: Option<(u16, u16, u16)>,
     counters: Counters,
-    /// `(pose published before the reconnect, base pose at the new connection's first SIP)`.
+    /// `(pose in odom, base pose of the counters at the same instant)`: the transform from the
+    /// counters' frame to `odom` (none: the same frame).
     anchor: Option<(Pose, Pose)>,
+    /// What the first SIP of this connection continues.
+    continue_from: Option<Continuity>,
 }
 
 impl OdometryTracker {
-    /// `continue_from`: the last pose published by a previous connection, if any.
-    pub fn new(wheelbase_m: f64, continue_from: Option<Pose>) -> OdometryTracker {
+    /// `continue_from`: the last SIP's [`Continuity`], from an earlier connection or process.
+    pub fn new(wheelbase_m: f64, continue_from: Option<Continuity>) -> OdometryTracker {
         OdometryTracker {
             wheelbase_m,
             last_raw: None,
@@ -71,27 +109,50 @@ impl OdometryTracker {
                 y_mm: 0,
                 theta: 0,
             },
-            anchor: continue_from.map(|p| (p, Pose::default())),
+            anchor: None,
+            continue_from,
         }
+    }
+
+    /// Adds the change from the raw counters `last` to `raw` (shortest signed differences).
+    fn advance(&mut self, last: (u16, u16, u16), raw: (u16, u16, u16)) {
+        let ((x, y, th), (nx, ny, nth)) = (last, raw);
+        self.counters.x_mm += i64::from(position_delta_mm(x, nx));
+        self.counters.y_mm += i64::from(position_delta_mm(y, ny));
+        self.counters.theta += i64::from(theta_delta(th, nth));
+    }
+
+    /// The state of the last SIP ([`Self::update`]), for the next connection.
+    pub fn continuity(&self, published: &Pose) -> Option<Continuity> {
+        let (x, y, th) = self.last_raw?;
+        let c = &self.counters;
+        Some(Continuity {
+            raw: [x, y, th],
+            counters: [c.x_mm, c.y_mm, c.theta],
+            pose_odom: [published.x_m, published.y_m, published.theta_rad],
+        })
     }
 
     pub fn update(&mut self, sip: &StandardSip) -> OdometryState {
         let raw = (sip.x_mm, sip.y_mm, sip.theta);
-        match self.last_raw {
-            None => {
-                self.counters = Counters {
-                    x_mm: signed_position(sip.x_mm),
-                    y_mm: signed_position(sip.y_mm),
-                    theta: i64::from(sip.theta % THETA_UNITS_PER_REV),
+        match (self.last_raw, self.continue_from.take()) {
+            (Some(last), _) => self.advance(last, raw),
+            (None, None) => self.counters = Counters::signed(raw),
+            (None, Some(c)) => {
+                let [x, y, th] = c.raw;
+                let [x_mm, y_mm, theta] = c.counters;
+                let then = Counters { x_mm, y_mm, theta };
+                let at = if reads_origin(raw) && !reads_origin((x, y, th)) {
+                    // The base restarted its counters: this SIP is where the last pose was.
+                    self.counters = Counters::signed(raw);
+                    self.counters.pose()
+                } else {
+                    self.counters = then;
+                    self.advance((x, y, th), raw);
+                    then.pose()
                 };
-                if let Some((_, base_at_anchor)) = &mut self.anchor {
-                    *base_at_anchor = self.counters.pose();
-                }
-            }
-            Some((x, y, th)) => {
-                self.counters.x_mm += i64::from(position_delta_mm(x, sip.x_mm));
-                self.counters.y_mm += i64::from(position_delta_mm(y, sip.y_mm));
-                self.counters.theta += i64::from(theta_delta(th, sip.theta));
+                let [px, py, pth] = c.pose_odom;
+                self.anchor = Some((Pose::new(px, py, pth), at));
             }
         }
         self.last_raw = Some(raw);
@@ -138,12 +199,29 @@ impl OdometryTracker {
 /// A 15-bit counter read as a signed position: the base starts near 0, and small negative
 /// positions are just below the modulus.
 fn signed_position(counter: u16) -> i64 {
-    let c = i64::from(counter % POSITION_MODULUS);
-    if c >= i64::from(POSITION_MODULUS / 2) {
-        c - i64::from(POSITION_MODULUS)
+    signed(counter, POSITION_MODULUS)
+}
+
+/// The heading counter read as signed, in (-half a turn, half a turn].
+fn signed_heading(counter: u16) -> i64 {
+    signed(counter, THETA_UNITS_PER_REV)
+}
+
+fn signed(counter: u16, modulus: u16) -> i64 {
+    let c = i64::from(counter % modulus);
+    if c >= i64::from(modulus / 2) {
+        c - i64::from(modulus)
     } else {
         c
     }
+}
+
+/// Whether raw counters read the base's origin (a base that restarted its counters).
+fn reads_origin(raw: (u16, u16, u16)) -> bool {
+    let (x, y, theta) = raw;
+    signed_position(x).abs() <= ORIGIN_MM
+        && signed_position(y).abs() <= ORIGIN_MM
+        && signed_heading(theta).abs() <= ORIGIN_UNITS
 }
 
 #[cfg(test)]
@@ -224,20 +302,71 @@ mod tests {
         assert!(o.pose_odom.theta_rad < 0.0);
     }
 
-    #[test]
-    fn a_reconnect_continues_from_the_last_pose() {
-        let before = Pose::new(1.0, 2.0, PI / 2.0);
-        // The rebooted base restarts at (0, 0, 0) and drives 100 mm along its own x.
-        let mut t = OdometryTracker::new(0.33, Some(before));
-        let o = t.update(&sip(0, 0, 0, 0, 0));
-        assert!((o.pose_odom.x_m - 1.0).abs() < 1e-12 && (o.pose_odom.y_m - 2.0).abs() < 1e-12);
-        let o = t.update(&sip(100, 0, 0, 0, 0));
-        // Heading +90 degrees in odom: the 100 mm go along odom +y.
+    /// The continuity of a previous connection whose last SIP read `raw` (its counters as
+    /// read) and was published at `pose_odom`.
+    fn left_at(raw: (i64, i64, i64), pose_odom: Pose) -> Continuity {
+        let mut t = OdometryTracker::new(0.33, None);
+        let s = sip(raw.0, raw.1, raw.2, 0, 0);
+        t.update(&s);
+        t.continuity(&pose_odom).unwrap()
+    }
+
+    fn assert_pose(o: &OdometryState, x: f64, y: f64, theta: f64) {
+        let p = o.pose_odom;
         assert!(
-            (o.pose_odom.x_m - 1.0).abs() < 1e-9 && (o.pose_odom.y_m - 2.1).abs() < 1e-9,
-            "{:?}",
-            o.pose_odom
+            (p.x_m - x).abs() < 1e-9
+                && (p.y_m - y).abs() < 1e-9
+                && wrap_angle(p.theta_rad - theta).abs() < 1e-9,
+            "{p:?} vs ({x}, {y}, {theta})"
         );
-        assert!((o.pose_odom.theta_rad - PI / 2.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_base_that_restarted_its_counters_is_anchored_on_the_last_pose() {
+        // The last connection ended with the counters at (3000, -500, 1024) (a quarter turn),
+        // published at (1, 2, pi/2) in odom. The rebooted base reads the origin, then drives
+        // 100 mm along its own x.
+        let before = Pose::new(1.0, 2.0, PI / 2.0);
+        let mut t = OdometryTracker::new(0.33, Some(left_at((3000, -500, 1024), before)));
+        assert_pose(&t.update(&sip(0, 0, 0, 0, 0)), 1.0, 2.0, PI / 2.0);
+        // Heading +90 degrees in odom: the 100 mm go along odom +y.
+        assert_pose(&t.update(&sip(100, 0, 0, 0, 0)), 1.0, 2.1, PI / 2.0);
+        // Within a millimetre and a unit of the origin is still the origin.
+        let mut t = OdometryTracker::new(0.33, Some(left_at((3000, -500, 1024), before)));
+        assert_pose(&t.update(&sip(-2, 1, -1, 0, 0)), 1.0, 2.0, PI / 2.0);
+    }
+
+    #[test]
+    fn a_base_that_kept_its_counters_continues_them_with_the_gap_motion() {
+        // Published at (1, 2, pi/2) in odom (an anchor of an earlier restart) while the counters
+        // read (3000, -500, 1024): both frames head a quarter turn, so they are parallel. While
+        // nobody listened the base coasted 150 mm along the counters' x (odom +x) and turned
+        // 1/64 turn: the new connection's first SIP counts it.
+        let before = Pose::new(1.0, 2.0, PI / 2.0);
+        let mut t = OdometryTracker::new(0.33, Some(left_at((3000, -500, 1024), before)));
+        let turn = TAU / 64.0;
+        assert_pose(
+            &t.update(&sip(3150, -500, 1088, 0, 0)),
+            1.15,
+            2.0,
+            PI / 2.0 + turn,
+        );
+        assert_pose(&t.update(&sip(3150, -500, 1024, 0, 0)), 1.15, 2.0, PI / 2.0);
+        // Counters that wrapped meanwhile are still continued (16383 -> -16384 is 1 mm along
+        // the counters' x, odom +y: the frames are a quarter turn apart).
+        let mut t = OdometryTracker::new(0.33, Some(left_at((16_383, 0, 0), before)));
+        assert_pose(&t.update(&sip(16_384, 0, 0, 0, 0)), 1.0, 2.001, PI / 2.0);
+        // A base at its origin that stayed there continues too (nothing to tell apart).
+        let origin = Pose::new(0.0, 0.0, 0.0);
+        let mut t = OdometryTracker::new(0.33, Some(left_at((0, 0, 0), origin)));
+        assert_pose(&t.update(&sip(1, 0, 0, 0, 0)), 0.001, 0.0, 0.0);
+    }
+
+    #[test]
+    fn the_continuity_is_saved_and_read_back_exactly() {
+        let c = left_at((-123, 4567, 4000), Pose::new(0.1 + 0.2, -1e-17, 3.0));
+        let json = serde_json::to_string(&c).unwrap();
+        assert_eq!(serde_json::from_str::<Continuity>(&json).unwrap(), c);
+        assert!(serde_json::from_str::<Continuity>("{\"raw\": [1, 2, 3]}").is_err());
     }
 }

@@ -46,18 +46,26 @@ const SIP_PERIOD_NS: u64 = 100_000_000;
 const WHEEL_ACCEL: f64 = 0.5;
 
 fn driver(ns: &Namespace, rig: &SimRig) -> Proc {
+    spawn_driver(ns, rig, None)
+}
+
+/// The driver, with its own state folder or `state` (which a restarted driver finds again).
+fn spawn_driver(ns: &Namespace, rig: &SimRig, state: Option<&std::path::Path>) -> Proc {
     let config = repo().join("deploy/config/motor-command.toml");
-    Proc::spawn(
-        std::path::Path::new(env!("CARGO_BIN_EXE_motor-command")),
-        &[
-            "--port",
-            rig.link("base").to_str().unwrap(),
-            "--namespace",
-            ns.as_str(),
-            "--config",
-            config.to_str().unwrap(),
-        ],
-    )
+    let program = std::path::Path::new(env!("CARGO_BIN_EXE_motor-command"));
+    let port = rig.link("base");
+    let args = [
+        "--port",
+        port.to_str().unwrap(),
+        "--namespace",
+        ns.as_str(),
+        "--config",
+        config.to_str().unwrap(),
+    ];
+    match state {
+        None => Proc::spawn(program, &args),
+        Some(dir) => Proc::spawn_with_state(program, &args, dir),
+    }
 }
 
 /// The test's navigator.
@@ -458,6 +466,44 @@ fn base_unplug_and_replug_resumes_odometry_without_a_jump() {
         assert!(step < 1e-3, "the pose of a standing robot jumped {step} m");
         assert!(w[1].header.seq > w[0].header.seq);
     }
+}
+
+#[test]
+fn a_restarted_driver_continues_the_odom_frame_of_a_base_that_reset() {
+    // A base that restarts its counters on every OPEN: the restarted driver's odometry must
+    // go on from the pose the killed one published, not from the base's new origin.
+    let ns = unique_namespace("restart");
+    let ctx = probe(&ns);
+    let odometry = Subscriber::<Odometry>::new(&ctx).unwrap();
+    let rig = SimRig::start(&ns, &["--base-resets-odometry"]);
+    let state = tempfile::tempdir().unwrap();
+    let mut first = spawn_driver(&ns, &rig, Some(state.path()));
+    wait_moving(&odometry);
+    let mut nav = Navigator::new(&ns);
+    nav.drive(0.3, 0.4, Duration::from_secs(2), || {});
+    // Stopped, so that nothing moves while no driver runs.
+    nav.drive(0.0, 0.0, Duration::from_millis(1500), || {});
+    let mut before = Vec::new();
+    drain(&odometry, &mut before);
+    let last = before
+        .last()
+        .expect("odometry before the restart")
+        .pose_odom;
+    assert!(
+        last.x_m.hypot(last.y_m) > 0.2 && last.theta_rad.abs() > 0.2,
+        "the robot did not drive: {last:?}"
+    );
+    first.child.kill().unwrap();
+    first.child.wait().unwrap();
+    let _second = spawn_driver(&ns, &rig, Some(state.path()));
+    let after = next(&odometry, "odometry after the restart").pose_odom;
+    let jump = (after.x_m - last.x_m).hypot(after.y_m - last.y_m);
+    let turn = (after.theta_rad - last.theta_rad).abs();
+    eprintln!("restart of a resetting base: last {last:?}, next {after:?}");
+    assert!(
+        jump < 2e-3 && turn < 2e-3,
+        "the odom frame jumped {jump} m, {turn} rad"
+    );
 }
 
 #[test]

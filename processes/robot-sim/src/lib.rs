@@ -76,6 +76,10 @@ pub struct Args {
     /// Unplug a device for a while: `DEVICE@AT+FOR` in seconds, e.g. `lidar@5+1.5`. Repeatable.
     #[arg(long, value_name = "DEVICE@AT+FOR")]
     pub unplug: Vec<Unplug>,
+    /// Make the base restart its odometry counters at (0, 0, 0) on every OPEN, as a rebooted
+    /// base (or firmware that resets them on connection) would; without it they run on.
+    #[arg(long)]
+    pub base_resets_odometry: bool,
     /// Stop (exit 0) after this many seconds.
     #[arg(long, value_name = "SECONDS")]
     pub duration: Option<f64>,
@@ -157,7 +161,7 @@ pub fn run(args: &Args, shutdown: Shutdown) -> Result<Outcome> {
     let mut health = Health::new(&ctx)?;
 
     let mut laser = LaserDevice::new(&cfg.lidar, clock_offset(args.seed));
-    let mut base = BaseDevice::new(&cfg.base);
+    let mut base = BaseDevice::new(&cfg.base).resetting_odometry(args.base_resets_odometry);
     let mut lines = [Device::Lidar, Device::Base].map(|device| Line {
         device,
         link: args.run_dir.join(device.name()),

@@ -42,15 +42,22 @@ pub fn robot_sim_bin() -> PathBuf {
 /// A child process killed (SIGKILL) when dropped, with its private state folder.
 pub struct Proc {
     pub child: Child,
-    _state: tempfile::TempDir,
+    _state: Option<tempfile::TempDir>,
 }
 
 impl Proc {
     pub fn spawn(program: &Path, args: &[&str]) -> Proc {
         let state = tempfile::tempdir().unwrap();
+        let mut p = Proc::spawn_with_state(program, args, state.path());
+        p._state = Some(state);
+        p
+    }
+
+    /// With the state folder `dir` (the caller's: a restarted process finds it again).
+    pub fn spawn_with_state(program: &Path, args: &[&str], dir: &Path) -> Proc {
         let child = Command::new(program)
             .args(args)
-            .env(runtime::state::ENV, state.path())
+            .env(runtime::state::ENV, dir)
             .env(
                 "RUST_LOG",
                 std::env::var("RUST_LOG").unwrap_or_else(|_| "warn".into()),
@@ -62,7 +69,7 @@ impl Proc {
             .unwrap();
         Proc {
             child,
-            _state: state,
+            _state: None,
         }
     }
 
