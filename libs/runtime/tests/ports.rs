@@ -21,6 +21,8 @@ fn context(tag: &str, stage: Option<Stage>) -> Context {
 
 fn valid_scan(s: &mut LidarScan, range: f32) {
     s.count = 10;
+    s.beam_dt_ns = 100_000;
+    s.scan_period_ns = 100_000_000;
     s.angle_step_rad = 0.01;
     s.max_range_m = 6.5;
     s.range_m[..10].fill(range);
