@@ -356,7 +356,7 @@ impl Driver<'_> {
                             }) {
                                 return e.into();
                             }
-                            self.last = tracker.continuity(&o.pose_odom);
+                            self.last = tracker.continuity();
                             unsaved = true;
                             *sips += 1;
                             if *sips == 1 {

@@ -96,6 +96,8 @@ pub struct OdometryTracker {
     anchor: Option<(Pose, Pose)>,
     /// What the first SIP of this connection continues.
     continue_from: Option<Continuity>,
+    /// The pose of the last SIP.
+    last_pose: Pose,
 }
 
 impl OdometryTracker {
@@ -111,6 +113,7 @@ impl OdometryTracker {
             },
             anchor: None,
             continue_from,
+            last_pose: Pose::default(),
         }
     }
 
@@ -123,13 +126,13 @@ impl OdometryTracker {
     }
 
     /// The state of the last SIP ([`Self::update`]), for the next connection.
-    pub fn continuity(&self, published: &Pose) -> Option<Continuity> {
+    pub fn continuity(&self) -> Option<Continuity> {
         let (x, y, th) = self.last_raw?;
-        let c = &self.counters;
+        let (c, p) = (&self.counters, &self.last_pose);
         Some(Continuity {
             raw: [x, y, th],
             counters: [c.x_mm, c.y_mm, c.theta],
-            pose_odom: [published.x_m, published.y_m, published.theta_rad],
+            pose_odom: [p.x_m, p.y_m, p.theta_rad],
         })
     }
 
@@ -163,6 +166,7 @@ impl OdometryTracker {
                 pose(&pose2(published).compose(&pose2(base_at_anchor).relative(&pose2(&base_pose))))
             }
         };
+        self.last_pose = pose_odom;
         let (l, r) = (
             f64::from(sip.left_vel_mm_s) / 1000.0,
             f64::from(sip.right_vel_mm_s) / 1000.0,
@@ -306,9 +310,16 @@ mod tests {
     /// read) and was published at `pose_odom`.
     fn left_at(raw: (i64, i64, i64), pose_odom: Pose) -> Continuity {
         let mut t = OdometryTracker::new(0.33, None);
-        let s = sip(raw.0, raw.1, raw.2, 0, 0);
-        t.update(&s);
-        t.continuity(&pose_odom).unwrap()
+        let o = t.update(&sip(raw.0, raw.1, raw.2, 0, 0));
+        let c = t.continuity().unwrap();
+        assert_eq!(
+            c.pose_odom,
+            [o.pose_odom.x_m, o.pose_odom.y_m, o.pose_odom.theta_rad]
+        );
+        Continuity {
+            pose_odom: [pose_odom.x_m, pose_odom.y_m, pose_odom.theta_rad],
+            ..c
+        }
     }
 
     fn assert_pose(o: &OdometryState, x: f64, y: f64, theta: f64) {
