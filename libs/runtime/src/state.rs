@@ -49,7 +49,9 @@ impl StateStore {
     pub fn save(&self, key: &str, contents: &str) -> std::io::Result<()> {
         std::fs::create_dir_all(&self.dir)?;
         let path = self.path(key);
-        let tmp = path.with_extension("tmp");
+        // The key's whole name: `odometry.json` and `odometry.seq` must not share a temporary.
+        let mut tmp = path.clone().into_os_string();
+        tmp.push(".tmp");
         std::fs::write(&tmp, contents)?;
         std::fs::rename(&tmp, &path)
     }
@@ -57,6 +59,66 @@ impl StateStore {
     /// The state `key`, if it was saved before.
     pub fn load(&self, key: &str) -> Option<String> {
         std::fs::read_to_string(self.path(key)).ok()
+    }
+}
+
+/// One JSON state saved under `key`, with what the saves cost (for the process's stop line).
+#[derive(Debug)]
+pub struct JsonState {
+    store: StateStore,
+    key: &'static str,
+    /// What a failed save loses, for its warning: "a restart would ...".
+    loss: &'static str,
+    pub saves: u64,
+    pub errors: u64,
+    pub total_us: u64,
+    pub max_us: u64,
+}
+
+impl JsonState {
+    pub fn new(store: StateStore, key: &'static str, loss: &'static str) -> Self {
+        JsonState {
+            store,
+            key,
+            loss,
+            saves: 0,
+            errors: 0,
+            total_us: 0,
+            max_us: 0,
+        }
+    }
+
+    pub fn store(&self) -> &StateStore {
+        &self.store
+    }
+
+    /// The saved JSON, if any.
+    pub fn load(&self) -> Option<String> {
+        self.store.load(self.key)
+    }
+
+    /// Serialises and writes `value` (atomically); a failure is counted and logged (at powers
+    /// of two), never fatal.
+    pub fn save<T: serde::Serialize>(&mut self, value: &T) {
+        let t = std::time::Instant::now();
+        let written = serde_json::to_string(value)
+            .map_err(|e| e.to_string())
+            .and_then(|json| self.store.save(self.key, &json).map_err(|e| e.to_string()));
+        match written {
+            Ok(()) => {
+                let us = t.elapsed().as_micros() as u64;
+                self.saves += 1;
+                self.total_us += us;
+                self.max_us = self.max_us.max(us);
+            }
+            Err(e) => {
+                self.errors += 1;
+                if self.errors.is_power_of_two() {
+                    tracing::warn!(dir = %self.store.dir().display(), key = self.key, error = %e,
+                        total = self.errors, "cannot save the state: a restart would {}", self.loss);
+                }
+            }
+        }
     }
 }
 

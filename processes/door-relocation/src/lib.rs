@@ -51,11 +51,10 @@ use anyhow::anyhow;
 use ipc_types::{
     DoorEstimate, DoorObservation, Odometry, PlanarScan, ProcessState, Stage, Topic, TraceEvent,
 };
-use runtime::state::StateStore;
+use runtime::state::{JsonState, StateStore};
 use runtime::{
     Context, Deadline, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once,
 };
-use std::time::Instant;
 
 /// The process name: the node, the heartbeat, the state folder.
 pub const PROCESS: &str = "door-relocation";
@@ -63,42 +62,19 @@ pub const PROCESS: &str = "door-relocation";
 /// The key of the saved tracker state in the process's [`StateStore`].
 pub const STATE_KEY: &str = "tracker.json";
 
-/// Saves the tracker state and measures what it costs.
+/// Saves the tracker state, at most every `period_ns` plus after each planar scan.
 #[derive(Debug)]
 struct Persistence {
-    store: StateStore,
+    state: JsonState,
     period_ns: u64,
     last_save_ns: u64,
-    saves: u64,
-    errors: u64,
-    total_us: u64,
-    max_us: u64,
 }
 
 impl Persistence {
-    /// Serialises and writes the state (about 400 bytes of JSON; one small allocation, at most
-    /// 1 Hz plus one per planar scan).
+    /// About 400 bytes of JSON; one small allocation.
     fn save(&mut self, saved: &Saved, now_ns: u64) {
-        let t = Instant::now();
-        let written = serde_json::to_string(saved)
-            .map_err(|e| e.to_string())
-            .and_then(|json| self.store.save(STATE_KEY, &json).map_err(|e| e.to_string()));
+        self.state.save(saved);
         self.last_save_ns = now_ns;
-        match written {
-            Ok(()) => {
-                let us = t.elapsed().as_micros() as u64;
-                self.saves += 1;
-                self.total_us += us;
-                self.max_us = self.max_us.max(us);
-            }
-            Err(e) => {
-                self.errors += 1;
-                if self.errors.is_power_of_two() {
-                    tracing::warn!(dir = %self.store.dir().display(), error = %e, total = self.errors,
-                        "cannot save the tracker state: a restart would lose it");
-                }
-            }
-        }
     }
 
     fn due(&self, now_ns: u64) -> bool {
@@ -128,22 +104,23 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
 
     let mut relocator = Relocator::new(&cfg)?;
     let mut persistence = Persistence {
-        store: StateStore::new(ctx.namespace(), PROCESS),
+        state: JsonState::new(
+            StateStore::new(ctx.namespace(), PROCESS),
+            STATE_KEY,
+            "lose the door estimate",
+        ),
         period_ns: cfg.save_period_ms * 1_000_000,
         last_save_ns: 0,
-        saves: 0,
-        errors: 0,
-        total_us: 0,
-        max_us: 0,
     };
-    if let Some(json) = persistence.store.load(STATE_KEY) {
+    let dir = persistence.state.store().dir().display().to_string();
+    if let Some(json) = persistence.state.load() {
         match relocator.restore(&json, clock::now_ns()) {
             Ok(()) => tracing::info!(
-                dir = %persistence.store.dir().display(),
+                %dir,
                 door = ?relocator.tracker().map(|t| t.door()),
                 "resumed the saved tracker state"
             ),
-            Err(e) => tracing::warn!(dir = %persistence.store.dir().display(), reason = %e,
+            Err(e) => tracing::warn!(%dir, reason = %e,
                 "saved tracker state not resumed: waiting for a door observation"),
         }
     }
@@ -240,8 +217,8 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
             "bad_input",
             odometry.invalid() + planar.invalid() + vision.invalid(),
         );
-        health.set_counter("state_saves", persistence.saves);
-        health.set_counter("state_save_errors", persistence.errors);
+        health.set_counter("state_saves", persistence.state.saves);
+        health.set_counter("state_save_errors", persistence.state.errors);
         health.tick()?;
     }
     if let Some(s) = relocator.saved() {
@@ -249,9 +226,9 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
     }
     health.stopping("stop signal")?;
     tracing::info!(
-        saves = persistence.saves,
-        mean_save_us = persistence.total_us / persistence.saves.max(1),
-        max_save_us = persistence.max_us,
+        saves = persistence.state.saves,
+        mean_save_us = persistence.state.total_us / persistence.state.saves.max(1),
+        max_save_us = persistence.state.max_us,
         "door-relocation stopped"
     );
     Ok(())
