@@ -69,7 +69,7 @@ use ipc_types::{AppliedCommand, Header, MotorCommand, Odometry, ProcessState, St
 use odometry::{Continuity, OdometryTracker};
 use protocols::p2os::{Command, HostDecoder, ServerPacket};
 use runtime::serial::Port;
-use runtime::state::StateStore;
+use runtime::state::{JsonState, StateStore};
 use runtime::{Context, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -88,7 +88,8 @@ struct Driver<'a> {
     deadman: Deadman,
     /// The `odom` frame at the last SIP: what the next connection continues.
     last: Option<Continuity>,
-    continuity: Persistence,
+    /// Where `last` is saved, at every SIP.
+    continuity: JsonState,
     /// The trace of the command in force (with this stage's `received` stamp), for the
     /// `motor/applied` sample of its deadman stop.
     obeyed: Option<Header>,
@@ -97,63 +98,22 @@ struct Driver<'a> {
 /// The key of the saved [`Continuity`] in the process's [`StateStore`].
 pub const STATE_KEY: &str = "odometry.json";
 
-/// Saves the odometry's [`Continuity`] at every SIP, so a restarted process continues the
-/// `odom` frame, and measures what it costs.
-#[derive(Debug)]
-struct Persistence {
-    store: StateStore,
-    saves: u64,
-    errors: u64,
-    max_us: u64,
-}
-
-impl Persistence {
-    fn new(store: StateStore) -> Self {
-        Persistence {
-            store,
-            saves: 0,
-            errors: 0,
-            max_us: 0,
+/// The saved [`Continuity`], if there is a usable one (a bad one is logged and ignored).
+fn load_continuity(state: &JsonState) -> Option<Continuity> {
+    let json = state.load()?;
+    let dir = state.store().dir().display().to_string();
+    match serde_json::from_str::<Continuity>(&json) {
+        Ok(c) if c.is_sane() => {
+            tracing::info!(%dir, pose_odom = ?c.pose_odom, "continuing the saved odom frame");
+            Some(c)
         }
-    }
-
-    /// The saved state, if there is a readable one (a bad one is logged and ignored).
-    fn load(&self) -> Option<Continuity> {
-        let json = self.store.load(STATE_KEY)?;
-        let dir = self.store.dir().display();
-        match serde_json::from_str::<Continuity>(&json) {
-            Ok(c) if c.pose_odom.iter().all(|v| v.is_finite()) => {
-                tracing::info!(%dir, pose_odom = ?c.pose_odom, "continuing the saved odom frame");
-                Some(c)
-            }
-            Ok(_) => {
-                tracing::warn!(%dir, "saved odom frame not finite: starting a new one");
-                None
-            }
-            Err(e) => {
-                tracing::warn!(%dir, error = %e, "saved odom frame unreadable: starting a new one");
-                None
-            }
+        Ok(c) => {
+            tracing::warn!(%dir, saved = ?c, "saved odom frame out of range: starting a new one");
+            None
         }
-    }
-
-    fn save(&mut self, c: &Continuity) {
-        let t = Instant::now();
-        let written = serde_json::to_string(c)
-            .map_err(|e| e.to_string())
-            .and_then(|json| self.store.save(STATE_KEY, &json).map_err(|e| e.to_string()));
-        match written {
-            Ok(()) => {
-                self.saves += 1;
-                self.max_us = self.max_us.max(t.elapsed().as_micros() as u64);
-            }
-            Err(e) => {
-                self.errors += 1;
-                if self.errors.is_power_of_two() {
-                    tracing::warn!(dir = %self.store.dir().display(), error = %e, total = self.errors,
-                        "cannot save the odom frame: a restart would start a new one");
-                }
-            }
+        Err(e) => {
+            tracing::warn!(%dir, error = %e, "saved odom frame unreadable: starting a new one");
+            None
         }
     }
 }
@@ -179,10 +139,14 @@ pub fn run(
             cfg.max_command_validity_ms * 1_000_000,
         ),
         last: None,
-        continuity: Persistence::new(StateStore::new(ctx.namespace(), PROCESS)),
+        continuity: JsonState::new(
+            StateStore::new(ctx.namespace(), PROCESS),
+            STATE_KEY,
+            "start a new odom frame",
+        ),
         obeyed: None,
     };
-    driver.last = driver.continuity.load();
+    driver.last = load_continuity(&driver.continuity);
     for counter in [
         "commands",
         "sips",

@@ -9,16 +9,18 @@
 //! The very first SIP (no [`Continuity`]) defines the pose as the base reports it (its counters
 //! read as signed). Every later connection, after a reconnect or a restart of the process (the
 //! driver saves the [`Continuity`] of each SIP), continues the `odom` frame of the last SIP:
-//! - a base that kept its counters (its first SIP does not read the origin, or the last one
-//!   did too) continues them: the motion while nobody listened is counted;
-//! - a base that restarted them (a reboot; some firmware on every `OPEN`) reads the origin
-//!   (within [`ORIGIN_MM`] and [`ORIGIN_UNITS`]) at the new connection's first SIP: that SIP is
-//!   anchored on the last pose published, the motion during the gap unknown and taken as none
-//!   (the base stops on its watchdog while nobody talks to it).
+//! - a base that restarted its counters (a reboot; some firmware on every `OPEN`) reads near
+//!   its origin at the new connection's first SIP (within [`ORIGIN_MM`] and [`ORIGIN_UNITS`]:
+//!   a robot pushed a little before it). When the last SIP did not, that SIP is anchored on the
+//!   last pose published, the motion during the gap unknown and taken as none (the base stops
+//!   on its watchdog while nobody talks to it);
+//! - otherwise the counters ran on and are continued, the motion while nobody listened
+//!   counted (by the shortest signed difference, as between two SIPs).
 //!
-//! A base that restarts its counters anywhere else than the origin cannot be told from one
-//! that moved: the pose then jumps, and the consumers' jump test
-//! (`runtime::poses::odometry_jumped`) is what catches it.
+//! Either reading can be wrong. A base that kept its counters and came within the origin's
+//! margin during the gap loses that motion, as every reconnect used to. A base that restarted
+//! its counters and was pushed beyond the margin, or whose last pose was within it, jumps by
+//! its last pose: within the margin in the second case, unbounded in the first.
 
 use geometry::wrap_angle;
 use ipc_types::base_flags;
@@ -30,10 +32,10 @@ use runtime::poses::{pose, pose2};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
 
-/// A first SIP within this of the origin, on both position counters, reads the origin, mm.
-pub const ORIGIN_MM: i64 = 2;
-/// ... and within this on the heading counter, units of 1/4096 turn.
-pub const ORIGIN_UNITS: i64 = 1;
+/// Counters within this of the origin on both positions (mm) ...
+pub const ORIGIN_MM: i64 = 100;
+/// ... and within this on the heading (1/4096 turn: 0.05 rad) read the origin.
+pub const ORIGIN_UNITS: i64 = 33;
 
 /// Where the `odom` frame stood at a SIP: what a new connection continues from.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -45,6 +47,18 @@ pub struct Continuity {
     pub counters: [i64; 3],
     /// The pose published for it (x, y, theta).
     pub pose_odom: [f64; 3],
+}
+
+impl Continuity {
+    /// Whether a loaded state can be continued: a finite pose and counters the robot can
+    /// reach (within 1000 km and a million turns; any raw value is read modulo its counter's).
+    pub fn is_sane(&self) -> bool {
+        let [x, y, theta] = self.counters;
+        self.pose_odom.iter().all(|v| v.is_finite())
+            && x.abs() <= 1_000_000_000
+            && y.abs() <= 1_000_000_000
+            && theta.abs() <= 1_000_000 * i64::from(THETA_UNITS_PER_REV)
+    }
 }
 
 /// One SIP turned into odometry.
@@ -206,7 +220,7 @@ fn signed_position(counter: u16) -> i64 {
     signed(counter, POSITION_MODULUS)
 }
 
-/// The heading counter read as signed, in (-half a turn, half a turn].
+/// The heading counter read as signed, in [-half a turn, half a turn).
 fn signed_heading(counter: u16) -> i64 {
     signed(counter, THETA_UNITS_PER_REV)
 }
@@ -220,7 +234,7 @@ fn signed(counter: u16, modulus: u16) -> i64 {
     }
 }
 
-/// Whether raw counters read the base's origin (a base that restarted its counters).
+/// Whether raw counters read near the base's origin (a base that restarted its counters).
 fn reads_origin(raw: (u16, u16, u16)) -> bool {
     let (x, y, theta) = raw;
     signed_position(x).abs() <= ORIGIN_MM
@@ -342,9 +356,9 @@ mod tests {
         assert_pose(&t.update(&sip(0, 0, 0, 0, 0)), 1.0, 2.0, PI / 2.0);
         // Heading +90 degrees in odom: the 100 mm go along odom +y.
         assert_pose(&t.update(&sip(100, 0, 0, 0, 0)), 1.0, 2.1, PI / 2.0);
-        // Within a millimetre and a unit of the origin is still the origin.
+        // Pushed up to 100 mm and 33 units (0.05 rad) before the first SIP: still the origin.
         let mut t = OdometryTracker::new(0.33, Some(left_at((3000, -500, 1024), before)));
-        assert_pose(&t.update(&sip(-2, 1, -1, 0, 0)), 1.0, 2.0, PI / 2.0);
+        assert_pose(&t.update(&sip(-100, 60, -33, 0, 0)), 1.0, 2.0, PI / 2.0);
     }
 
     #[test]
@@ -367,10 +381,14 @@ mod tests {
         // the counters' x, odom +y: the frames are a quarter turn apart).
         let mut t = OdometryTracker::new(0.33, Some(left_at((16_383, 0, 0), before)));
         assert_pose(&t.update(&sip(16_384, 0, 0, 0, 0)), 1.0, 2.001, PI / 2.0);
-        // A base at its origin that stayed there continues too (nothing to tell apart).
+        // A base near its origin that stays there continues too (nothing to tell apart).
         let origin = Pose::new(0.0, 0.0, 0.0);
         let mut t = OdometryTracker::new(0.33, Some(left_at((0, 0, 0), origin)));
-        assert_pose(&t.update(&sip(1, 0, 0, 0, 0)), 0.001, 0.0, 0.0);
+        assert_pose(&t.update(&sip(50, 0, 0, 0, 0)), 0.05, 0.0, 0.0);
+        // One that came within the margin meanwhile is taken for a restart: the gap's
+        // 150 mm are lost, as on every reconnect before the counters were continued.
+        let mut t = OdometryTracker::new(0.33, Some(left_at((200, 0, 0), before)));
+        assert_pose(&t.update(&sip(50, 0, 0, 0, 0)), 1.0, 2.0, PI / 2.0);
     }
 
     #[test]
@@ -379,5 +397,18 @@ mod tests {
         let json = serde_json::to_string(&c).unwrap();
         assert_eq!(serde_json::from_str::<Continuity>(&json).unwrap(), c);
         assert!(serde_json::from_str::<Continuity>("{\"raw\": [1, 2, 3]}").is_err());
+        assert!(c.is_sane());
+        for bad in [
+            Continuity {
+                counters: [i64::MAX, 0, 0],
+                ..c
+            },
+            Continuity {
+                pose_odom: [f64::NAN, 0.0, 0.0],
+                ..c
+            },
+        ] {
+            assert!(!bad.is_sane(), "{bad:?}");
+        }
     }
 }

@@ -18,6 +18,8 @@
 //!   commands' 1 s validity cap or the base's own 2 s watchdog would) and exits 0;
 //! - after the base is unplugged and replugged, odometry flows again and its pose continues
 //!   without a jump;
+//! - after motor-command is killed and restarted on a base that restarts its counters on
+//!   OPEN, the `odom` frame continues where the killed one left it;
 //! - with 1 % of the base's bytes corrupted, bad packets are counted and dropped, most SIPs
 //!   still arrive and no published pose or twist is wrong.
 //!
@@ -483,6 +485,9 @@ fn a_restarted_driver_continues_the_odom_frame_of_a_base_that_reset() {
     nav.drive(0.3, 0.4, Duration::from_secs(2), || {});
     // Stopped, so that nothing moves while no driver runs.
     nav.drive(0.0, 0.0, Duration::from_millis(1500), || {});
+    first.child.kill().unwrap();
+    first.child.wait().unwrap();
+    // Everything the killed driver published; what comes next is the new one's.
     let mut before = Vec::new();
     drain(&odometry, &mut before);
     let last = before
@@ -493,12 +498,10 @@ fn a_restarted_driver_continues_the_odom_frame_of_a_base_that_reset() {
         last.x_m.hypot(last.y_m) > 0.2 && last.theta_rad.abs() > 0.2,
         "the robot did not drive: {last:?}"
     );
-    first.child.kill().unwrap();
-    first.child.wait().unwrap();
     let _second = spawn_driver(&ns, &rig, Some(state.path()));
     let after = next(&odometry, "odometry after the restart").pose_odom;
     let jump = (after.x_m - last.x_m).hypot(after.y_m - last.y_m);
-    let turn = (after.theta_rad - last.theta_rad).abs();
+    let turn = geometry::wrap_angle(after.theta_rad - last.theta_rad).abs();
     eprintln!("restart of a resetting base: last {last:?}, next {after:?}");
     assert!(
         jump < 2e-3 && turn < 2e-3,
