@@ -186,11 +186,13 @@ pub struct DoorConfig {
     /// Hard limit on the tilt of lintels and bottoms on the door plane, and the tilt up to which
     /// a jamb is taken as reconstructed (default 6 deg).
     pub max_tilt_deg: f64,
-    /// Hard limit on the tilt of jambs (default 9 deg). A vertical leaning more than
-    /// `max_tilt_deg` is still a jamb up to this, but its lean is taken for a bias of the
-    /// reconstruction (an edge partly hidden, or merged with a neighbour, in one image; common
-    /// from 5 m on, where a pixel of disparity is 20-30 cm of depth): its position is anywhere
-    /// between its ends, one sigma half their horizontal distance.
+    /// Hard limit on the tilt of jambs (default 9 deg; at least `max_tilt_deg`). A vertical
+    /// leaning more than `max_tilt_deg` is still a jamb up to this, but its lean is taken for a
+    /// bias of the reconstruction (an edge partly hidden, or merged with a neighbour, in one
+    /// image; common from 5 m on, where a pixel of disparity is 20-30 cm of depth): its
+    /// position gets one sigma of half the horizontal distance between its ends, along it. The
+    /// term starts at `max_tilt_deg` whole, not gradually: the lean beyond it alone left
+    /// vision-eval's `P0` overconfident (door-clutter-0.8, seed 2, mean NEES 5.1).
     pub max_jamb_tilt_deg: f64,
     /// A jamb's visible top may end this far below the lintel (default 0.6 m: what is seen
     /// through the door changes behind the jamb's edge and breaks it) ...
@@ -472,6 +474,16 @@ mod tests {
                 .unwrap_err()
                 .to_string()
                 .contains("gate_probability")
+        );
+        // The jambs' limit may not be below the lintels' (a file that raised max_tilt_deg
+        // alone, when it was the jambs' limit too, is refused by name).
+        let mut c = VisionConfig::default();
+        c.door.max_tilt_deg = 10.0;
+        assert!(
+            c.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("max_jamb_tilt_deg")
         );
         let c = VisionConfig {
             pixel_noise_sigma: f64::NAN,

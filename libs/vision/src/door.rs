@@ -671,12 +671,8 @@ impl DoorPattern {
     }
 
     /// Probability that `j` is a casing's outer edge rather than an opening's edge, from its
-    /// visible top: the opening's edge runs up to the opening's top `opening_top`, the casing's
-    /// to `casing_m` higher. Either top is seen where it is (within the reconstruction's sigma
-    /// and [`TOP_MODEL_SIGMA_M`]) or, with probability [`TOP_CUT_PROBABILITY`], cut anywhere
-    /// below it (what is seen behind the edge changes, the image ends). A top below both says
-    /// almost nothing (about 1/2). Where the lintel's lines end beside the edge, `ends`, is
-    /// further evidence ([`Self::ends_likelihood_ratio`]).
+    /// visible top ([`Self::edge_log_likelihoods`]), clamped to 0 or 1 within
+    /// [`MIXTURE_MIN_WEIGHT`].
     fn casing_probability(
         &self,
         j: &Jamb,
@@ -684,44 +680,47 @@ impl DoorPattern {
         casing_m: f64,
         ends: Option<([f64; 2], f64)>,
     ) -> f64 {
-        let lr = ends.map_or(1.0, |(e, width)| {
-            self.ends_likelihood_ratio(j, e, casing_m, width)
+        let (opening, casing) = self.edge_log_likelihoods(j, opening_top, casing_m, ends);
+        casing_weight(opening, casing)
+    }
+
+    /// Log-likelihoods of `j`'s visible top if `j` is an opening's edge and if it is a
+    /// casing's outer edge, `(ln L_opening, ln L_casing)`: the opening's edge runs up to the
+    /// opening's top `opening_top`, the casing's to `casing_m` higher. Either top is seen where
+    /// it is (within the reconstruction's sigma and [`TOP_MODEL_SIGMA_M`]) or, with probability
+    /// [`TOP_CUT_PROBABILITY`], cut anywhere below it (what is seen behind the edge changes,
+    /// the image ends). A top below both says almost nothing (about even). Where the lintel's
+    /// lines end beside the edge, `ends`, is further evidence
+    /// ([`Self::ends_likelihood_ratio`]).
+    fn edge_log_likelihoods(
+        &self,
+        j: &Jamb,
+        opening_top: f64,
+        casing_m: f64,
+        ends: Option<([f64; 2], f64)>,
+    ) -> (f64, f64) {
+        let ln_lr = ends.map_or(0.0, |(e, width)| {
+            self.ends_likelihood_ratio(j, e, casing_m, width).ln()
         });
         let sigma = j.z_max_sigma_m.hypot(TOP_MODEL_SIGMA_M);
         // Above the image's top an edge is cut whatever its kind: a top seen there is this
         // limit's (both kinds alike when both tops lie above it).
         let limit = self.image_top(j.position);
         let q = TOP_CUT_PROBABILITY;
-        let log_seen = |top: f64| -0.5 * ((j.z_max - top) / sigma).powi(2);
-        let cut = |top: f64| {
-            if j.z_max <= top && top > 0.0 {
-                q / top
+        let ln_norm = ((1.0 - q) / (sigma * (2.0 * std::f64::consts::PI).sqrt())).ln();
+        let ln_likelihood = |top: f64| {
+            let seen = ln_norm - 0.5 * ((j.z_max - top) / sigma).powi(2);
+            let cut = if j.z_max <= top && top > 0.0 {
+                (q / top).ln()
             } else {
-                0.0
-            }
+                f64::NEG_INFINITY
+            };
+            ln_add(seen, cut)
         };
-        let norm = (1.0 - q) / (sigma * (2.0 * std::f64::consts::PI).sqrt());
-        let (opening_top, casing_top) =
-            (opening_top.min(limit), (opening_top + casing_m).min(limit));
-        let (cut_o, cut_c) = (cut(opening_top), cut(casing_top));
-        let (log_o, log_c) = (log_seen(opening_top), log_seen(casing_top));
-        let p = if cut_o + cut_c > 0.0 {
-            let lo = norm * log_o.exp() + cut_o;
-            let lc = lr * (norm * log_c.exp() + cut_c);
-            lc / (lo + lc)
-        } else {
-            // Above both tops, or far below: only the seen tops' ratio (stable form).
-            1.0 / (1.0 + (log_o - log_c).exp() / lr)
-        };
-        if !p.is_finite() {
-            0.5
-        } else if p < MIXTURE_MIN_WEIGHT {
-            0.0
-        } else if p > 1.0 - MIXTURE_MIN_WEIGHT {
-            1.0
-        } else {
-            p
-        }
+        (
+            ln_likelihood(opening_top.min(limit)),
+            ln_lr + ln_likelihood((opening_top + casing_m).min(limit)),
+        )
     }
 
     /// How much likelier the lintel lines' ends beside `j` (`ends`: the casing top's and the
@@ -883,13 +882,19 @@ impl DoorPattern {
         let bound = outer.z_max.max(inner.z_max + casing_m);
         let lone_side = usize::from(right_has);
         let ends = d.head_ends_m.map(|e| (e[lone_side], d.width_m));
-        let weight = |casing_top: f64| {
-            self.casing_probability(&lone, casing_top.max(bound) - casing_m, casing_m, ends)
+        let likelihoods = |casing_top: f64| {
+            self.edge_log_likelihoods(&lone, casing_top.max(bound) - casing_m, casing_m, ends)
         };
-        let w = match d.head_casing_m {
-            Some(_) => weight(d.head_top_m),
-            None => 0.5 * (weight(d.head_top_m) + weight(d.head_top_m + casing_m)),
+        let (opening, casing) = match d.head_casing_m {
+            Some(_) => likelihoods(d.head_top_m),
+            None => {
+                // Even odds on the line, each reading weighed by the lone edge's top.
+                let (o1, c1) = likelihoods(d.head_top_m);
+                let (o2, c2) = likelihoods(d.head_top_m + casing_m);
+                (ln_add(o1, o2), ln_add(c1, c2))
+            }
         };
+        let w = casing_weight(opening, casing);
         if w == 0.0 {
             return d;
         }
@@ -1176,6 +1181,31 @@ impl DoorPattern {
             edges,
             jambs: [right, left],
         })
+    }
+}
+
+/// `ln(e^a + e^b)`, exact when either is `-inf`.
+fn ln_add(a: f64, b: f64) -> f64 {
+    let (hi, lo) = if a >= b { (a, b) } else { (b, a) };
+    if lo == f64::NEG_INFINITY {
+        hi
+    } else {
+        hi + (lo - hi).exp().ln_1p()
+    }
+}
+
+/// The weight of the casing reading from the two log-likelihoods, 0 or 1 within
+/// [`MIXTURE_MIN_WEIGHT`]; even when neither explains anything.
+fn casing_weight(ln_opening: f64, ln_casing: f64) -> f64 {
+    let p = 1.0 / (1.0 + (ln_opening - ln_casing).exp());
+    if !p.is_finite() {
+        0.5
+    } else if p < MIXTURE_MIN_WEIGHT {
+        0.0
+    } else if p > 1.0 - MIXTURE_MIN_WEIGHT {
+        1.0
+    } else {
+        p
     }
 }
 

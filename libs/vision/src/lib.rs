@@ -32,12 +32,12 @@
 //!
 //! False doors 2 % or less on every other world (hall-door 1.5 % on both seeds: its side
 //! doorway, in views where the exit is hidden); median errors within 5 m 2 mm or less; mean
-//! NEES 2-4 on all 20 (2.39-3.74 and 2.11-3.50). Seeds 3 and 4, where nothing was tuned (seed
-//! 4 showed a lone edge misclassified under a lintel of one line): 98.5 % and 98.4 %
-//! pooled, decoy-same-wall the only world under 90 %, mean NEES 2-4 on 19 and 18 of 20
-//! (corner-door 4.06 and 4.41, pillar-hall 4.08 on seed 4). `cargo bench -p vision`: full
-//! detection 11.8-12.8 ms median per rendered paper-room triplet on 2026-12-20 (matching
-//! 0.10 ms of it).
+//! NEES 2-4 on all 20 (2.39-3.74 and 2.11-3.50). Seeds 3 and 4, first run on 2026-12-24 (no
+//! value was chosen on them, but seed 4 is where the one-line lintel's misread was found):
+//! 98.5 % and 98.4 % pooled, decoy-same-wall the only world under 90 %, mean NEES 2-4 on 19
+//! and 18 of 20 (corner-door 4.06 and 4.41, pillar-hall 4.08 on seed 4). `cargo bench -p
+//! vision`: full detection 11.8-12.8 ms median per rendered paper-room triplet on 2026-12-20
+//! (matching 0.10 ms of it).
 //!
 //! Pure: no I/O, no clock, no iceoryx2. Images of the wrong size are an error, never a panic;
 //! each call is independent, so a missed frame is simply no observation.

@@ -681,6 +681,23 @@ fn a_lintel_of_one_line_leaves_a_lone_edge_reaching_it_ambiguous() {
 }
 
 #[test]
+fn a_lintel_of_one_line_is_read_by_the_lone_edges_top() {
+    // As above, but the line is the casing's top (2.0 m, the opening's top at 1.93) and the
+    // lone left edge reaches 1.93: only "the line is the casing's top" explains that top, and
+    // then the edge is the opening's. Averaging the two readings' answers, even odds, gave it
+    // a quarter's weight as a casing edge, the centre 9 mm off.
+    let lines = vec![
+        (v(5.0, -0.5, 0.05), v(5.0, -0.5, 1.85)),
+        (v(5.0, -0.57, 0.05), v(5.0, -0.57, 1.84)),
+        (v(5.0, 0.5, 0.05), v(5.0, 0.5, 1.93)),
+        (v(5.0, -0.56, 2.0), v(5.0, 0.56, 2.0)),
+    ];
+    let d = first_door(&lines);
+    assert_eq!(d.edges, DoorEdges::Opening);
+    assert!(d.pose.y.abs() < 1e-3, "centre {}", d.pose.y);
+}
+
+#[test]
 fn a_lone_casing_edge_cut_at_the_openings_top_is_told_by_the_lintels_ends() {
     // As `a_lone_casing_edge_is_paired_with_the_other_sides_casing_edge`, but the lone left
     // casing edge is seen only up to 2.01 m, as an opening edge would be: by its top alone it
