@@ -65,8 +65,11 @@ impl LidarScan {
             return Err(Invalid::new("angle_step_rad", "zero angular step"));
         }
         // Motion correction places each beam at its own time.
-        if self.beam_dt_ns == 0 || self.scan_period_ns == 0 {
+        if self.beam_dt_ns == 0 {
             return Err(Invalid::new("beam_dt_ns", "zero beam or scan period"));
+        }
+        if self.scan_period_ns == 0 {
+            return Err(Invalid::new("scan_period_ns", "zero beam or scan period"));
         }
         if !(self.max_range_m > 0.0
             && self.min_range_m >= 0.0
