@@ -13,6 +13,7 @@
 
 use crate::Namespace;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Condvar, Mutex};
 
 pub const ENV: &str = "ROBOT_STATE_DIR";
 const DEFAULT_DIR: &str = "/dev/shm/robot-state";
@@ -122,6 +123,88 @@ impl JsonState {
     }
 }
 
+/// A [`JsonState`] written on a thread of its own, so that a loop that saves often never
+/// waits on the file system: [`Self::offer`] replaces the value waiting to be written (a slow
+/// write drops the values offered meanwhile, never the newest), and [`Self::finish`] writes
+/// the newest before it returns.
+pub struct JsonWriter<T> {
+    slot: Arc<(Mutex<Slot<T>>, Condvar)>,
+    thread: Option<std::thread::JoinHandle<JsonState>>,
+}
+
+struct Slot<T> {
+    value: Option<T>,
+    closed: bool,
+}
+
+impl<T: serde::Serialize + Send + 'static> JsonWriter<T> {
+    pub fn spawn(mut state: JsonState) -> std::io::Result<Self> {
+        let slot = Arc::new((
+            Mutex::new(Slot {
+                value: None,
+                closed: false,
+            }),
+            Condvar::new(),
+        ));
+        let shared = slot.clone();
+        let thread = std::thread::Builder::new()
+            .name("state-writer".into())
+            .spawn(move || {
+                let (lock, ready) = &*shared;
+                loop {
+                    let value = {
+                        let mut s = lock.lock().unwrap_or_else(|e| e.into_inner());
+                        while s.value.is_none() && !s.closed {
+                            s = ready.wait(s).unwrap_or_else(|e| e.into_inner());
+                        }
+                        match s.value.take() {
+                            Some(v) => v,
+                            None => return state,
+                        }
+                    };
+                    state.save(&value);
+                }
+            })?;
+        Ok(JsonWriter {
+            slot,
+            thread: Some(thread),
+        })
+    }
+
+    /// Hands `value` to the writer (a lock held only to swap it in).
+    pub fn offer(&self, value: T) {
+        let (lock, ready) = &*self.slot;
+        lock.lock().unwrap_or_else(|e| e.into_inner()).value = Some(value);
+        ready.notify_one();
+    }
+
+    /// Writes what is waiting, stops the thread and returns the saves' counts and costs.
+    pub fn finish(mut self) -> Option<JsonState> {
+        self.close()
+    }
+}
+
+impl<T> JsonWriter<T> {
+    fn close(&mut self) -> Option<JsonState> {
+        let (lock, ready) = &*self.slot;
+        lock.lock().unwrap_or_else(|e| e.into_inner()).closed = true;
+        ready.notify_one();
+        self.thread.take()?.join().ok()
+    }
+}
+
+impl<T> std::fmt::Debug for JsonWriter<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("JsonWriter").finish_non_exhaustive()
+    }
+}
+
+impl<T> Drop for JsonWriter<T> {
+    fn drop(&mut self) {
+        self.close();
+    }
+}
+
 /// Sequence numbers that keep increasing across restarts without a file write per sample.
 ///
 /// The publisher reserves blocks of [`SeqReservation::BLOCK`] numbers: the end of the
@@ -204,6 +287,25 @@ impl SeqReservation {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_writer_saves_the_newest_value_before_it_finishes() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = StateStore::at(dir.path());
+        let writer = JsonWriter::spawn(JsonState::new(store.clone(), "n.json", "lose n")).unwrap();
+        for n in 0..1000u32 {
+            writer.offer(n);
+        }
+        let state = writer.finish().unwrap();
+        assert_eq!(store.load("n.json").as_deref(), Some("999"));
+        assert!((1..=1000).contains(&state.saves), "{}", state.saves);
+        assert_eq!(state.errors, 0);
+        // Dropped without finishing: the newest is written too.
+        let writer = JsonWriter::spawn(JsonState::new(store.clone(), "m.json", "lose m")).unwrap();
+        writer.offer(7u32);
+        drop(writer);
+        assert_eq!(store.load("m.json").as_deref(), Some("7"));
+    }
 
     #[test]
     fn sequence_continues_after_a_restart() {

@@ -46,10 +46,11 @@
 //! has a new packet decoder, so no byte from before a reconnect reaches a sample.
 //!
 //! The `odom` frame continues across reconnects and across restarts of the process: each SIP's
-//! counters and published pose ([`odometry::Continuity`]) are kept and saved
-//! (`runtime::state::StateStore`, [`STATE_KEY`]) once the cycle's velocities are written; the
-//! next connection's first SIP continues them, or is anchored on the last pose when the base
-//! restarted its counters (see [`odometry`]). The stop line reports `odometry_saves` and
+//! counters and published pose ([`odometry::Continuity`]) are kept, and saved
+//! (`runtime::state::StateStore`, [`STATE_KEY`]) by a thread of their own, so the loop never
+//! waits on the file system; the next connection's first SIP continues them, or is anchored on
+//! the last pose when the base restarted its counters (see [`odometry`]). The stop line
+//! reports `odometry_saves` (a slow write skips the SIPs that came meanwhile) and
 //! `max_save_us`.
 //!
 //! SIGTERM, SIGINT or SIGHUP: zero velocity, `ENABLE 0`, `CLOSE`, exit 0 (well within 1 s).
@@ -69,7 +70,7 @@ use ipc_types::{AppliedCommand, Header, MotorCommand, Odometry, ProcessState, St
 use odometry::{Continuity, OdometryTracker};
 use protocols::p2os::{Command, HostDecoder, ServerPacket};
 use runtime::serial::Port;
-use runtime::state::{JsonState, StateStore};
+use runtime::state::{JsonState, JsonWriter, StateStore};
 use runtime::{Context, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -88,8 +89,8 @@ struct Driver<'a> {
     deadman: Deadman,
     /// The `odom` frame at the last SIP: what the next connection continues.
     last: Option<Continuity>,
-    /// Where `last` is saved, at every SIP.
-    continuity: JsonState,
+    /// Saves `last` at every SIP, off the loop.
+    continuity: JsonWriter<Continuity>,
     /// The trace of the command in force (with this stage's `received` stamp), for the
     /// `motor/applied` sample of its deadman stop.
     obeyed: Option<Header>,
@@ -126,6 +127,11 @@ pub fn run(
     shutdown: Shutdown,
 ) -> anyhow::Result<()> {
     let ctx = Context::new(namespace, PROCESS, Some(Stage::MotorCommand), shutdown)?;
+    let saved = JsonState::new(
+        StateStore::new(ctx.namespace(), PROCESS),
+        STATE_KEY,
+        "start a new odom frame",
+    );
     let mut driver = Driver {
         ctx: &ctx,
         cfg: &cfg,
@@ -138,15 +144,10 @@ pub fn run(
             cfg.max_w_radps,
             cfg.max_command_validity_ms * 1_000_000,
         ),
-        last: None,
-        continuity: JsonState::new(
-            StateStore::new(ctx.namespace(), PROCESS),
-            STATE_KEY,
-            "start a new odom frame",
-        ),
+        last: load_continuity(&saved),
+        continuity: JsonWriter::spawn(saved).context("the state writer thread")?,
         obeyed: None,
     };
-    driver.last = load_continuity(&driver.continuity);
     for counter in [
         "commands",
         "sips",
@@ -192,13 +193,17 @@ pub fn run(
         }
     }
     driver.health.stopping("stop signal")?;
+    let (saves, max_save_us) = driver
+        .continuity
+        .finish()
+        .map_or((0, 0), |s| (s.saves, s.max_us));
     tracing::info!(
         sips = driver.health.counter("sips"),
         commands = driver.health.counter("commands"),
         deadman_stops = driver.health.counter("deadman_stops"),
         reconnects = driver.health.counter("reconnects"),
-        odometry_saves = driver.continuity.saves,
-        max_save_us = driver.continuity.max_us,
+        odometry_saves = saves,
+        max_save_us,
         "motor-command stopped"
     );
     Ok(())
@@ -397,9 +402,8 @@ impl Driver<'_> {
                     return e.into();
                 }
             }
-            // Off the command's path: after the velocities are written.
-            if unsaved && let Some(c) = &self.last {
-                self.continuity.save(c);
+            if unsaved && let Some(c) = self.last {
+                self.continuity.offer(c);
                 unsaved = false;
             }
             if last_pulse.elapsed() >= cfg.pulse() {
