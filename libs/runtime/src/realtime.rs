@@ -334,6 +334,24 @@ pub fn allowed_cpus() -> Option<String> {
     Some(cpu_list(&cpus))
 }
 
+/// Takes the calling thread out of the realtime class its process was given (back to
+/// SCHED_OTHER, at the lowest priority, nice 19): for a helper thread of a realtime process,
+/// which must never delay the loop (a thread inherits its creator's policy, priority and CPUs;
+/// under SCHED_FIFO a woken thread of the loop's priority would wait for it to finish).
+/// Lowering a priority needs no privilege; a failure is returned.
+pub fn background() -> Result<(), String> {
+    use thread_priority::{
+        NormalThreadSchedulePolicy, ThreadPriority, ThreadSchedulePolicy,
+        set_thread_priority_and_policy, thread_native_id,
+    };
+    set_thread_priority_and_policy(
+        thread_native_id(),
+        ThreadPriority::Min,
+        ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Other),
+    )
+    .map_err(|e| format!("back to SCHED_OTHER failed: {e}"))
+}
+
 fn set_fifo(priority: u8) -> Result<(), String> {
     use thread_priority::{
         RealtimeThreadSchedulePolicy, ThreadPriority, ThreadPriorityValue, ThreadSchedulePolicy,
@@ -465,6 +483,33 @@ mod tests {
             .map(|(k, v)| (k.to_string(), v.to_string()))
             .collect();
         Settings::from_vars(|k| map.get(k).cloned())
+    }
+
+    #[test]
+    fn a_background_thread_runs_at_the_lowest_normal_priority() {
+        use thread_priority::{
+            NormalThreadSchedulePolicy, ThreadSchedulePolicy, thread_schedule_policy,
+        };
+        let (policy, stat) = std::thread::spawn(|| {
+            background().unwrap();
+            let stat = std::fs::read_to_string("/proc/thread-self/stat").unwrap();
+            (thread_schedule_policy().unwrap(), stat)
+        })
+        .join()
+        .unwrap();
+        assert_eq!(
+            policy,
+            ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Other)
+        );
+        // Field 19 of the thread's stat is its nice value; fields count from 3 after the
+        // parenthesised command.
+        let fields: Vec<&str> = stat
+            .rsplit(')')
+            .next()
+            .unwrap()
+            .split_whitespace()
+            .collect();
+        assert_eq!(fields[19 - 3], "19", "{stat}");
     }
 
     #[test]
