@@ -281,7 +281,6 @@ impl Driver<'_> {
         let mut last_send: Option<Instant> = None;
         let mut last_pulse = Instant::now();
         let mut bad_in_row = 0u32;
-        let mut unsaved = false;
         let shutdown = self.ctx.shutdown().clone();
         loop {
             let now_ns = clock::now_ns();
@@ -326,7 +325,9 @@ impl Driver<'_> {
                                 return e.into();
                             }
                             self.last = tracker.continuity();
-                            unsaved = true;
+                            if let Some(c) = self.last {
+                                self.continuity.offer(c);
+                            }
                             *sips += 1;
                             if *sips == 1 {
                                 self.health.set_state(ProcessState::Running, "");
@@ -401,10 +402,6 @@ impl Driver<'_> {
                 {
                     return e.into();
                 }
-            }
-            if unsaved && let Some(c) = self.last {
-                self.continuity.offer(c);
-                unsaved = false;
             }
             if last_pulse.elapsed() >= cfg.pulse() {
                 if let Err(e) = port.send(&Command::Pulse) {

@@ -19,8 +19,9 @@
 //!
 //! Either reading can be wrong. A base that kept its counters and came within the origin's
 //! margin during the gap loses that motion, as every reconnect used to. A base that restarted
-//! its counters and was pushed beyond the margin, or whose last pose was within it, jumps by
-//! its last pose: within the margin in the second case, unbounded in the first.
+//! its counters and was pushed beyond the margin, or whose last counters were within it,
+//! jumps by the pose its last counters read: within the margin in the second case, in the
+//! first up to half the counters' range (16 m each way, half a turn).
 
 use geometry::wrap_angle;
 use ipc_types::base_flags;
@@ -50,14 +51,19 @@ pub struct Continuity {
 }
 
 impl Continuity {
-    /// Whether a loaded state can be continued: a finite pose and counters the robot can
-    /// reach (within 1000 km and a million turns; any raw value is read modulo its counter's).
+    /// Whether a loaded state can be continued: a pose and counters the robot can reach
+    /// (within 1000 km and a million turns, a wrapped heading; any raw value is read modulo
+    /// its counter's).
     pub fn is_sane(&self) -> bool {
         let [x, y, theta] = self.counters;
-        self.pose_odom.iter().all(|v| v.is_finite())
-            && x.abs() <= 1_000_000_000
-            && y.abs() <= 1_000_000_000
-            && theta.abs() <= 1_000_000 * i64::from(THETA_UNITS_PER_REV)
+        let [px, py, pth] = self.pose_odom;
+        let within = |v: f64, limit: f64| v.is_finite() && v.abs() <= limit;
+        within(px, 1e6)
+            && within(py, 1e6)
+            && within(pth, std::f64::consts::PI)
+            && x.unsigned_abs() <= 1_000_000_000
+            && y.unsigned_abs() <= 1_000_000_000
+            && theta.unsigned_abs() <= 1_000_000 * u64::from(THETA_UNITS_PER_REV)
     }
 }
 
@@ -401,6 +407,14 @@ mod tests {
         for bad in [
             Continuity {
                 counters: [i64::MAX, 0, 0],
+                ..c
+            },
+            Continuity {
+                counters: [0, i64::MIN, 0],
+                ..c
+            },
+            Continuity {
+                pose_odom: [0.0, 1e17, 0.0],
                 ..c
             },
             Continuity {
