@@ -66,10 +66,10 @@ impl LidarScan {
         }
         // Motion correction places each beam at its own time.
         if self.beam_dt_ns == 0 {
-            return Err(Invalid::new("beam_dt_ns", "zero beam or scan period"));
+            return Err(Invalid::new("beam_dt_ns", "zero time between beams"));
         }
         if self.scan_period_ns == 0 {
-            return Err(Invalid::new("scan_period_ns", "zero beam or scan period"));
+            return Err(Invalid::new("scan_period_ns", "zero scan period"));
         }
         if !(self.max_range_m > 0.0
             && self.min_range_m >= 0.0

@@ -145,9 +145,9 @@ mod tests {
         s.angle_step_rad = 0.01;
         s.max_range_m = 6.5;
         s.range_m[..3].copy_from_slice(&[1.0, 0.0, 2.0]);
-        assert_eq!(reason(&*s), "zero beam or scan period");
+        assert_eq!(reason(&*s), "zero time between beams");
         s.beam_dt_ns = 97_656;
-        assert_eq!(reason(&*s), "zero beam or scan period");
+        assert_eq!(reason(&*s), "zero scan period");
         s.scan_period_ns = 100_000_000;
         assert_eq!(reason(&*s), "ok");
         s.min_range_m = 0.02;

@@ -191,8 +191,9 @@ pub struct DoorConfig {
     /// bias of the reconstruction (an edge partly hidden, or merged with a neighbour, in one
     /// image; common from 5 m on, where a pixel of disparity is 20-30 cm of depth): its
     /// position gets one sigma of half the horizontal distance between its ends, along it. The
-    /// term starts at `max_tilt_deg` whole, not gradually: the lean beyond it alone left
-    /// vision-eval's `P0` overconfident (door-clutter-0.8, seed 2, mean NEES 5.1).
+    /// term starts at `max_tilt_deg` whole, not gradually: without it, or with only the lean
+    /// beyond `max_tilt_deg`, vision-eval's `P0` was overconfident (door-clutter-0.8, seed 2,
+    /// mean NEES 5.1 either way; 3.3 with it).
     pub max_jamb_tilt_deg: f64,
     /// A jamb's visible top may end this far below the lintel (default 0.6 m: what is seen
     /// through the door changes behind the jamb's edge and breaks it) ...

@@ -831,10 +831,10 @@ impl DoorPattern {
     /// jamb and the other side a single edge, that edge is either the opening's (its casing
     /// edge unseen) or the casing's (its opening edge unseen). The casing's outer edge runs up
     /// to the casing's top, the casing width above the opening's top; the lone edge's top
-    /// gives the probability of each
-    /// ([`Self::casing_probability`]; the other side's tops are no reference: an opening
-    /// edge's top is often cut). The pose is the moment-matched mixture of the two pairings
-    /// (one of them alone when the other's weight is negligible).
+    /// gives the likelihood of each ([`Self::edge_log_likelihoods`]; the other side's tops
+    /// are no reference: an opening edge's top is often cut; a lintel of one line may be
+    /// either top). The pose is the moment-matched mixture of the two pairings (one of them
+    /// alone when the other's weight is negligible).
     fn resolve_edges(&self, d: Door) -> Door {
         if d.edges == DoorEdges::Casing {
             return d;
