@@ -36,8 +36,8 @@
 //! value was chosen on them, but seed 4 is where the one-line lintel's misread was found):
 //! 98.5 % and 98.4 % pooled, decoy-same-wall the only world under 90 %, mean NEES 2-4 on 19
 //! and 18 of 20 (corner-door 4.06 and 4.41, pillar-hall 4.08 on seed 4). `cargo bench -p
-//! vision`: full detection 11.8-12.8 ms median per rendered paper-room triplet on 2026-12-20
-//! (matching 0.10 ms of it).
+//! vision`: full detection 9.6 ms median (p99 10.6-11.0 ms) per rendered paper-room triplet,
+//! two runs on 2026-12-24 (matching 0.08 ms of it).
 //!
 //! Pure: no I/O, no clock, no iceoryx2. Images of the wrong size are an error, never a panic;
 //! each call is independent, so a missed frame is simply no observation.
