@@ -414,10 +414,9 @@ impl DoorPattern {
                 (xy_block(&clo) + xy_block(&chi)) * 0.25,
             ),
         };
-        // A lean past what lintels may show is a biased reconstruction: the position is
-        // anywhere between the ends. Counted, this kept P0 consistent (vision-eval seed 2,
-        // door-clutter-0.8: mean NEES 3.3 with it, 5.1 without, with the 9 degree limit;
-        // 3.2 with 6 degrees, where such jambs were refused).
+        // A lean past what lintels may show is a biased reconstruction: one sigma of half the
+        // ends' horizontal distance, along it (why and what was measured: the doc of
+        // `max_jamb_tilt_deg`).
         let cov = if lean > self.cfg.max_tilt_deg.to_radians() {
             cov + g * g.transpose() * 0.25
         } else {
