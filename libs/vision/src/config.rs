@@ -186,7 +186,9 @@ pub struct DoorConfig {
     /// Hard limit on the tilt of lintels and bottoms on the door plane, and the tilt up to which
     /// a jamb is taken as reconstructed (default 6 deg).
     pub max_tilt_deg: f64,
-    /// Hard limit on the tilt of jambs (default 9 deg; at least `max_tilt_deg`). A vertical
+    /// Hard limit on the tilt of jambs (default, when unset: `max_tilt_deg` + 3, 9 deg at the
+    /// defaults; at least `max_tilt_deg`). Unset, it follows `max_tilt_deg`, so that a site
+    /// file written when `max_tilt_deg` was the jambs' limit too keeps its meaning. A vertical
     /// leaning more than `max_tilt_deg` is still a jamb up to this, but its lean is taken for a
     /// bias of the reconstruction (an edge partly hidden, or merged with a neighbour, in one
     /// image; common from 5 m on, where a pixel of disparity is 20-30 cm of depth): its
@@ -194,7 +196,7 @@ pub struct DoorConfig {
     /// term starts at `max_tilt_deg` whole, not gradually: without it, or with only the lean
     /// beyond `max_tilt_deg`, vision-eval's `P0` was overconfident (door-clutter-0.8, seed 2,
     /// mean NEES 5.1 either way; 3.3 with it).
-    pub max_jamb_tilt_deg: f64,
+    pub max_jamb_tilt_deg: Option<f64>,
     /// A jamb's visible top may end this far below the lintel (default 0.6 m: what is seen
     /// through the door changes behind the jamb's edge and breaks it) ...
     pub jamb_top_below_m: f64,
@@ -245,6 +247,18 @@ pub struct DoorConfig {
     pub max_rejections: usize,
 }
 
+impl DoorConfig {
+    /// How much more than `max_tilt_deg` a jamb may lean when `max_jamb_tilt_deg` is unset.
+    pub const JAMB_TILT_MARGIN_DEG: f64 = 3.0;
+
+    /// The jambs' tilt limit: `max_jamb_tilt_deg`, or `max_tilt_deg` plus
+    /// [`Self::JAMB_TILT_MARGIN_DEG`] when it is unset.
+    pub fn jamb_tilt_limit_deg(&self) -> f64 {
+        self.max_jamb_tilt_deg
+            .unwrap_or(self.max_tilt_deg + Self::JAMB_TILT_MARGIN_DEG)
+    }
+}
+
 impl Default for DoorConfig {
     fn default() -> Self {
         DoorConfig {
@@ -256,7 +270,7 @@ impl Default for DoorConfig {
             min_horizontal_length_m: 0.15,
             tilt_sigma_deg: 0.5,
             max_tilt_deg: 6.0,
-            max_jamb_tilt_deg: 9.0,
+            max_jamb_tilt_deg: None,
             jamb_top_below_m: 0.6,
             jamb_top_above_m: 0.2,
             plane_sigma_m: 0.04,
@@ -359,7 +373,7 @@ impl VisionConfig {
         )?;
         let mt = positive("door.max_tilt_deg", g.max_tilt_deg)?;
         check(mt < 45.0, "door.max_tilt_deg", "must be below 45")?;
-        let mj = finite("door.max_jamb_tilt_deg", g.max_jamb_tilt_deg)?;
+        let mj = finite("door.max_jamb_tilt_deg", g.jamb_tilt_limit_deg())?;
         check(
             (mt..45.0).contains(&mj),
             "door.max_jamb_tilt_deg",
@@ -476,10 +490,12 @@ mod tests {
                 .to_string()
                 .contains("gate_probability")
         );
-        // The jambs' limit may not be below the lintels' (a file that raised max_tilt_deg
-        // alone, when it was the jambs' limit too, is refused by name).
-        let mut c = VisionConfig::default();
-        c.door.max_tilt_deg = 10.0;
+        // A file that sets max_tilt_deg alone (written when it was the jambs' limit too) moves
+        // the jambs' limit with it; one set below the lintels' is refused by name.
+        let mut c: VisionConfig = toml::from_str("[door]\nmax_tilt_deg = 10.0").unwrap();
+        assert_eq!(c.door.jamb_tilt_limit_deg(), 13.0);
+        c.validate().unwrap();
+        c.door.max_jamb_tilt_deg = Some(8.0);
         assert!(
             c.validate()
                 .unwrap_err()

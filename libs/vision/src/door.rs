@@ -371,7 +371,7 @@ impl DoorPattern {
         }
         let g = Vector2::new(d.x, d.y);
         let lean = g.norm().atan2(d.z);
-        if lean > self.cfg.max_jamb_tilt_deg.to_radians() {
+        if lean > self.cfg.jamb_tilt_limit_deg().to_radians() {
             return None;
         }
         let cross = xy_block(&block3(c, 0, 1));

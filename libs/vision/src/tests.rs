@@ -638,7 +638,7 @@ fn a_jamb_leaning_past_max_tilt_has_its_lean_in_its_position() {
     let jambs = |max_tilt_deg: f64, max_jamb_tilt_deg: f64| {
         let mut cfg = VisionConfig::default();
         cfg.door.max_tilt_deg = max_tilt_deg;
-        cfg.door.max_jamb_tilt_deg = max_jamb_tilt_deg;
+        cfg.door.max_jamb_tilt_deg = Some(max_jamb_tilt_deg);
         let mut p = DoorPattern::new(&rig(), &cfg.door, cfg.gates().unwrap());
         p.find(&c.segments, [&c.images[0], &c.images[1], &c.images[2]]);
         p.jambs().to_vec()
