@@ -117,6 +117,14 @@ impl LidarConfig {
                 expected: "below max_range",
             });
         }
+        // A spurious return is still a range the sensor can report.
+        if !(self.min_range..=self.max_range).contains(&self.spurious_max_range) {
+            return e(WorldErrorKind::OutOfRange {
+                field: "spurious_max_range",
+                value: self.spurious_max_range,
+                expected: "within min_range..=max_range",
+            });
+        }
         if self.beams == 0 || self.beams > self.steps_per_rev as usize {
             return e(WorldErrorKind::OutOfRange {
                 field: "beams",

@@ -950,6 +950,15 @@ target = true
                 ..
             }
         ));
+        let (entry, kind) = kind_of(load("[lidar]\nmax_range = 0.8\n"));
+        assert_eq!(entry, "lidar");
+        assert!(matches!(
+            kind,
+            WorldErrorKind::OutOfRange {
+                field: "spurious_max_range",
+                ..
+            }
+        ));
         let (entry, _) = kind_of(load("[camera]\ndepth_sigma = -0.1\n"));
         assert_eq!(entry, "camera");
         let (entry, _) = kind_of(load("[lidar]\nmax_range = nan\n"));
