@@ -6,7 +6,9 @@
 //! The state outlives a process, not the machine: sequence numbers continue after a restart, a
 //! door estimate is relative to odometry that starts again at boot. So it belongs in memory
 //! (tmpfs): the default is `/dev/shm/robot-state`, and the systemd units point it to the
-//! service's `RuntimeDirectory` (`/run/robot`, kept across restarts). On a disk the rename
+//! service's `RuntimeDirectory` (`/run/robot`, kept across restarts). A [`JsonState`] does not
+//! rely on that alone: its file carries the kernel's boot id and the state's format, and one
+//! from another boot or format is not resumed. On a disk the rename
 //! makes ext4 flush the file: door-relocation's save, in its loop, then took 3.2 ms on average
 //! and 120 ms at worst, against 0.1 ms and 0.6 ms in `/dev/shm` (120 s runs of the simulated
 //! pipeline, `max_save_us` in its stop line).
@@ -63,11 +65,47 @@ impl StateStore {
     }
 }
 
+/// The kernel's id of this boot (`/proc/sys/kernel/random/boot_id`); empty where there is none,
+/// and then a state's boot is not checked.
+fn boot_id() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/random/boot_id")
+        .map(|s| s.trim().to_owned())
+        .unwrap_or_default()
+}
+
+/// A [`JsonState`] file: the state, with what says whether it may be resumed.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct Envelope<B, T> {
+    /// The state's format ([`JsonState::new`]); 0 in the files written before there was one.
+    #[serde(default)]
+    format: u32,
+    #[serde(default)]
+    boot_id: B,
+    state: T,
+}
+
+/// Why a saved [`JsonState`] is not resumed.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum StateError {
+    #[error("unreadable: {0}")]
+    Unreadable(String),
+    #[error("saved in format {saved}, this version reads format {expected}")]
+    Format { saved: u32, expected: u32 },
+    #[error("saved in another boot (boot id {saved}, now {now})")]
+    OtherBoot { saved: String, now: String },
+}
+
 /// One JSON state saved under `key`, with what the saves cost (for the process's stop line).
+///
+/// The file holds `{"format": F, "boot_id": "...", "state": ...}`: `format` is the caller's
+/// number for the state's layout and meaning (raised when either changes), so a state another
+/// version wrote is refused instead of misread.
 #[derive(Debug)]
 pub struct JsonState {
     store: StateStore,
     key: &'static str,
+    format: u32,
+    boot_id: String,
     /// What a failed save loses, for its warning: "a restart would ...".
     loss: &'static str,
     pub saves: u64,
@@ -77,10 +115,12 @@ pub struct JsonState {
 }
 
 impl JsonState {
-    pub fn new(store: StateStore, key: &'static str, loss: &'static str) -> Self {
+    pub fn new(store: StateStore, key: &'static str, format: u32, loss: &'static str) -> Self {
         JsonState {
             store,
             key,
+            format,
+            boot_id: boot_id(),
             loss,
             saves: 0,
             errors: 0,
@@ -93,16 +133,44 @@ impl JsonState {
         &self.store
     }
 
-    /// The saved JSON, if any.
-    pub fn load(&self) -> Option<String> {
-        self.store.load(self.key)
+    /// The saved state, if there is one: an error when it is unreadable, of another format or
+    /// from another boot.
+    pub fn load<T: serde::de::DeserializeOwned>(&self) -> Option<Result<T, StateError>> {
+        let json = self.store.load(self.key)?;
+        Some(self.decode(&json))
+    }
+
+    fn decode<T: serde::de::DeserializeOwned>(&self, json: &str) -> Result<T, StateError> {
+        let unreadable = |e: serde_json::Error| StateError::Unreadable(e.to_string());
+        // The header first: a state of another format need not parse as this one.
+        let head: Envelope<String, Option<serde::de::IgnoredAny>> =
+            serde_json::from_str(json).map_err(unreadable)?;
+        if head.format != self.format {
+            return Err(StateError::Format {
+                saved: head.format,
+                expected: self.format,
+            });
+        }
+        if !self.boot_id.is_empty() && head.boot_id != self.boot_id {
+            return Err(StateError::OtherBoot {
+                saved: head.boot_id,
+                now: self.boot_id.clone(),
+            });
+        }
+        let whole: Envelope<String, T> = serde_json::from_str(json).map_err(unreadable)?;
+        Ok(whole.state)
     }
 
     /// Serialises and writes `value` (atomically); a failure is counted and logged (at powers
     /// of two), never fatal.
     pub fn save<T: serde::Serialize>(&mut self, value: &T) {
         let t = std::time::Instant::now();
-        let written = serde_json::to_string(value)
+        let envelope = Envelope {
+            format: self.format,
+            boot_id: self.boot_id.as_str(),
+            state: value,
+        };
+        let written = serde_json::to_string(&envelope)
             .map_err(|e| e.to_string())
             .and_then(|json| self.store.save(self.key, &json).map_err(|e| e.to_string()));
         match written {
@@ -296,18 +364,72 @@ mod tests {
     fn the_writer_saves_the_newest_value_before_it_finishes() {
         let dir = tempfile::tempdir().unwrap();
         let store = StateStore::at(dir.path());
-        let writer = JsonWriter::spawn(JsonState::new(store.clone(), "n.json", "lose n")).unwrap();
+        let state = |key| JsonState::new(store.clone(), key, 1, "lose it");
+        let writer = JsonWriter::spawn(state("n.json")).unwrap();
         for n in 0..1000u32 {
             writer.offer(n);
         }
-        let state = writer.finish().unwrap();
-        assert_eq!(store.load("n.json").as_deref(), Some("999"));
-        assert_eq!(state.errors, 0);
+        let saved = writer.finish().unwrap();
+        assert_eq!(state("n.json").load::<u32>(), Some(Ok(999)));
+        assert_eq!(saved.errors, 0);
         // Dropped without finishing: the newest is written too.
-        let writer = JsonWriter::spawn(JsonState::new(store.clone(), "m.json", "lose m")).unwrap();
+        let writer = JsonWriter::spawn(state("m.json")).unwrap();
         writer.offer(7u32);
         drop(writer);
-        assert_eq!(store.load("m.json").as_deref(), Some("7"));
+        assert_eq!(state("m.json").load::<u32>(), Some(Ok(7)));
+    }
+
+    #[test]
+    fn a_state_of_another_format_or_boot_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = StateStore::at(dir.path());
+        let mut v1 = JsonState::new(store.clone(), "s.json", 1, "lose it");
+        assert_eq!(v1.load::<[f64; 2]>(), None);
+        v1.save(&[1.5, 2.5]);
+        assert_eq!(v1.load::<[f64; 2]>(), Some(Ok([1.5, 2.5])));
+        let v2 = JsonState::new(store.clone(), "s.json", 2, "lose it");
+        assert_eq!(
+            v2.load::<[f64; 2]>(),
+            Some(Err(StateError::Format {
+                saved: 1,
+                expected: 2
+            }))
+        );
+        // A file from before the envelope is format 0, whatever it holds.
+        store.save("s.json", r#"{"raw": [1, 2]}"#).unwrap();
+        assert_eq!(
+            v1.load::<[f64; 2]>(),
+            Some(Err(StateError::Format {
+                saved: 0,
+                expected: 1
+            }))
+        );
+        store.save("s.json", "{").unwrap();
+        assert!(matches!(
+            v1.load::<[f64; 2]>(),
+            Some(Err(StateError::Unreadable(_)))
+        ));
+        // Right format and boot, wrong shape.
+        let now = boot_id();
+        let wrong = format!(r#"{{"format": 1, "boot_id": "{now}", "state": "x"}}"#);
+        store.save("s.json", &wrong).unwrap();
+        assert!(matches!(
+            v1.load::<[f64; 2]>(),
+            Some(Err(StateError::Unreadable(_)))
+        ));
+        if now.is_empty() {
+            eprintln!("no boot id on this machine: the boot check is not tested");
+            return;
+        }
+        let other = format!(r#"{{"format": 1, "boot_id": "not-{now}", "state": [1.5, 2.5]}}"#);
+        store.save("s.json", &other).unwrap();
+        assert_eq!(
+            v1.load::<[f64; 2]>(),
+            Some(Err(StateError::OtherBoot {
+                saved: format!("not-{now}"),
+                now
+            }))
+        );
     }
 
     #[test]

@@ -27,12 +27,12 @@
 //! sample's.
 //!
 //! Restart: the tracker state with the odometry pose it refers to is saved atomically
-//! (`runtime::state::StateStore`, JSON) after every planar scan and every `save_period_ms` of
+//! (`runtime::state::JsonState`, [`STATE_KEY`]) after every planar scan and every `save_period_ms` of
 //! predictions, and at shutdown. On start a saved state of this namespace, younger than
 //! `max_restore_age_ms`, is resumed: the first odometry sample predicts from the saved pose to
 //! its own, so the first estimate after a SIGKILL continues the last one. This assumes the
-//! odometry frame survived (motor-command kept running); a state from before a reboot is never
-//! resumed.
+//! odometry frame survived (motor-command keeps it across its own restarts); a state from
+//! another boot or of another [`STATE_FORMAT`] is never resumed.
 //!
 //! Missed deadline (no odometry for `odometry_deadline_ms`): counted (`missed_deadlines`),
 //! heartbeat degraded, and nothing is published: the navigator stops the robot once its newest
@@ -59,8 +59,10 @@ use runtime::{
 /// The process name: the node, the heartbeat, the state folder.
 pub const PROCESS: &str = "door-relocation";
 
-/// The key of the saved tracker state in the process's [`StateStore`].
+/// The key of the saved tracker state in the process's [`StateStore`] ...
 pub const STATE_KEY: &str = "tracker.json";
+/// ... and its format: raise it when [`Saved`]'s fields or their meaning change.
+pub const STATE_FORMAT: u32 = 1;
 
 /// Saves the tracker state, at most every `period_ns` plus after each planar scan.
 #[derive(Debug)]
@@ -107,14 +109,20 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
         state: JsonState::new(
             StateStore::new(ctx.namespace(), PROCESS),
             STATE_KEY,
+            STATE_FORMAT,
             "lose the door estimate",
         ),
         period_ns: cfg.save_period_ms * 1_000_000,
         last_save_ns: 0,
     };
     let dir = persistence.state.store().dir().display().to_string();
-    if let Some(json) = persistence.state.load() {
-        match relocator.restore(&json, clock::now_ns()) {
+    if let Some(saved) = persistence.state.load::<Saved>() {
+        let resumed = saved.map_err(|e| e.to_string()).and_then(|s| {
+            relocator
+                .restore(&s, clock::now_ns())
+                .map_err(|e| e.to_string())
+        });
+        match resumed {
             Ok(()) => tracing::info!(
                 %dir,
                 door = ?relocator.tracker().map(|t| t.door()),

@@ -10,7 +10,7 @@ use runtime::poses::{odometry_jumped, pose, pose2};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
-/// What is saved to resume after a restart (JSON through `runtime::state::StateStore`).
+/// What is saved to resume after a restart (JSON through `runtime::state::JsonState`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Saved {
@@ -31,8 +31,6 @@ pub struct Saved {
 /// Why a saved state was not resumed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RestoreError {
-    #[error("saved state unreadable: {0}")]
-    Parse(String),
     #[error("saved state is from before a reboot (its stamp is in the future)")]
     FromTheFuture,
     #[error("saved state is {age_s:.1} s old (limit {limit_s:.1} s)")]
@@ -186,11 +184,9 @@ impl Relocator {
         })
     }
 
-    /// Resumes from a saved state (JSON) at `now_ns`. The next odometry sample predicts from the
-    /// saved odometry pose to its own, so the estimate continues where it was.
-    pub fn restore(&mut self, json: &str, now_ns: u64) -> Result<(), RestoreError> {
-        let s: Saved =
-            serde_json::from_str(json).map_err(|e| RestoreError::Parse(e.to_string()))?;
+    /// Resumes from a saved state at `now_ns`. The next odometry sample predicts from the saved
+    /// odometry pose to its own, so the estimate continues where it was.
+    pub fn restore(&mut self, s: &Saved, now_ns: u64) -> Result<(), RestoreError> {
         if s.odom_stamp_ns > now_ns {
             return Err(RestoreError::FromTheFuture);
         }
@@ -613,11 +609,11 @@ mod tests {
         a.on_observation(&observation(500, Pose2::new(4.0, -0.3, 0.1)))
             .unwrap();
         drive(&mut a, 600, 1500);
-        let json = serde_json::to_string(&a.saved().unwrap()).unwrap();
+        let saved = a.saved().unwrap();
         drive(&mut a, 1600, 2300);
 
         let mut b = relocator();
-        b.restore(&json, 2300 * MS).unwrap();
+        b.restore(&saved, 2300 * MS).unwrap();
         b.on_odometry(2300 * MS, &Pose::new(2.3, 0.0, 0.0)).unwrap();
         let (da, db) = (a.tracker().unwrap().door(), b.tracker().unwrap().door());
         assert!(da.difference(&db).amax() < 1e-9, "{da:?} vs {db:?}");
@@ -633,20 +629,15 @@ mod tests {
             assert!(pb[(i, i)] <= pa[(i, i)] * 10.0, "{pa} vs {pb}");
         }
 
-        // too old, from the future, or corrupt: refused
+        // too old, from the future, or invalid: refused
         let mut c = relocator();
         assert!(matches!(
-            c.restore(&json, 60_000 * MS),
+            c.restore(&saved, 60_000 * MS),
             Err(RestoreError::TooOld { .. })
         ));
-        assert_eq!(c.restore(&json, MS), Err(RestoreError::FromTheFuture));
-        assert!(matches!(
-            c.restore("{", 2000 * MS),
-            Err(RestoreError::Parse(_))
-        ));
-        let mut bad: Saved = serde_json::from_str(&json).unwrap();
+        assert_eq!(c.restore(&saved, MS), Err(RestoreError::FromTheFuture));
+        let mut bad = saved;
         bad.tracker.covariance[0][1] = 3.0;
-        let bad = serde_json::to_string(&bad).unwrap();
         assert!(matches!(
             c.restore(&bad, 2000 * MS),
             Err(RestoreError::Invalid(_))

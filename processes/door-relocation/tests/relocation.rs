@@ -476,8 +476,15 @@ fn bad_input_is_counted_and_sigterm_exits_zero() {
     };
     assert_eq!(status.code(), Some(0));
     // the state was saved on the way out
-    let saved = std::fs::read_to_string(&file).expect("no state saved at the shutdown");
-    let saved: door_relocation::Saved = serde_json::from_str(&saved).unwrap();
+    let saved = runtime::state::JsonState::new(
+        runtime::state::StateStore::at(file.parent().unwrap()),
+        door_relocation::STATE_KEY,
+        door_relocation::STATE_FORMAT,
+        "",
+    )
+    .load::<door_relocation::Saved>()
+    .expect("no state saved at the shutdown")
+    .unwrap();
     assert_eq!(saved.planar_scans, 0);
 }
 

@@ -96,14 +96,16 @@ struct Driver<'a> {
     obeyed: Option<Header>,
 }
 
-/// The key of the saved [`Continuity`] in the process's [`StateStore`].
+/// The key of the saved [`Continuity`] in the process's [`StateStore`] ...
 pub const STATE_KEY: &str = "odometry.json";
+/// ... and its format: raise it when [`Continuity`]'s fields or their meaning change.
+pub const STATE_FORMAT: u32 = 1;
 
 /// The saved [`Continuity`], if there is a usable one (a bad one is logged and ignored).
 fn load_continuity(state: &JsonState) -> Option<Continuity> {
-    let json = state.load()?;
+    let saved = state.load::<Continuity>()?;
     let dir = state.store().dir().display().to_string();
-    match serde_json::from_str::<Continuity>(&json) {
+    match saved {
         Ok(c) if c.is_sane() => {
             tracing::info!(%dir, pose_odom = ?c.pose_odom, "continuing the saved odom frame");
             Some(c)
@@ -113,7 +115,7 @@ fn load_continuity(state: &JsonState) -> Option<Continuity> {
             None
         }
         Err(e) => {
-            tracing::warn!(%dir, error = %e, "saved odom frame unreadable: starting a new one");
+            tracing::warn!(%dir, reason = %e, "saved odom frame not continued: starting a new one");
             None
         }
     }
@@ -130,6 +132,7 @@ pub fn run(
     let saved = JsonState::new(
         StateStore::new(ctx.namespace(), PROCESS),
         STATE_KEY,
+        STATE_FORMAT,
         "start a new odom frame",
     );
     let mut driver = Driver {
