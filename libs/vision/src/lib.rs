@@ -9,8 +9,8 @@
 //!    by magnitude, region growing within an angle tolerance, rectangle, a-contrario NFA
 //!    validation), each line refitted to sub-pixel accuracy from intensity profiles across the
 //!    edge, with its offset and angle variances from the pixel noise (and the offset's from an
-//!    asymmetric step, where the fit and the gradient's peak disagree, and the angle's where
-//!    they disagree differently along the line).
+//!    asymmetric step, where the fit and the gradient's peak disagree, and both where they
+//!    disagree differently along the line).
 //! 2. [`TrinocularMatcher`]: epipolar matching with the camera pair most transverse to the
 //!    segment, verification in the third camera, 3D segments from intersecting back-projected
 //!    planes, endpoint covariance propagated from the line fits.
@@ -24,7 +24,7 @@
 //! Measured with `robotctl vision-eval --world deploy/worlds --poses 200` on the `libs/sim`
 //! renderer, seeds 1 and 2 (2026-12-24). paper-room: 100 % of the fully visible views detected,
 //! no false door, median depth / lateral error 1 mm / below 1 mm within 5 m, mean NEES of `P0`
-//! 2.86 and 2.74. The 20 worlds pooled: 98.3 % detected on both seeds, 0.5 % and 0.8 % false
+//! 2.84 and 2.76. The 20 worlds pooled: 98.3 % detected on both seeds, 0.5 % and 0.8 % false
 //! doors. 90 % or more on every world but decoy-same-wall (89.1 %, 87.2 %): two equal open
 //! doors in one wall, nothing to choose the exit by; its false doors (9.0 %, 13.0 %) are all
 //! the other door. pillar-hall (93.9 %, 92.9 %) misses most in views where a pillar's outline
@@ -32,10 +32,10 @@
 //!
 //! False doors 2 % or less on every other world (hall-door 1.5 % on both seeds: its side
 //! doorway, in views where the exit is hidden); median errors within 5 m 2 mm or less; mean
-//! NEES 2-4 on all 20 (2.39-3.74 and 2.11-3.50). Seeds 3 and 4, first run on 2026-12-24 (no
-//! value was chosen on them, but seed 4 is where the one-line lintel's misread was found):
-//! 98.5 % and 98.4 % pooled, decoy-same-wall the only world under 90 %, mean NEES 2-4 on 19
-//! and 18 of 20 (corner-door 4.06 and 4.41, pillar-hall 4.08 on seed 4). `cargo bench -p
+//! NEES 2-4 on all 20 (2.39-3.73 and 2.11-3.51). Seeds 3 and 4, first run on 2026-12-24 (no
+//! value was chosen on them, but seed 4 is where the one-line lintel's misread and the
+//! leaning line's offset term were found): 98.5 % and 98.4 % pooled, decoy-same-wall the only
+//! world under 90 %, mean NEES 2-4 on 19 and 20 of 20 (corner-door 4.06 on seed 3). `cargo bench -p
 //! vision`: full detection 9.6 ms median (p99 10.6-11.0 ms) per rendered paper-room triplet,
 //! two runs on 2026-12-24 (matching 0.08 ms of it).
 //!

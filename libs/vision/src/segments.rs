@@ -130,7 +130,7 @@ const MAX_FIT_HALF: i64 = 5;
 /// in place of `-J` and `J`. Where the centroid and the gradient's peak disagree (an
 /// asymmetric step, `SKEW_MIN_PX`), their difference is added to the offset's variance, and
 /// where they disagree differently on the line's two halves (`SKEW_HALF_MIN_ROWS`), the lean
-/// that makes is added to the angle's.
+/// that makes is added to the angle's, and half the halves' difference to the offset's.
 #[derive(Debug, Clone)]
 pub struct SegmentDetector {
     width: usize,
@@ -742,23 +742,25 @@ impl SegmentDetector {
         }
         let (sw, smm, chi2_red) = fit?;
         let scale = chi2_red.max(1.0) * PROFILE_CORRELATION;
-        // The centroid's bias from an asymmetric step profile (`SKEW_MIN_PX`): across the line
-        // from the whole line's gradient peak, and in its slope from the two halves' peaks.
+        // The centroid's bias from an asymmetric step profile (`SKEW_MIN_PX`): in its slope
+        // from the two halves' peaks, and across the line from the whole line's peak, under
+        // `SKEW_MIN_PX` too where the halves show the asymmetry (`SKEW_HALF_MIN_ROWS`).
         let peak = |rows| profile(rows, (b0, slope, m_ref)).and_then(|c| c.peak_offset());
-        let bias_var = |p: f64| if p.abs() > SKEW_MIN_PX { p * p } else { 0.0 };
-        let skew_var = peak((m_first, m_last)).map_or(0.0, bias_var);
         let mid = (m_first + m_last) / 2;
-        let skew_slope_var = if mid - m_first + 1 < SKEW_HALF_MIN_ROWS {
-            0.0
+        let lean = if mid - m_first + 1 < SKEW_HALF_MIN_ROWS {
+            None
         } else {
             match (peak((m_first, mid)), peak((mid + 1, m_last))) {
-                // The halves' centres are half the fitted rows apart.
-                (Some(a), Some(b)) => {
-                    bias_var(b - a) / (0.5 * (m_last - m_first + 1) as f64).powi(2)
-                }
-                _ => 0.0,
+                (Some(a), Some(b)) if (b - a).abs() > SKEW_MIN_PX => Some(b - a),
+                _ => None,
             }
         };
+        // The halves' centres are half the fitted rows apart.
+        let skew_slope_var =
+            lean.map_or(0.0, |d| (d / (0.5 * (m_last - m_first + 1) as f64)).powi(2));
+        let skew_var = peak((m_first, m_last))
+            .map_or(0.0, |p| if p.abs() > SKEW_MIN_PX { p * p } else { 0.0 })
+            + lean.map_or(0.0, |d| (0.5 * d).powi(2));
         let cos2 = 1.0 / (1.0 + slope * slope);
         let centre = from_mb(m_ref, b0);
         let mut direction = from_mb(1.0, slope).normalize();
@@ -818,6 +820,14 @@ const SKEW_MIN_PX: f64 = 0.2;
 /// unchanged, mean NEES 1.91-3.61 (pillar-hall 2.52 -> 3.61). Without a minimum, office-door
 /// lost a view: 35-50 px fragments took the term from their halves' noise and became
 /// consistent rivals of a jamb's match; 20, 40 and 70 rows gave the same table.
+///
+/// Which half is right is not known, so the line's centre may be off by half the difference:
+/// its square is added to the offset's variance too. corner-door view 74 (seed 4): one
+/// camera's jamb edge was right at its lower end and 0.19 px off at its centre, 17 sigma of
+/// the offset's variance without this term; the door's NEES was 143. vision-eval, 20 worlds x
+/// 200 poses, seeds 1-4: pooled mean NEES 2.90 / 2.91 / 2.86 / 3.00 -> 2.87 / 2.86 / 2.87 /
+/// 2.91, detection and false doors unchanged, worlds with mean NEES in 2-4 20 / 20 / 19 / 18
+/// -> 20 / 20 / 19 / 20 (corner-door seed 4 4.41 -> 3.59, pillar-hall 4.08 -> 2.93).
 const SKEW_HALF_MIN_ROWS: i64 = 40;
 
 /// The gradient across a line, averaged over its profiles: central differences
@@ -1095,13 +1105,18 @@ mod double_edge_tests {
     }
 
     /// The same shading beside only the lower half of the edge (`SKEW_HALF_MIN_ROWS`): the
-    /// fit leans towards it there. The line's angle sigma covers its angle error within 3
-    /// sigma on every seed (1.0-1.2 sigma); the fit's own put it 12 sigma off (checked).
+    /// fit leans towards it there, and its centre is off by about half the lower half's bias.
+    /// The line's angle sigma covers its angle error within 3 sigma on every seed (1.0-1.2
+    /// sigma; the fit's own put it 12 sigma off), and its offset sigma the centre's error
+    /// (1.2-1.6 sigma; without the halves' term in the offset variance, 16 sigma on seed 0).
     #[test]
-    fn shading_beside_half_an_edge_has_its_lean_in_the_angle_variance() {
+    fn shading_beside_half_an_edge_has_its_lean_in_the_line_variances() {
         for (seed, s) in shaded_edge(|y| y >= 100) {
             let (err, sd) = ((s.direction.x / s.direction.y).atan(), s.var_angle.sqrt());
-            eprintln!("seed {seed}: angle error {err:+.5} rad, sigma {sd:.5} rad");
+            let (off, off_sd) = (s.centre.x - SHADED_EDGE_X, s.var_offset.sqrt());
+            eprintln!(
+                "seed {seed}: angle error {err:+.5} rad, sigma {sd:.5} rad; centre {off:+.3} px, sigma {off_sd:.3} px"
+            );
             assert!(
                 err.abs() > 0.002,
                 "seed {seed}: the scene no longer leans the fit: {err}"
@@ -1109,6 +1124,10 @@ mod double_edge_tests {
             assert!(
                 err.abs() <= 3.0 * sd,
                 "seed {seed}: angle error {err:+.5} rad, sigma {sd:.5} rad"
+            );
+            assert!(
+                off.abs() <= 3.0 * off_sd,
+                "seed {seed}: centre {off:+.3} px, sigma {off_sd:.3} px"
             );
         }
     }
