@@ -186,9 +186,11 @@ pub struct DoorConfig {
     /// Hard limit on the tilt of lintels and bottoms on the door plane, and the tilt up to which
     /// a jamb is taken as reconstructed (default 6 deg).
     pub max_tilt_deg: f64,
-    /// Hard limit on the tilt of jambs (default, when unset: `max_tilt_deg` + 3, 9 deg at the
-    /// defaults; at least `max_tilt_deg`). Unset, it follows `max_tilt_deg`, so that a site
-    /// file written when `max_tilt_deg` was the jambs' limit too keeps its meaning. A vertical
+    /// Hard limit on the tilt of jambs, at least `max_tilt_deg`. Unset (the default), it follows
+    /// `max_tilt_deg`: [`DoorConfig::JAMB_TILT_MARGIN_DEG`] more, 9 deg at the defaults, so that
+    /// a site file that sets only `max_tilt_deg` (written when it was the jambs' limit too) is
+    /// neither refused nor left with jambs at 9 deg; `--check-config` then prints no value for
+    /// it. A vertical
     /// leaning more than `max_tilt_deg` is still a jamb up to this, but its lean is taken for a
     /// bias of the reconstruction (an edge partly hidden, or merged with a neighbour, in one
     /// image; common from 5 m on, where a pixel of disparity is 20-30 cm of depth): its
@@ -373,12 +375,18 @@ impl VisionConfig {
         )?;
         let mt = positive("door.max_tilt_deg", g.max_tilt_deg)?;
         check(mt < 45.0, "door.max_tilt_deg", "must be below 45")?;
-        let mj = finite("door.max_jamb_tilt_deg", g.jamb_tilt_limit_deg())?;
-        check(
-            (mt..45.0).contains(&mj),
-            "door.max_jamb_tilt_deg",
-            "must be at least max_tilt_deg and below 45",
-        )?;
+        match g.max_jamb_tilt_deg {
+            Some(mj) => check(
+                (mt..45.0).contains(&finite("door.max_jamb_tilt_deg", mj)?),
+                "door.max_jamb_tilt_deg",
+                "must be at least max_tilt_deg and below 45",
+            )?,
+            None => check(
+                g.jamb_tilt_limit_deg() < 45.0,
+                "door.max_tilt_deg",
+                "must be below 42 while max_jamb_tilt_deg is unset (the jambs' limit is 3 more)",
+            )?,
+        }
         positive("door.jamb_top_below_m", g.jamb_top_below_m)?;
         positive("door.jamb_top_above_m", g.jamb_top_above_m)?;
         finite("door.plane_sigma_m", g.plane_sigma_m)?;
@@ -501,6 +509,14 @@ mod tests {
                 .unwrap_err()
                 .to_string()
                 .contains("max_jamb_tilt_deg")
+        );
+        // Unset, the derived limit's bound is max_tilt_deg's, named as such.
+        let mut c = VisionConfig::default();
+        c.door.max_tilt_deg = 43.0;
+        let e = c.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("door.max_tilt_deg") && e.contains("below 42"),
+            "{e}"
         );
         let c = VisionConfig {
             pixel_noise_sigma: f64::NAN,
