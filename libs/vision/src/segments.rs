@@ -742,9 +742,10 @@ impl SegmentDetector {
         }
         let (sw, smm, chi2_red) = fit?;
         let scale = chi2_red.max(1.0) * PROFILE_CORRELATION;
-        // The centroid's bias from an asymmetric step profile (`SKEW_MIN_PX`): in its slope
-        // from the two halves' peaks, and across the line from the whole line's peak, under
-        // `SKEW_MIN_PX` too where the halves show the asymmetry (`SKEW_HALF_MIN_ROWS`).
+        // The centroid's bias from an asymmetric step profile (`SKEW_MIN_PX`): across the line
+        // from the whole line's gradient peak; where the two halves' peaks differ
+        // (`SKEW_HALF_MIN_ROWS`), in its slope from their difference, and across it from half
+        // that difference.
         let peak = |rows| profile(rows, (b0, slope, m_ref)).and_then(|c| c.peak_offset());
         let mid = (m_first + m_last) / 2;
         let lean = if mid - m_first + 1 < SKEW_HALF_MIN_ROWS {
@@ -1124,6 +1125,10 @@ mod double_edge_tests {
             assert!(
                 err.abs() <= 3.0 * sd,
                 "seed {seed}: angle error {err:+.5} rad, sigma {sd:.5} rad"
+            );
+            assert!(
+                off.abs() > 0.15,
+                "seed {seed}: the scene no longer biases the centre: {off}"
             );
             assert!(
                 off.abs() <= 3.0 * off_sd,
