@@ -37,10 +37,8 @@ pub struct TrackerState {
     /// Planar scans processed and holes accepted since the vision fix (diagnostics).
     pub scans: u64,
     pub matches: u64,
-    /// The odometry biases and the joint covariance (absent in states saved before they were
-    /// carried: they then start from the configured prior, uncorrelated with the door).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub odometry_bias: Option<BiasState>,
+    /// The odometry biases and the joint covariance.
+    pub odometry_bias: BiasState,
 }
 
 /// The odometry-bias part of a [`TrackerState`].
@@ -92,13 +90,12 @@ impl DoorTracker {
         let [x, y, phi] = state.door_in_robot;
         let p = Matrix3::from_fn(|i, j| state.covariance[i][j]);
         let mut t = Self::new(Pose2::new(x, y, phi), p, cfg)?;
-        if let Some(b) = &state.odometry_bias {
-            let full = Matrix5::from_fn(|i, j| b.covariance[i][j]);
-            if (full.fixed_view::<3, 3>(0, 0) - p).amax() > 1e-9 * p.amax().max(1.0) {
-                return Err(EkfError::NotCovariance("saved covariance blocks disagree"));
-            }
-            t.ekf.restore(Pose2::new(x, y, phi), b.bias.into(), full)?;
+        let b = &state.odometry_bias;
+        let full = Matrix5::from_fn(|i, j| b.covariance[i][j]);
+        if (full.fixed_view::<3, 3>(0, 0) - p).amax() > 1e-9 * p.amax().max(1.0) {
+            return Err(EkfError::NotCovariance("saved covariance blocks disagree"));
         }
+        t.ekf.restore(Pose2::new(x, y, phi), b.bias.into(), full)?;
         t.status = state.status;
         t.consecutive_misses = state.consecutive_misses;
         t.scans = state.scans;
@@ -118,10 +115,10 @@ impl DoorTracker {
             consecutive_misses: self.consecutive_misses,
             scans: self.scans,
             matches: self.matches,
-            odometry_bias: Some(BiasState {
+            odometry_bias: BiasState {
                 bias: [b.x, b.y],
                 covariance: std::array::from_fn(|i| std::array::from_fn(|j| full[(i, j)])),
-            }),
+            },
         }
     }
 
