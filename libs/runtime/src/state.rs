@@ -89,9 +89,9 @@ struct Envelope<B, T> {
 pub enum StateError {
     #[error("unreadable: {0}")]
     Unreadable(String),
-    #[error("saved in format {saved}, this version reads format {expected}")]
+    #[error("of format {saved}, this version reads format {expected}")]
     Format { saved: u32, expected: u32 },
-    #[error("saved in another boot (boot id {saved}, now {now})")]
+    #[error("from another boot (boot id {saved}, now {now})")]
     OtherBoot { saved: String, now: String },
 }
 

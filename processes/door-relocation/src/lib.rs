@@ -45,7 +45,9 @@ pub mod config;
 pub mod relocator;
 
 pub use config::{Config, ConfigError};
-pub use relocator::{Observation, ObservationOutcome, PlanarOutcome, Relocator, Saved};
+pub use relocator::{
+    Observation, ObservationOutcome, PlanarOutcome, Relocator, RestoreError, Saved,
+};
 
 use anyhow::anyhow;
 use ipc_types::{
@@ -117,11 +119,9 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
     };
     let dir = persistence.state.store().dir().display().to_string();
     if let Some(saved) = persistence.state.load::<Saved>() {
-        let resumed = saved.map_err(|e| e.to_string()).and_then(|s| {
-            relocator
-                .restore(&s, clock::now_ns())
-                .map_err(|e| e.to_string())
-        });
+        let resumed = saved
+            .map_err(RestoreError::from)
+            .and_then(|s| relocator.restore(&s, clock::now_ns()));
         match resumed {
             Ok(()) => tracing::info!(
                 %dir,

@@ -31,6 +31,9 @@ pub struct Saved {
 /// Why a saved state was not resumed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RestoreError {
+    /// Unreadable, of another format or from another boot.
+    #[error("saved state {0}")]
+    State(#[from] runtime::state::StateError),
     #[error("saved state is from before a reboot (its stamp is in the future)")]
     FromTheFuture,
     #[error("saved state is {age_s:.1} s old (limit {limit_s:.1} s)")]

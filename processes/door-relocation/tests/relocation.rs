@@ -550,15 +550,16 @@ fn state_save_cost() {
             continue;
         };
         let store = runtime::state::StateStore::at(dir.path().join(ns.as_str()));
+        let mut state = runtime::state::JsonState::new(
+            store.clone(),
+            door_relocation::STATE_KEY,
+            door_relocation::STATE_FORMAT,
+            "",
+        );
         let mut us = Vec::new();
         for _ in 0..200 {
             let t = Instant::now();
-            store
-                .save(
-                    door_relocation::STATE_KEY,
-                    &serde_json::to_string(&saved).unwrap(),
-                )
-                .unwrap();
+            state.save(&saved);
             us.push(t.elapsed().as_secs_f64() * 1e6);
         }
         us.sort_by(f64::total_cmp);
@@ -567,12 +568,9 @@ fn state_save_cost() {
             root.display(),
             us[100],
             us[197],
-            serde_json::to_string(&saved).unwrap().len()
+            store.load(door_relocation::STATE_KEY).unwrap().len()
         );
-        let back = store.load(door_relocation::STATE_KEY).unwrap();
-        assert_eq!(
-            serde_json::from_str::<door_relocation::Saved>(&back).unwrap(),
-            saved
-        );
+        assert_eq!(state.errors, 0);
+        assert_eq!(state.load::<door_relocation::Saved>(), Some(Ok(saved)));
     }
 }

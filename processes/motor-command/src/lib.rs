@@ -47,8 +47,9 @@
 //!
 //! The `odom` frame continues across reconnects and across restarts of the process: each SIP's
 //! counters and published pose ([`odometry::Continuity`]) are kept, and saved
-//! (`runtime::state::StateStore`, [`STATE_KEY`]) by a thread of their own, so the loop never
-//! waits on the file system; the next connection's first SIP continues them, or is anchored on
+//! (`runtime::state::JsonState`, [`STATE_KEY`]) by a thread of their own, so the loop never
+//! waits on the file system (a saved state of another boot or [`STATE_FORMAT`] starts a new
+//! frame); the next connection's first SIP continues them, or is anchored on
 //! the last pose when the base restarted its counters (see [`odometry`]). The stop line
 //! reports `odometry_saves` (a slow write skips the SIPs that came meanwhile) and
 //! `max_save_us`.
