@@ -25,7 +25,9 @@ pub struct LidarConfig {
     pub range_sigma: f64,
     /// Probability that a beam returns a spurious short range instead of the true one. Default 0.002.
     pub spurious_rate: f64,
-    /// Spurious returns are uniform in `[min_range, spurious_max_range]`. Default 1.0.
+    /// Spurious returns are uniform in `[min_range, spurious_max_range]`, a range within
+    /// `min_range..=max_range` (a world that lowers `max_range` below it must lower this too).
+    /// Default 1.0.
     pub spurious_max_range: f64,
     /// One mirror revolution (SCAN at 600 rpm). Default 0.1.
     pub scan_period_s: f64,
