@@ -35,9 +35,12 @@
 //! NEES 2-4 on all 20 (2.39-3.73 and 2.11-3.51). Seeds 3 and 4, first run on 2026-12-24 (no
 //! value was chosen on them, but seed 4 is where the one-line lintel's misread and the
 //! leaning line's offset term were found): 98.5 % and 98.4 % pooled, decoy-same-wall the only
-//! world under 90 %, mean NEES 2-4 on 19 and 20 of 20 (corner-door 4.06 on seed 3). `cargo bench -p
-//! vision`: full detection 9.6 ms median (p99 10.6-11.0 ms) per rendered paper-room triplet,
-//! two runs on 2026-12-24 (matching 0.08 ms of it).
+//! world under 90 %, mean NEES 2-4 on 19 and 20 of 20 (corner-door 4.06 on seed 3).
+//!
+//! `cargo bench -p vision`: full detection 10.8-10.9 ms median (p99 12.5-12.9 ms) per
+//! rendered paper-room triplet, matching 0.1 ms of it; two runs on 2026-12-24, interleaved
+//! with two of the version before the leaning line's offset term (10.7-11.4 ms). The same
+//! code had measured 9.6 ms in an earlier session on this machine.
 //!
 //! Pure: no I/O, no clock, no iceoryx2. Images of the wrong size are an error, never a panic;
 //! each call is independent, so a missed frame is simply no observation.
