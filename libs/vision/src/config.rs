@@ -384,7 +384,7 @@ impl VisionConfig {
             None => check(
                 g.jamb_tilt_limit_deg() < 45.0,
                 "door.max_tilt_deg",
-                "must be below 42 while max_jamb_tilt_deg is unset (the jambs' limit is 3 more)",
+                "must leave the jambs' limit (it plus JAMB_TILT_MARGIN_DEG while max_jamb_tilt_deg is unset) below 45",
             )?,
         }
         positive("door.jamb_top_below_m", g.jamb_top_below_m)?;
@@ -515,7 +515,7 @@ mod tests {
         c.door.max_tilt_deg = 43.0;
         let e = c.validate().unwrap_err().to_string();
         assert!(
-            e.contains("door.max_tilt_deg") && e.contains("below 42"),
+            e.contains("door.max_tilt_deg") && e.contains("unset"),
             "{e}"
         );
         let c = VisionConfig {
