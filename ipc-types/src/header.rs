@@ -1,5 +1,6 @@
 use crate::validate::Invalid;
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 /// Trace capacity: the longest chain is laser -> scan-correction -> navigator -> motor-command,
 /// two stamps per stage (8), with room for the relocation branch and future stages.
@@ -88,7 +89,19 @@ impl TraceEvent {
 
 /// One (stage, event, time) stamp. `t_ns` is `CLOCK_MONOTONIC`.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    ZeroCopySend,
+    FromBytes,
+    IntoBytes,
+    Immutable,
+    KnownLayout,
+)]
 pub struct TraceStamp {
     pub t_ns: u64,
     /// A [`Stage`] code.
@@ -100,7 +113,19 @@ pub struct TraceStamp {
 
 /// The header every sample starts with.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    ZeroCopySend,
+    FromBytes,
+    IntoBytes,
+    Immutable,
+    KnownLayout,
+)]
 pub struct Header {
     /// Per publisher, increasing by one per sample; continues after a restart.
     pub seq: u64,

@@ -9,11 +9,13 @@
 //! enumerations stored as their `u8` code with a typed accessor. Storing the code rather than the
 //! enum means a corrupt or foreign publisher can never make a subscriber read an invalid enum
 //! value; `validate()` rejects unknown codes with a reason instead. Every field is an integer, a
-//! float or an array of them, so the all-zero bit pattern is a valid value of every payload:
-//! that is what [`loan_zeroed`] relies on to build large samples in place.
+//! float or an array of them, and the layouts have no padding; both are proven at compile time
+//! by zerocopy's derives, so every bit pattern (all zeros included) is a valid value of every
+//! payload: that is what [`loan_zeroed`] relies on to build large samples in place, and what
+//! lets a sample be recorded and read back as its bytes ([`Topic::bytes`]).
 //!
-//! This crate depends on iceoryx2 only, and is the only crate allowed `unsafe` (one block, in
-//! [`loan_zeroed`]).
+//! This crate depends on iceoryx2 and zerocopy only, and is the only crate allowed `unsafe` (one
+//! block, in [`loan_zeroed`]).
 
 mod header;
 mod text;
@@ -24,6 +26,7 @@ use core::mem::MaybeUninit;
 use iceoryx2::prelude::ZeroCopySend;
 use iceoryx2::sample_mut::SampleMut;
 use iceoryx2::sample_mut_uninit::SampleMutUninit;
+use zerocopy::{FromBytes, FromZeros, Immutable, IntoBytes, KnownLayout};
 
 pub use header::{Header, MAX_TRACE, Stage, TraceEvent, TraceStamp};
 pub use text::{FixedText, text_from_bytes};
@@ -62,7 +65,13 @@ impl Qos {
 }
 
 /// A topic: one payload type, one service name, one QoS.
-pub trait Topic: ZeroCopySend + core::fmt::Debug + Sized + 'static {
+///
+/// The layout traits are derived (`zerocopy`), which proves at compile time that the type has
+/// no padding and that every bit pattern, all zeros included, is a valid value: a sample is
+/// exactly its bytes ([`Topic::bytes`], [`Topic::boxed_from_bytes`]).
+pub trait Topic:
+    ZeroCopySend + FromBytes + IntoBytes + Immutable + KnownLayout + core::fmt::Debug + Sized + 'static
+{
     /// The service name below the namespace, e.g. `lidar/scan` (full name `robot/lidar/scan`).
     const SERVICE: &'static str;
     const QOS: Qos;
@@ -71,16 +80,34 @@ pub trait Topic: ZeroCopySend + core::fmt::Debug + Sized + 'static {
     /// Checks the sample before use: NaN, infinities, out-of-range counts, unknown enum codes,
     /// covariances that are not symmetric positive semi-definite.
     fn validate(&self) -> Result<(), Invalid>;
-}
 
-/// Marks payloads whose all-zero bit pattern is a valid value.
-///
-/// # Safety
-/// Implement only for `#[repr(C)]` types made of integers, floats and arrays of such types
-/// (no `bool`, `char`, enums, references or pointers). Every topic of this crate qualifies by
-/// the layout rules above.
-#[allow(unsafe_code)]
-pub unsafe trait Zeroable {}
+    /// The sample as the bytes it is in shared memory.
+    fn bytes(&self) -> &[u8] {
+        IntoBytes::as_bytes(self)
+    }
+
+    /// An all-zero sample on the heap, as a publisher's loan hands it out: large samples (a
+    /// [`TrinocularFrame`] is 900 KiB) are never built on the stack.
+    fn boxed_zeroed() -> Box<Self> {
+        // The allocation of a type this size cannot fail but by running out of memory, which
+        // aborts anyway.
+        match Self::new_box_zeroed() {
+            Ok(b) => b,
+            Err(_) => std::alloc::handle_alloc_error(std::alloc::Layout::new::<Self>()),
+        }
+    }
+
+    /// The sample whose bytes are `bytes` (as [`Topic::bytes`] gave them), on the heap; `None`
+    /// when their length is not the type's size. Not validated: call [`Topic::validate`].
+    fn boxed_from_bytes(bytes: &[u8]) -> Option<Box<Self>> {
+        if bytes.len() != core::mem::size_of::<Self>() {
+            return None;
+        }
+        let mut b = Self::boxed_zeroed();
+        b.as_mut_bytes().copy_from_slice(bytes);
+        Some(b)
+    }
+}
 
 /// Initialises a loaned sample to all zeros in place and hands it out ready to fill.
 ///
@@ -89,11 +116,12 @@ pub unsafe trait Zeroable {}
 pub fn loan_zeroed<S, T, H>(mut uninit: SampleMutUninit<S, MaybeUninit<T>, H>) -> SampleMut<S, T, H>
 where
     S: iceoryx2::service::Service,
-    T: Zeroable + core::fmt::Debug + ZeroCopySend,
+    T: FromZeros + core::fmt::Debug + ZeroCopySend,
     H: core::fmt::Debug + ZeroCopySend,
 {
-    // SAFETY: `T: Zeroable` guarantees that zero bytes are a valid `T`, and `payload_mut` points
-    // to properly aligned, exclusively loaned memory of `size_of::<T>()` bytes.
+    // SAFETY: `T: FromZeros` (derived, so checked by zerocopy) guarantees that zero bytes are a
+    // valid `T`, and `payload_mut` points to properly aligned, exclusively loaned memory of
+    // `size_of::<T>()` bytes.
     #[allow(unsafe_code)]
     unsafe {
         uninit.payload_mut().as_mut_ptr().write_bytes(0, 1);

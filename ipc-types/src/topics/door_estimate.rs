@@ -1,6 +1,7 @@
 use super::{Header, Pose, Qos};
 use crate::validate::{Invalid, check_covariance, check_finite};
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 /// The tracker's view of the target door.
 #[repr(u8)]
@@ -34,7 +35,9 @@ impl DoorStatus {
 
 /// The door EKF's estimate, published by door-relocation on every odometry sample (10 Hz).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, ZeroCopySend, FromBytes, IntoBytes, Immutable, KnownLayout,
+)]
 #[type_name("robot::DoorEstimate/v1")]
 pub struct DoorEstimate {
     pub header: Header,

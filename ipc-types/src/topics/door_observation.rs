@@ -1,6 +1,7 @@
 use super::{Header, Pose, Qos};
 use crate::validate::{Invalid, check_covariance, check_finite};
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 /// Whether an observed door is open.
 #[repr(u8)]
@@ -41,7 +42,9 @@ impl DoorSource {
 
 /// A door seen by vision: the initial `x0`, `P0` of the door EKF. Published per frame.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, ZeroCopySend, FromBytes, IntoBytes, Immutable, KnownLayout,
+)]
 #[type_name("robot::DoorObservation/v1")]
 pub struct DoorObservation {
     pub header: Header,

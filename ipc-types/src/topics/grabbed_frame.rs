@@ -2,6 +2,7 @@ use super::trinocular_frame::{CAMERAS, IMAGE_HEIGHT, IMAGE_PIXELS, IMAGE_WIDTH};
 use super::{Header, Qos};
 use crate::validate::Invalid;
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 /// Bytes of one interleaved RGB frame.
 pub const RGB_BYTES: usize = CAMERAS * IMAGE_PIXELS;
@@ -13,7 +14,7 @@ pub const RGB_BYTES: usize = CAMERAS * IMAGE_PIXELS;
 ///
 /// 900 KiB: written in place with [`crate::loan_zeroed`], never on the stack.
 #[repr(C)]
-#[derive(Debug, Clone, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, PartialEq, ZeroCopySend, FromBytes, IntoBytes, Immutable, KnownLayout)]
 #[type_name("robot::GrabbedFrame/v1")]
 pub struct GrabbedFrame {
     /// `stamp_ns`: when the frame was exposed (the robot pose it shows).

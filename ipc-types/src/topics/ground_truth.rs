@@ -1,10 +1,13 @@
 use super::{Header, Pose, Qos};
 use crate::validate::{Invalid, check_finite};
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 /// The simulator's truth, for evaluation only: no pipeline process may subscribe to it.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, ZeroCopySend, FromBytes, IntoBytes, Immutable, KnownLayout,
+)]
 #[type_name("robot::GroundTruth/v1")]
 pub struct GroundTruth {
     pub header: Header,

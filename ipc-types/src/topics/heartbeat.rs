@@ -2,6 +2,7 @@ use super::{Header, Qos};
 use crate::text::{FixedText, text_from_bytes, write};
 use crate::validate::Invalid;
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 pub const MAX_NAME: usize = 32;
 pub const MAX_REASON: usize = 96;
@@ -43,7 +44,19 @@ impl ProcessState {
 
 /// A named event counter (bad frames, reconnects, missed deadlines, ...).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    ZeroCopySend,
+    FromBytes,
+    IntoBytes,
+    Immutable,
+    KnownLayout,
+)]
 pub struct Counter {
     pub name: FixedText<COUNTER_NAME>,
     pub value: u64,
@@ -51,7 +64,9 @@ pub struct Counter {
 
 /// A process's sign of life, published by every process (10 Hz) on one shared service.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, ZeroCopySend, FromBytes, IntoBytes, Immutable, KnownLayout,
+)]
 #[type_name("robot::Heartbeat/v1")]
 pub struct Heartbeat {
     pub header: Header,

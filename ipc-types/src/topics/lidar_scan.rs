@@ -1,6 +1,7 @@
 use super::{Header, Qos, check_count, check_finite_f32};
 use crate::validate::{Invalid, check_finite};
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 /// Beams of the largest scan: 1081 steps over 270 degrees (Hokuyo UTM-30LX class).
 pub const MAX_BEAMS: usize = 1081;
@@ -11,7 +12,9 @@ pub const MAX_BEAMS: usize = 1081;
 /// `stamp_ns + i * beam_dt_ns`. Published by lidar-stream at 10 Hz: a sensor turning faster
 /// sends only every n-th revolution.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, ZeroCopySend, FromBytes, IntoBytes, Immutable, KnownLayout,
+)]
 #[type_name("robot::LidarScan/v1")]
 pub struct LidarScan {
     pub header: Header,

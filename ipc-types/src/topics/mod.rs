@@ -1,14 +1,9 @@
 //! One module per topic of DESIGN.md section 3.
 
 /// Makes `$T` a [`Topic`] on `$service` with `$qos`; `validate()` checks the header, then the
-/// type's own `check()`. Also marks `$T` [`Zeroable`]: every topic obeys the layout rules of the
-/// crate documentation (integers, floats and arrays of them only).
+/// type's own `check()`.
 macro_rules! topic {
     ($T:ty, $service:literal, $qos:expr) => {
-        // SAFETY: integers, floats and arrays of them only (the crate's layout rules).
-        #[allow(unsafe_code)]
-        unsafe impl $crate::Zeroable for $T {}
-
         impl $crate::Topic for $T {
             const SERVICE: &'static str = $service;
             const QOS: $crate::Qos = $qos;
@@ -63,10 +58,22 @@ pub use trinocular_frame::{CAMERAS, IMAGE_HEIGHT, IMAGE_PIXELS, IMAGE_WIDTH, Tri
 
 use crate::validate::{Invalid, check_finite};
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 /// A planar pose `(x, y, theta)`: metres and radians, in the frame the field name gives.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Default,
+    ZeroCopySend,
+    FromBytes,
+    IntoBytes,
+    Immutable,
+    KnownLayout,
+)]
 pub struct Pose {
     pub x_m: f64,
     pub y_m: f64,
@@ -93,7 +100,18 @@ impl Pose {
 
 /// A 2D point in metres, in the frame the field name gives.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Default,
+    ZeroCopySend,
+    FromBytes,
+    IntoBytes,
+    Immutable,
+    KnownLayout,
+)]
 pub struct Point2 {
     pub x_m: f32,
     pub y_m: f32,
@@ -122,15 +140,10 @@ pub use crate::{Header, Qos, Topic};
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{Stage, TraceEvent, Zeroable};
+    use crate::{Stage, TraceEvent};
 
-    /// A zeroed sample on the heap (a zeroed payload is valid memory by the `Zeroable` rules).
-    fn zeroed<T: Zeroable>() -> Box<T> {
-        // SAFETY: `T: Zeroable`.
-        #[allow(unsafe_code)]
-        unsafe {
-            Box::<T>::new_zeroed().assume_init()
-        }
+    fn zeroed<T: Topic>() -> Box<T> {
+        T::boxed_zeroed()
     }
 
     fn reason<T: Topic>(s: &T) -> &'static str {
@@ -280,6 +293,22 @@ mod tests {
         f.width = 640;
         f.height = 480;
         assert_eq!(reason(&*f), "ok");
+    }
+
+    /// A sample read back from its bytes is the sample; bytes of another length are refused.
+    #[test]
+    fn a_sample_is_its_bytes() {
+        let mut s = zeroed::<PlanarScan>();
+        s.header.seq = 7;
+        s.header
+            .stamp(Stage::ScanCorrection, TraceEvent::Published, 99);
+        s.count = 2;
+        s.range_m[1] = 2.5;
+        s.laser_in_robot = Pose::new(0.15, 0.0, 0.0);
+        assert_eq!(s.bytes().len(), core::mem::size_of::<PlanarScan>());
+        let back = PlanarScan::boxed_from_bytes(s.bytes()).unwrap();
+        assert_eq!(*back, *s);
+        assert!(PlanarScan::boxed_from_bytes(&s.bytes()[1..]).is_none());
     }
 
     #[test]

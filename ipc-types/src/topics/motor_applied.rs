@@ -1,6 +1,7 @@
 use super::{Header, Qos};
 use crate::validate::{Invalid, check_finite};
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 /// What motor-command actually wrote to the base, published after each serial write that
 /// follows a new command or a deadman stop (10 Hz while the navigator runs).
@@ -12,7 +13,9 @@ use iceoryx2::prelude::ZeroCopySend;
 /// (`robotctl latency`) reconstructs every stage and hop from it; nothing in the pipeline
 /// subscribes.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, ZeroCopySend, FromBytes, IntoBytes, Immutable, KnownLayout,
+)]
 #[type_name("robot::AppliedCommand/v1")]
 pub struct AppliedCommand {
     pub header: Header,

@@ -1,13 +1,16 @@
 use super::{Header, Qos};
 use crate::validate::{Invalid, check_finite};
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 /// A velocity command for the base, published by the navigator each cycle (10 Hz).
 ///
 /// motor-command obeys it until `valid_until_ns` (`CLOCK_MONOTONIC`), then stops the base
 /// (deadman), so a dead or late navigator can never leave the robot driving.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, ZeroCopySend, FromBytes, IntoBytes, Immutable, KnownLayout,
+)]
 #[type_name("robot::MotorCommand/v1")]
 pub struct MotorCommand {
     pub header: Header,

@@ -1,6 +1,7 @@
 use super::{Header, Pose, Qos};
 use crate::validate::{Invalid, check_finite};
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 /// Bits of [`Odometry::flags`], from the base's status packet.
 pub mod base_flags {
@@ -15,7 +16,9 @@ pub mod base_flags {
 
 /// Integrated wheel odometry of the base, published by motor-command per status packet (10 Hz).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, ZeroCopySend, FromBytes, IntoBytes, Immutable, KnownLayout,
+)]
 #[type_name("robot::Odometry/v1")]
 pub struct Odometry {
     pub header: Header,

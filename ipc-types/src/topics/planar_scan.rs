@@ -1,12 +1,15 @@
 use super::{Header, MAX_BEAMS, Pose, Qos, check_count, check_finite_f32};
 use crate::validate::{Invalid, check_finite};
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 /// A fully motion-corrected scan in polar form, as if every beam had been measured at once from
 /// the laser pose at `header.stamp_ns`. Published by scan-correction every N-th scan (1 Hz), for
 /// the hole detector.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, ZeroCopySend, FromBytes, IntoBytes, Immutable, KnownLayout,
+)]
 #[type_name("robot::PlanarScan/v2")]
 pub struct PlanarScan {
     pub header: Header,

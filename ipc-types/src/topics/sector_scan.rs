@@ -1,6 +1,7 @@
 use super::{Header, Point2, Pose, Qos, check_count, check_finite_f32};
 use crate::validate::Invalid;
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 /// Sectors per scan, at most.
 pub const MAX_SECTORS: usize = 180;
@@ -13,7 +14,9 @@ pub const MAX_SECTOR_POINTS: usize = MAX_SECTORS * MAX_SCANS_INTEGRATED;
 /// current laser frame, then sectored again there (laser::ScanIntegrator): at most one point
 /// per sector. Published by scan-correction for every scan (10 Hz).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, ZeroCopySend, FromBytes, IntoBytes, Immutable, KnownLayout,
+)]
 #[type_name("robot::SectorScan/v2")]
 pub struct SectorScan {
     pub header: Header,

@@ -10,6 +10,7 @@ use super::{MAX_COUNTERS, MAX_NAME, MAX_REASON};
 use crate::text::{FixedText, text_from_bytes, write};
 use crate::validate::Invalid;
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 /// Processes one supervisor can report on (and so supervise: manifests are limited to this).
 pub const MAX_PROCESSES: usize = 16;
@@ -41,7 +42,9 @@ impl RequestKind {
 
 /// A request to the supervisor: `Status`, or `Restart` of the process `name`.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend, FromBytes, IntoBytes, Immutable, KnownLayout,
+)]
 #[type_name("robot::SupervisorRequest/v1")]
 pub struct SupervisorRequest {
     /// [`RequestKind`] code.
@@ -149,7 +152,9 @@ impl SupervisedState {
 
 /// One supervised process in a status response.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend, FromBytes, IntoBytes, Immutable, KnownLayout,
+)]
 pub struct ProcessEntry {
     pub name: FixedText<MAX_NAME>,
     /// 0 when no instance runs.
@@ -265,7 +270,9 @@ pub enum ResponseStatus {
 /// The supervisor's answer: an ack or an error with a message, and the status of every process
 /// (for `Restart` too, so the caller sees the pid it must wait to change).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend, FromBytes, IntoBytes, Immutable, KnownLayout,
+)]
 #[type_name("robot::SupervisorResponse/v1")]
 pub struct SupervisorResponse {
     /// [`ResponseStatus`] code.

@@ -1,6 +1,7 @@
 use super::{Header, Qos};
 use crate::validate::Invalid;
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 pub const CAMERAS: usize = 3;
 pub const IMAGE_WIDTH: usize = 640;
@@ -11,7 +12,7 @@ pub const IMAGE_PIXELS: usize = IMAGE_WIDTH * IMAGE_HEIGHT;
 ///
 /// 900 KiB: publishers write it in place with [`crate::loan_zeroed`], never on the stack.
 #[repr(C)]
-#[derive(Debug, Clone, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, PartialEq, ZeroCopySend, FromBytes, IntoBytes, Immutable, KnownLayout)]
 #[type_name("robot::TrinocularFrame/v1")]
 pub struct TrinocularFrame {
     pub header: Header,

@@ -70,7 +70,7 @@ pub struct Publisher<T: Topic> {
     seq: SeqReservation,
 }
 
-impl<T: Topic + ipc_types::Zeroable> Publisher<T> {
+impl<T: Topic> Publisher<T> {
     pub fn new(ctx: &Context) -> Result<Self> {
         let (service, pubsub, events) = open_topic::<T>(ctx)?;
         let port_err = |port, reason: String| Error::Port {

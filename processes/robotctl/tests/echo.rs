@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 const SAMPLES: u64 = 3;
 
 /// Writes a valid sample whose every field depends on `k`.
-trait Known: Topic + Zeroable + ToJson {
+trait Known: Topic + ToJson {
     fn fill(s: &mut Self, k: u64);
 }
 
