@@ -1,3 +1,4 @@
+use crate::tap::Tap;
 use crate::{Error, Ipc, Namespace, Result, Shutdown};
 use iceoryx2::node::{Node, NodeBuilder, NodeState};
 use iceoryx2::prelude::{
@@ -6,7 +7,7 @@ use iceoryx2::prelude::{
 use ipc_types::Stage;
 
 /// One process's place in the pipeline: its iceoryx2 node in a namespace, its stage for the
-/// trace stamps, and the shutdown flag.
+/// trace stamps, the shutdown flag, and its [`Tap`] when `ROBOT_TAP_DIR` asks for one.
 #[derive(Debug)]
 pub struct Context {
     node: Node<Ipc>,
@@ -14,6 +15,7 @@ pub struct Context {
     process: String,
     stage: Option<Stage>,
     shutdown: Shutdown,
+    tap: Option<Tap>,
 }
 
 impl Context {
@@ -46,6 +48,7 @@ impl Context {
             process: process.to_owned(),
             stage,
             shutdown,
+            tap: Tap::from_env(process),
         };
         let cleaned = ctx.cleanup_dead_nodes();
         if cleaned > 0 {
@@ -88,11 +91,40 @@ impl Context {
         &self.shutdown
     }
 
+    /// The process's tap, when one is on (see [`crate::tap`]): its publishers record what they
+    /// send; the process records what it hands to its step with [`Self::tap_input`] and
+    /// [`Self::tap_event`].
+    pub fn tap(&self) -> Option<&Tap> {
+        self.tap.as_ref()
+    }
+
+    /// Records a sample handed to the step at `t_ns` (nothing when no tap is on).
+    pub fn tap_input<T: ipc_types::Topic>(&self, t_ns: u64, sample: &T) {
+        if let Some(tap) = &self.tap {
+            tap.input(t_ns, sample);
+        }
+    }
+
+    /// Records an event given to the step at `t_ns` (nothing when no tap is on).
+    pub fn tap_event(&self, t_ns: u64, name: &str, bytes: &[u8]) {
+        if let Some(tap) = &self.tap {
+            tap.event(t_ns, name, bytes);
+        }
+    }
+
     /// A WaitSet for this process's loop; signals interrupt its waits (see [`Shutdown`]).
     pub fn waitset(&self) -> Result<WaitSet<Ipc>> {
         WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Ipc>()
             .map_err(|e| Error::Wait(e.to_string()))
+    }
+}
+
+impl Drop for Context {
+    fn drop(&mut self) {
+        if let Some(tap) = &self.tap {
+            tap.close();
+        }
     }
 }

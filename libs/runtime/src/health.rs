@@ -23,7 +23,7 @@ impl Health {
 
     pub fn new(ctx: &Context) -> Result<Self> {
         Ok(Health {
-            publisher: Publisher::new(ctx)?,
+            publisher: Publisher::untapped(ctx)?,
             process: ctx.process().to_owned(),
             state: ProcessState::Starting,
             reason: String::new(),

@@ -17,7 +17,8 @@
 //! - [`Shutdown`]: SIGINT/SIGTERM/SIGHUP through signal-hook, and the supervisor's death;
 //!   [`logging`]: tracing-subscriber set-up; [`systemd`]: `READY=1` and watchdog notification
 //!   (no-ops without `NOTIFY_SOCKET`); [`config`]: TOML config loading with errors that name
-//!   the file; [`clock`]: `CLOCK_MONOTONIC`.
+//!   the file; [`clock`]: `CLOCK_MONOTONIC`; [`tap`]: with `ROBOT_TAP_DIR` set, every sample a
+//!   process hands to its step and publishes, recorded for the stages' equivalence test.
 //!
 //! No algorithm lives here, and nothing here knows a specific topic.
 #![forbid(unsafe_code)]
@@ -31,13 +32,13 @@ mod health;
 pub mod logging;
 mod namespace;
 mod ports;
-pub mod poses;
 pub mod process;
 pub mod realtime;
 pub mod serial;
 pub mod shutdown;
 pub mod state;
 pub mod systemd;
+pub mod tap;
 
 pub use args::CommonArgs;
 pub use context::Context;

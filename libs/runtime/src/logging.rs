@@ -22,3 +22,21 @@ pub fn init(format: LogFormat) {
         LogFormat::Json => builder.json().flatten_event(true).try_init(),
     };
 }
+
+/// Decides when a repeated condition is logged: when it changes, and then at the 1st, 2nd,
+/// 4th, 8th... occurrence, so that a long outage does not flood the journal.
+#[derive(Debug, Default)]
+pub struct RateLimited {
+    last: Option<&'static str>,
+    total: u64,
+}
+
+impl RateLimited {
+    /// Counts one occurrence of `what`; whether to log it.
+    pub fn should_log(&mut self, what: &'static str) -> bool {
+        self.total += 1;
+        let log = self.last != Some(what) || self.total.is_power_of_two();
+        self.last = Some(what);
+        log
+    }
+}

@@ -1,3 +1,4 @@
+use crate::tap::Tap;
 use crate::{Context, Error, Ipc, Result, clock, state::SeqReservation};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -68,10 +69,19 @@ pub struct Publisher<T: Topic> {
     notifier: Notifier<Ipc>,
     stage: Option<Stage>,
     seq: SeqReservation,
+    tap: Option<Tap>,
 }
 
 impl<T: Topic> Publisher<T> {
+    /// A publisher of `T`; every sample it sends goes to the context's tap, when one is on.
     pub fn new(ctx: &Context) -> Result<Self> {
+        let mut p = Self::untapped(ctx)?;
+        p.tap = ctx.tap().cloned();
+        Ok(p)
+    }
+
+    /// A publisher whose samples are not tapped (the heartbeat: no stage's output).
+    pub fn untapped(ctx: &Context) -> Result<Self> {
         let (service, pubsub, events) = open_topic::<T>(ctx)?;
         let port_err = |port, reason: String| Error::Port {
             service: service.clone(),
@@ -95,6 +105,7 @@ impl<T: Topic> Publisher<T> {
             notifier,
             stage: ctx.stage(),
             seq,
+            tap: None,
         })
     }
 
@@ -119,8 +130,12 @@ impl<T: Topic> Publisher<T> {
         let seq = self.seq.take();
         let header = sample.payload_mut().header_mut();
         header.seq = seq;
+        let now_ns = clock::now_ns();
         if let Some(stage) = self.stage {
-            header.stamp(stage, TraceEvent::Published, clock::now_ns());
+            header.stamp(stage, TraceEvent::Published, now_ns);
+        }
+        if let Some(tap) = &self.tap {
+            tap.output(now_ns, sample.payload());
         }
         sample.send().map_err(|e| publish_err(e.to_string()))?;
         self.notifier

@@ -9,8 +9,8 @@
 //! Sources ([`Source`]):
 //! - `sim`: reads `sim/frame_grabber` ([`GrabbedFrame`]), what robot-sim's emulated grabber
 //!   delivers: one interleaved RGB frame whose channel `i` is camera `i`. At each tick the newest
-//!   frame is split into the three images ([`ipc_types::split_channels`]); a frame already published or
-//!   older than `max_frame_age_ms` is not published again.
+//!   frame goes through [`stages::camera_capture::Capture`]: split into the three images, unless
+//!   it was published already or is older than `max_frame_age_ms`.
 //! - `pgm:DIR`: recorded triplets `NAME_0.pgm`, `NAME_1.pgm`, `NAME_2.pgm` (8-bit, 640x480), one
 //!   triplet per tick in name order, starting over at the end when `pgm_loop` is set. An
 //!   unreadable triplet is skipped, counted (`bad_input`) and logged with the file and reason.
@@ -29,15 +29,15 @@ mod pgm;
 use anyhow::Context as _;
 use ipc_types::{
     GrabbedFrame, IMAGE_HEIGHT, IMAGE_WIDTH, ProcessState, Stage, TraceEvent, TrinocularFrame,
-    split_channels,
 };
 use runtime::{Context, Health, Namespace, Publisher, Shutdown, Subscriber, clock};
-use serde::{Deserialize, Serialize};
+use stages::camera_capture::{Capture, Ticker};
 use std::path::PathBuf;
 use std::str::FromStr;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 pub use pgm::{PgmError, PgmTriplets};
+pub use stages::camera_capture::Config;
 
 /// The process name: the node, the heartbeat, the state folder.
 pub const PROCESS: &str = "camera-capture";
@@ -72,62 +72,6 @@ impl FromStr for Source {
     }
 }
 
-/// `deploy/config/camera-capture.toml`. Every key is optional; the defaults are documented on
-/// each field.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Config {
-    /// Frames published per second (default 1.0: vision gives the initial door pose, it does
-    /// not close the control loop).
-    pub rate_hz: f64,
-    /// `sim`: a grabbed frame older than this at a tick is stale and not published (default
-    /// 1500 ms).
-    pub max_frame_age_ms: u64,
-    /// `pgm`: start over at the first triplet after the last (default true); otherwise the
-    /// process stops publishing and reports degraded.
-    pub pgm_loop: bool,
-}
-
-impl Default for Config {
-    fn default() -> Self {
-        Config {
-            rate_hz: 1.0,
-            max_frame_age_ms: 1500,
-            pgm_loop: true,
-        }
-    }
-}
-
-/// A config value that cannot be used, naming the field.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{field}: {reason}")]
-pub struct ConfigError {
-    pub field: &'static str,
-    pub reason: &'static str,
-}
-
-impl Config {
-    pub fn validate(self) -> Result<Self, ConfigError> {
-        if !(self.rate_hz.is_finite() && (0.01..=30.0).contains(&self.rate_hz)) {
-            return Err(ConfigError {
-                field: "rate_hz",
-                reason: "must be 0.01 to 30",
-            });
-        }
-        if !(1..=60_000).contains(&self.max_frame_age_ms) {
-            return Err(ConfigError {
-                field: "max_frame_age_ms",
-                reason: "must be 1 to 60000",
-            });
-        }
-        Ok(self)
-    }
-
-    pub fn period(&self) -> Duration {
-        Duration::from_secs_f64(1.0 / self.rate_hz)
-    }
-}
-
 /// What one tick did.
 #[derive(Debug, Clone, PartialEq)]
 enum Tick {
@@ -139,9 +83,12 @@ enum Tick {
 enum Opened {
     Sim {
         grabber: Box<Subscriber<GrabbedFrame>>,
-        last_index: Option<u64>,
+        capture: Capture,
     },
-    Pgm(PgmTriplets),
+    Pgm {
+        triplets: PgmTriplets,
+        frame_index: u64,
+    },
 }
 
 /// Runs the process until SIGTERM, SIGINT or SIGHUP (see the crate documentation).
@@ -155,41 +102,33 @@ pub fn run(
     let mut opened = match &source {
         Source::Sim => Opened::Sim {
             grabber: Box::new(Subscriber::<GrabbedFrame>::new(&ctx)?),
-            last_index: None,
+            capture: Capture::new(&cfg),
         },
-        Source::Pgm(dir) => Opened::Pgm(
-            PgmTriplets::open(dir, cfg.pgm_loop)
+        Source::Pgm(dir) => Opened::Pgm {
+            triplets: PgmTriplets::open(dir, cfg.pgm_loop)
                 .with_context(|| format!("opening pgm source {}", dir.display()))?,
-        ),
+            frame_index: 0,
+        },
     };
     let mut frames = Publisher::<TrinocularFrame>::new(&ctx)?;
     let mut health = Health::new(&ctx)?;
-    let period = cfg.period();
-    let mut next_tick = Instant::now();
-    let mut frame_index = 0u64;
+    let mut ticker = Ticker::new(&cfg);
     health.ready()?;
     tracing::info!(namespace = %ctx.namespace(), ?source, rate_hz = cfg.rate_hz, "camera-capture running");
 
     while !ctx.shutdown().requested() {
-        let now = Instant::now();
-        if now >= next_tick {
-            next_tick += period;
-            if next_tick < now {
-                // Fell behind (a stalled machine): keep the rate, do not burst.
-                next_tick = now + period;
-            }
+        if ticker.due(clock::now_ns()) {
             let tick = match &mut opened {
-                Opened::Sim {
-                    grabber,
-                    last_index,
-                } => publish_grabbed(&cfg, grabber, last_index, &mut frames, frame_index)?,
-                Opened::Pgm(triplets) => {
-                    publish_pgm(triplets, &mut frames, frame_index, &mut health)?
+                Opened::Sim { grabber, capture } => {
+                    publish_grabbed(&ctx, grabber, capture, &mut frames)?
                 }
+                Opened::Pgm {
+                    triplets,
+                    frame_index,
+                } => publish_pgm(triplets, &mut frames, frame_index, &mut health)?,
             };
             match tick {
                 Tick::Published => {
-                    frame_index += 1;
                     health.count("published", 1);
                     health.set_state(ProcessState::Running, "");
                 }
@@ -203,10 +142,10 @@ pub fn run(
             health.set_counter("bad_input", grabber.invalid());
         }
         health.tick()?;
-        let sleep = next_tick
-            .saturating_duration_since(Instant::now())
-            .min(Health::PERIOD);
-        std::thread::sleep(sleep);
+        let left_ns = ticker
+            .next_ns()
+            .map_or(0, |next| next.saturating_sub(clock::now_ns()));
+        std::thread::sleep(Duration::from_nanos(left_ns).min(Health::PERIOD));
     }
     health.stopping("stop signal")?;
     tracing::info!(
@@ -217,42 +156,29 @@ pub fn run(
 }
 
 fn publish_grabbed(
-    cfg: &Config,
+    ctx: &Context,
     grabber: &Subscriber<GrabbedFrame>,
-    last_index: &mut Option<u64>,
+    capture: &mut Capture,
     frames: &mut Publisher<TrinocularFrame>,
-    frame_index: u64,
 ) -> anyhow::Result<Tick> {
     let Some(grabbed) = grabber.latest()? else {
         return Ok(Tick::NoFrame("no frame from the grabber yet"));
     };
     let received_ns = clock::now_ns();
-    let g = grabbed.payload();
-    if *last_index == Some(g.frame_index) {
-        return Ok(Tick::NoFrame("the grabber delivered no new frame"));
+    ctx.tap_input(received_ns, grabbed.payload());
+    match capture.on_grabbed(received_ns, grabbed.payload()) {
+        Ok(captured) => {
+            frames.send(|f| captured.fill(f))?;
+            Ok(Tick::Published)
+        }
+        Err(why) => Ok(Tick::NoFrame(why.reason())),
     }
-    let age_ms = received_ns.saturating_sub(g.header.stamp_ns) / 1_000_000;
-    if age_ms > cfg.max_frame_age_ms {
-        return Ok(Tick::NoFrame("the grabber's newest frame is stale"));
-    }
-    *last_index = Some(g.frame_index);
-    frames.send(|f| {
-        f.header.continue_trace(&g.header);
-        f.header
-            .stamp(Stage::CameraCapture, TraceEvent::Received, received_ns);
-        f.header.stamp_ns = g.header.stamp_ns;
-        f.width = IMAGE_WIDTH as u32;
-        f.height = IMAGE_HEIGHT as u32;
-        f.frame_index = frame_index;
-        split_channels(&g.rgb, &mut f.image);
-    })?;
-    Ok(Tick::Published)
 }
 
 fn publish_pgm(
     triplets: &mut PgmTriplets,
     frames: &mut Publisher<TrinocularFrame>,
-    frame_index: u64,
+    frame_index: &mut u64,
     health: &mut Health,
 ) -> anyhow::Result<Tick> {
     let Some(next) = triplets.next_paths() else {
@@ -268,11 +194,14 @@ fn publish_pgm(
         f.header.stamp_ns = received_ns;
         f.width = IMAGE_WIDTH as u32;
         f.height = IMAGE_HEIGHT as u32;
-        f.frame_index = frame_index;
+        f.frame_index = *frame_index;
         Ok::<(), PgmError>(())
     })?;
     match outcome {
-        Ok(_) => Ok(Tick::Published),
+        Ok(_) => {
+            *frame_index += 1;
+            Ok(Tick::Published)
+        }
         Err(e) => {
             health.count("bad_input", 1);
             tracing::warn!(reason = %e, "pgm triplet skipped");
@@ -311,15 +240,5 @@ mod tests {
                 .unwrap_err()
                 .contains("unknown source")
         );
-    }
-
-    #[test]
-    fn config_defaults_are_valid_and_bad_values_name_the_field() {
-        Config::default().validate().unwrap();
-        let bad = Config {
-            rate_hz: 0.0,
-            ..Config::default()
-        };
-        assert_eq!(bad.validate().unwrap_err().field, "rate_hz");
     }
 }

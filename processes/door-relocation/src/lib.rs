@@ -1,38 +1,20 @@
-//! `door-relocation`: the door EKF as a process (DESIGN.md section 5, "Door EKF" and "Hole
-//! detector"; the paper's relocation section).
+//! `door-relocation`: the door EKF (DESIGN.md section 5, "Door EKF" and "Hole detector") as a
+//! process around [`stages::door_relocation::Relocator`] (what the stage decides is documented
+//! there).
 //!
-//! Reads:
-//! - `door/vision` ([`DoorObservation`], per camera frame): the first observation with a door
-//!   (source vision or model) starts the tracker with `x0 = door_in_robot`, `P0 = covariance`,
-//!   placed at the odometry pose of the observation's stamp and predicted to the newest
-//!   odometry at once. Later observations are ignored while tracking; a lost tracker is started
-//!   again from the next one.
-//! - `odometry` ([`Odometry`], 10 Hz): waited for with a deadline (`odometry_deadline_ms`,
-//!   default 300 ms). Every sample predicts the tracker, `predict_odometry(prev, new)` with the
-//!   poses of consecutive samples, and publishes an estimate.
-//! - `scan/planar` ([`PlanarScan`], 1 Hz): the hole detector runs on it with the predicted door
-//!   (for its distance filter); each hole becomes a `DoorMeasurement` from its flanks, measured
-//!   through the laser mount the scan names (`laser_in_robot`) at the scan's robot pose and
-//!   re-expressed in the robot frame of the latest odometry (the frame the EKF state is in)
-//!   through the odometry between the two; the chi-square-gated update follows. With
-//!   `--no-relocation` the scans are counted (and their holes) but never update the tracker.
-//!
-//! Writes `door/estimate` ([`DoorEstimate`], one per odometry sample, 10 Hz): the door in the
-//! robot frame, covariance, goal beyond the door, status (tracker unknown -> `Predicted`, open,
-//! closed, lost; `Unknown` with no pose while there is no tracker yet), the width (vision's
-//! until the first relocation, then the accepted hole's), `last_mahalanobis_d2` (of the last
-//! accepted hole, `f64::MAX` before one), and the planar scans, holes and relocations counted
-//! since the first start (they survive restarts). It carries the odometry sample's trace plus
-//! this stage's `received` / `published` stamps, and `header.stamp_ns` is the odometry
-//! sample's.
+//! Reads `door/vision` ([`DoorObservation`], per camera frame), `scan/planar` ([`PlanarScan`],
+//! 1 Hz) and `odometry` ([`Odometry`], 10 Hz), in that order on every wake; odometry is waited
+//! for with a deadline (`odometry_deadline_ms`, default 300 ms). Writes `door/estimate`
+//! ([`DoorEstimate`], one per odometry sample, 10 Hz) with the odometry sample's trace plus this
+//! stage's `received` and `published` stamps.
 //!
 //! Restart: the tracker state with the odometry pose it refers to is saved atomically
-//! (`runtime::state::JsonState`, [`STATE_KEY`]) after every planar scan and every `save_period_ms` of
-//! predictions, and at shutdown. On start a saved state of this namespace, younger than
-//! `max_restore_age_ms`, is resumed: the first odometry sample predicts from the saved pose to
-//! its own, so the first estimate after a SIGKILL continues the last one. This assumes the
-//! odometry frame survived (motor-command keeps it across its own restarts); a state from
-//! another boot or of another [`STATE_FORMAT`] is never resumed.
+//! (`runtime::state::JsonState`, [`STATE_KEY`]) after every change from vision or a planar
+//! scan and every `save_period_ms` of predictions, and at shutdown. On start a saved state of
+//! this namespace, younger than `max_restore_age_ms`, is resumed: the first odometry sample
+//! predicts from the saved pose to its own, so the first estimate after a SIGKILL continues the
+//! last one. This assumes the odometry frame survived (motor-command keeps it across its own
+//! restarts); a state from another boot or of another [`STATE_FORMAT`] is never resumed.
 //!
 //! Missed deadline (no odometry for `odometry_deadline_ms`): counted (`missed_deadlines`),
 //! heartbeat degraded, and nothing is published: the navigator stops the robot once its newest
@@ -41,18 +23,12 @@
 //! `bad_input`.
 #![forbid(unsafe_code)]
 
-pub mod config;
-pub mod relocator;
-
-pub use config::{Config, ConfigError};
-pub use relocator::{
-    Observation, ObservationOutcome, PlanarOutcome, Relocator, RestoreError, Saved,
+pub use stages::door_relocation::{
+    Config, ObservationOutcome, PlanarOutcome, Relocator, RestoreError, Saved,
 };
 
 use anyhow::anyhow;
-use ipc_types::{
-    DoorEstimate, DoorObservation, Odometry, PlanarScan, ProcessState, Stage, Topic, TraceEvent,
-};
+use ipc_types::{DoorEstimate, DoorObservation, Odometry, PlanarScan, ProcessState, Stage, Topic};
 use runtime::state::{JsonState, StateStore};
 use runtime::{
     Context, Deadline, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once,
@@ -65,6 +41,8 @@ pub const PROCESS: &str = "door-relocation";
 pub const STATE_KEY: &str = "tracker.json";
 /// ... and its format: raise it when [`Saved`]'s fields or their meaning change.
 pub const STATE_FORMAT: u32 = 1;
+/// The tap event of a resumed state (its JSON): the replay restores it as the process did.
+pub const RESTORE_EVENT: &str = "restore";
 
 /// Saves the tracker state, at most every `period_ns` plus after each planar scan.
 #[derive(Debug)]
@@ -118,18 +96,28 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
         last_save_ns: 0,
     };
     let dir = persistence.state.store().dir().display().to_string();
-    if let Some(saved) = persistence.state.load::<Saved>() {
-        let resumed = saved
-            .map_err(RestoreError::from)
-            .and_then(|s| relocator.restore(&s, clock::now_ns()));
-        match resumed {
-            Ok(()) => tracing::info!(
-                %dir,
-                door = ?relocator.tracker().map(|t| t.door()),
-                "resumed the saved tracker state"
-            ),
-            Err(e) => tracing::warn!(%dir, reason = %e,
-                "saved tracker state not resumed: waiting for a door observation"),
+    match persistence.state.load::<Saved>() {
+        None => {}
+        Some(Err(e)) => tracing::warn!(%dir, reason = %e,
+            "saved tracker state not resumed: waiting for a door observation"),
+        Some(Ok(saved)) => {
+            let now = clock::now_ns();
+            if let Some(tap) = ctx.tap() {
+                tap.event(
+                    now,
+                    RESTORE_EVENT,
+                    &serde_json::to_vec(&saved).unwrap_or_default(),
+                );
+            }
+            match relocator.restore(&saved, now) {
+                Ok(()) => tracing::info!(
+                    %dir,
+                    door = ?relocator.tracker().map(|t| t.door()),
+                    "resumed the saved tracker state"
+                ),
+                Err(e) => tracing::warn!(%dir, reason = %e,
+                    "saved tracker state not resumed: waiting for a door observation"),
+            }
         }
     }
     health.ready()?;
@@ -146,19 +134,18 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
         wait_once(&waitset, timeout, |_| {})?;
 
         while let Some(o) = vision.receive()? {
-            let Some(obs) = Observation::from_sample(o.payload()) else {
-                continue;
-            };
-            match relocator.on_observation(&obs) {
+            let o = o.payload();
+            ctx.tap_input(clock::now_ns(), o);
+            match relocator.on_observation(o) {
                 Ok(ObservationOutcome::Ignored(why)) => {
                     health.count("ignored_observations", 1);
                     tracing::debug!(reason = why, "door observation ignored");
                 }
                 Ok(ObservationOutcome::Unconfirmed) => {
-                    tracing::info!(door = ?obs.door_in_robot, "door observation kept until the next one confirms it");
+                    tracing::info!(door = ?o.door_in_robot, "door observation kept until the next one confirms it");
                 }
                 Ok(outcome) => {
-                    tracing::info!(?outcome, door = ?obs.door_in_robot, "door observation used");
+                    tracing::info!(?outcome, door = ?o.door_in_robot, "door observation used");
                     if let Some(s) = relocator.saved() {
                         persistence.save(&s, clock::now_ns());
                     }
@@ -174,6 +161,7 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
         // published from a state a crash could lose; predictions are saved only now and then
         // (the mean is recomputed exactly from the saved odometry pose).
         while let Some(scan) = planar.receive()? {
+            ctx.tap_input(clock::now_ns(), scan.payload());
             let out = relocator.on_planar(scan.payload());
             if let Some(why) = out.skipped {
                 health.count("skipped_planar", 1);
@@ -190,25 +178,20 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
             let received_ns = clock::now_ns();
             deadline.met(received_ns);
             let o = o.payload();
-            match relocator.on_odometry(o.header.stamp_ns, &o.pose_odom) {
-                Ok(None) => {}
-                Ok(Some(anomaly)) => {
-                    health.count("odometry_resets", 1);
-                    tracing::warn!(reason = anomaly, "odometry not continuous");
-                }
+            ctx.tap_input(received_ns, o);
+            let estimate = match relocator.on_odometry(received_ns, o) {
+                Ok(estimate) => estimate,
                 Err(e) => {
                     health.count("rejected", 1);
                     tracing::warn!(error = %e, "odometry sample rejected by the EKF");
                     continue;
                 }
+            };
+            if let Some(anomaly) = estimate.anomaly {
+                health.count("odometry_resets", 1);
+                tracing::warn!(reason = anomaly, "odometry not continuous");
             }
-            estimates.send(|e| {
-                e.header.continue_trace(&o.header);
-                e.header
-                    .stamp(Stage::DoorRelocation, TraceEvent::Received, received_ns);
-                e.header.stamp_ns = o.header.stamp_ns;
-                relocator.fill(e);
-            })?;
+            estimates.send(|e| estimate.fill(e))?;
             health.set_state(ProcessState::Running, "");
             if persistence.due(received_ns)
                 && let Some(s) = relocator.saved()

@@ -22,9 +22,9 @@
 use geometry::{Pose2, Vector2};
 use ipc_types::*;
 use rand_distr::{Distribution, Normal};
-use runtime::poses::pose2;
 use runtime::{Context, Namespace, Publisher, Shutdown, Subscriber, clock, topic_ports};
 use sim::{Sim, SimConfig, World};
+use stages::poses::pose2;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -536,8 +536,8 @@ fn state_save_cost() {
         ..door_relocation::Config::default()
     })
     .unwrap();
-    r.on_odometry(1, &Pose::new(0.0, 0.0, 0.0)).unwrap();
-    r.on_observation(&door_relocation::Observation {
+    r.on_odometry(1, &Odometry::boxed_zeroed()).unwrap();
+    r.observe(&stages::door_relocation::Observation {
         stamp_ns: 1,
         door_in_robot: Pose2::new(3.0, 0.1, 0.0),
         covariance: geometry::Matrix3::identity() * 0.01,

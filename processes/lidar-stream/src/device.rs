@@ -1,11 +1,10 @@
 //! The serial side: opening the port, the start-up sequence, and one connection's stream.
 
-use crate::clock::DeviceClock;
-use crate::config::Config;
-use crate::stream::{DecodedScan, Frame, FrameError, ScanGeometry, ScanStream};
 use protocols::scip::{Command, Reply, ReplyDecoder, Request, ScipError, Status, TimeMode};
 use runtime::serial::{Port, PortError};
 use runtime::{Health, Shutdown, clock};
+use stages::lidar_stream::clock::DeviceClock;
+use stages::lidar_stream::{Config, DecodedScan, Frame, FrameError, ScanGeometry, ScanStream};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -118,6 +117,14 @@ pub fn start(
         port: link.port.name().to_owned(),
         reason: e.to_string(),
     })?;
+    if u32::from(geometry.last_step) < params.last_step {
+        tracing::warn!(
+            port = link.port.name(),
+            amax = params.last_step,
+            used = geometry.last_step,
+            "sensor has more steps than a LidarScan holds: the last ones are not read"
+        );
+    }
     tracing::info!(
         port = link.port.name(), model = %params.model, dmin_mm = params.min_range_mm, dmax_mm = params.max_range_mm,
         ares = params.steps_per_revolution, amin = params.first_step, amax = params.last_step,
@@ -262,10 +269,14 @@ pub fn stream(
         };
         if n > 0 {
             let rx_ns = clock::now_ns();
+            let resets = stream.clock().resets();
             stream.push(&buf[..n], rx_ns);
             while let Some(frame) = stream.next_frame() {
                 match frame {
                     Frame::Scan(scan) => {
+                        if stream.clock().resets() > resets {
+                            tracing::warn!("laser clock jumped: offset estimate restarted");
+                        }
                         if let Err(e) = sink.scan(&stream, &scan) {
                             return e;
                         }

@@ -35,12 +35,9 @@
 //! Downstream, scan-correction's own deadline on `lidar/scan` sees the gap.
 #![forbid(unsafe_code)]
 
-pub mod clock;
-pub mod config;
 pub mod device;
-pub mod stream;
 
-pub use config::{Config, ConfigError};
+pub use stages::lidar_stream::{self as stream, Config, clock};
 
 use anyhow::Context as _;
 use device::{LinkError, ScanSink};

@@ -1,5 +1,6 @@
 //! `motor-command`: the driver of the P2OS base (Pioneer class), DESIGN.md sections 1, 3, 4
-//! and 6.
+//! and 6, around [`stages::motor_command::BaseControl`] (the deadman, the wire velocities and
+//! the odometry of the status packets are decided there).
 //!
 //! Reads `motor/command` ([`MotorCommand`], 10 Hz from the navigator). Writes `odometry`
 //! ([`Odometry`], one per status packet: 10 Hz), `motor/applied` ([`AppliedCommand`], one per
@@ -22,6 +23,10 @@
 //!   from the wrapping counters, `v` and `w` from the wheel speeds and `wheelbase_m`, flags,
 //!   battery), stamped with the host time of the read that completed it (`header.stamp_ns`
 //!   and the `acquired` trace stamp, then `published`).
+//!
+//! With a tap on (`ROBOT_TAP_DIR`), each connection is the event [`CONNECTED_EVENT`], each read
+//! of the port the event [`SERIAL_EVENT`] with its bytes, and each velocity decision the event
+//! [`DRIVE_EVENT`], so the step can be replayed from what the base sent.
 //!
 //! Missed deadline, the deadman ([`deadman::Deadman`]): when the newest command's
 //! `valid_until_ns` has passed, or no command came at all, zero velocity is commanded at once
@@ -57,22 +62,20 @@
 //! SIGTERM, SIGINT or SIGHUP: zero velocity, `ENABLE 0`, `CLOSE`, exit 0 (well within 1 s).
 #![forbid(unsafe_code)]
 
-pub mod config;
-pub mod deadman;
 pub mod device;
-pub mod odometry;
 
-pub use config::{Config, ConfigError};
+pub use stages::motor_command::{BaseControl, Config, deadman, odometry};
 
 use anyhow::Context as _;
-use deadman::{Accepted, Deadman};
+use deadman::Accepted;
 use device::{BasePort, LinkError};
-use ipc_types::{AppliedCommand, Header, MotorCommand, Odometry, ProcessState, Stage, TraceEvent};
-use odometry::{Continuity, OdometryTracker};
+use ipc_types::{AppliedCommand, MotorCommand, Odometry, ProcessState, Stage};
+use odometry::Continuity;
 use protocols::p2os::{Command, HostDecoder, ServerPacket};
 use runtime::serial::Port;
 use runtime::state::{JsonState, JsonWriter, StateStore};
 use runtime::{Context, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once};
+use stages::motor_command::velocity_commands;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -87,15 +90,18 @@ struct Driver<'a> {
     odometry: Publisher<Odometry>,
     applied: Publisher<AppliedCommand>,
     health: Health,
-    deadman: Deadman,
-    /// The `odom` frame at the last SIP: what the next connection continues.
-    last: Option<Continuity>,
-    /// Saves `last` at every SIP, off the loop.
+    /// The step: the deadman, and the `odom` frame that outlives connections.
+    base: BaseControl,
+    /// Saves the `odom` frame at every SIP, off the loop.
     continuity: JsonWriter<Continuity>,
-    /// The trace of the command in force (with this stage's `received` stamp), for the
-    /// `motor/applied` sample of its deadman stop.
-    obeyed: Option<Header>,
 }
+
+/// The tap events of motor-command: a new connection ...
+pub const CONNECTED_EVENT: &str = "connected";
+/// ... the bytes of one read of the port, at the read's time ...
+pub const SERIAL_EVENT: &str = "serial";
+/// ... and a velocity decision ([`BaseControl::drive`]).
+pub const DRIVE_EVENT: &str = "drive";
 
 /// The key of the saved [`Continuity`] in the process's [`StateStore`] ...
 pub const STATE_KEY: &str = "odometry.json";
@@ -143,14 +149,8 @@ pub fn run(
         odometry: Publisher::new(&ctx).context("odometry publisher")?,
         applied: Publisher::new(&ctx).context("motor/applied publisher")?,
         health: Health::new(&ctx)?,
-        deadman: Deadman::new(
-            cfg.max_v_mps,
-            cfg.max_w_radps,
-            cfg.max_command_validity_ms * 1_000_000,
-        ),
-        last: load_continuity(&saved),
+        base: BaseControl::new(&cfg, load_continuity(&saved)),
         continuity: JsonWriter::spawn(saved).context("the state writer thread")?,
-        obeyed: None,
     };
     for counter in [
         "commands",
@@ -184,8 +184,6 @@ pub fn run(
                     backoff.reset();
                 }
                 let delay = backoff.next_delay();
-                driver.deadman.clear();
-                driver.obeyed = None;
                 driver.health.count("reconnects", 1);
                 tracing::warn!(reason = %why, retry_in_ms = delay.as_millis() as u64,
                     reconnects = driver.health.counter("reconnects"), "base link lost; reopening");
@@ -279,7 +277,9 @@ impl Driver<'_> {
             Err(e) => return attach("the cycle interval", &e),
         };
         let mut decoder = HostDecoder::new();
-        let mut tracker = OdometryTracker::new(cfg.wheelbase_m, self.last);
+        // A new connection starts stopped and continues the odom frame of the last SIP.
+        self.ctx.tap_event(clock::now_ns(), CONNECTED_EVENT, &[]);
+        self.base.connected();
         let mut buf = vec![0u8; 4096];
         let mut last_sip = Instant::now();
         let mut last_send: Option<Instant> = None;
@@ -290,7 +290,7 @@ impl Driver<'_> {
             let now_ns = clock::now_ns();
             // Wake exactly when the command in force expires.
             let timeout = self
-                .deadman
+                .base
                 .expires_in_ns(now_ns)
                 .map_or(cfg.cycle(), |ns| Duration::from_nanos(ns).min(cfg.cycle()))
                 .max(Duration::from_micros(200));
@@ -311,25 +311,16 @@ impl Driver<'_> {
                     Err(e) => return e.into(),
                 };
                 let rx_ns = clock::now_ns();
+                self.ctx.tap_event(rx_ns, SERIAL_EVENT, &buf[..n]);
                 decoder.push(&buf[..n]);
                 while let Some(packet) = decoder.next_packet() {
                     match packet {
                         Ok(ServerPacket::Sip(sip)) => {
-                            let o = tracker.update(&sip);
-                            if let Err(e) = self.odometry.send(|s| {
-                                s.header.stamp_ns = rx_ns;
-                                s.header
-                                    .stamp(Stage::MotorCommand, TraceEvent::Acquired, rx_ns);
-                                s.pose_odom = o.pose_odom;
-                                s.v_mps = o.v_mps;
-                                s.w_radps = o.w_radps;
-                                s.battery_v = o.battery_v;
-                                s.flags = o.flags;
-                            }) {
+                            let odometry = self.base.on_sip(rx_ns, &sip);
+                            if let Err(e) = self.odometry.send(|s| odometry.fill(s)) {
                                 return e.into();
                             }
-                            self.last = tracker.continuity();
-                            if let Some(c) = self.last {
+                            if let Some(c) = self.base.continuity() {
                                 self.continuity.offer(c);
                             }
                             *sips += 1;
@@ -361,19 +352,19 @@ impl Driver<'_> {
             }
 
             // Commands, drained on every wake (that also consumes their notification).
-            let fresh = match take_commands(&self.commands, &mut self.deadman, &mut self.health) {
-                Ok(fresh) => fresh,
-                Err(e) => return e.into(),
-            };
-            if let Some(h) = &fresh {
-                self.obeyed = Some(*h);
+            if let Err(e) =
+                take_commands(self.ctx, &self.commands, &mut self.base, &mut self.health)
+            {
+                return e.into();
             }
             self.health
                 .set_counter("bad_commands", self.commands.invalid());
 
             // The velocities: every cycle, at once on news.
-            let out = self.deadman.output(clock::now_ns());
-            if out.stopped_now {
+            let now_ns = clock::now_ns();
+            self.ctx.tap_event(now_ns, DRIVE_EVENT, &[]);
+            let drive = self.base.drive(now_ns);
+            if drive.stopped_now {
                 self.health.count("deadman_stops", 1);
                 tracing::warn!(
                     total = self.health.counter("deadman_stops"),
@@ -381,27 +372,18 @@ impl Driver<'_> {
                 );
             }
             let cycle_due = last_send.is_none_or(|t| t.elapsed() >= cfg.cycle());
-            if fresh.is_some() || out.stopped_now || cycle_due {
-                if let Err(e) = send_velocity(port, out.v_mps, out.w_radps) {
+            if drive.fresh || drive.stopped_now || cycle_due {
+                if let Err(e) = velocity_commands(drive.v_mps, drive.w_radps)
+                    .iter()
+                    .try_for_each(|c| port.send(c))
+                {
                     return e;
                 }
                 let written_ns = clock::now_ns();
                 last_send = Some(Instant::now());
-                // The chain that this write completes: the new command's, or the expired one's.
-                let chain = if out.stopped_now {
-                    self.obeyed.take()
-                } else {
-                    fresh
-                };
-                if let Some(trace) = chain
+                if drive.completes_a_chain()
                     && let Err(e) = self.applied.send(|a| {
-                        a.header.continue_trace(&trace);
-                        a.header.stamp_ns = trace.stamp_ns;
-                        a.header
-                            .stamp(Stage::MotorCommand, TraceEvent::Written, written_ns);
-                        a.v_mps = out.v_mps;
-                        a.w_radps = out.w_radps;
-                        a.deadman = u8::from(out.stopped_now);
+                        drive.fill_applied(a, written_ns);
                     })
                 {
                     return e.into();
@@ -446,44 +428,22 @@ impl Driver<'_> {
     }
 }
 
-/// Hands every received command to the deadman; the newest counts. When one will be obeyed
-/// (send it at once), returns its header with this stage's `received` stamp appended.
+/// Hands every received command to the step; the newest counts.
 fn take_commands(
+    ctx: &Context,
     commands: &Subscriber<MotorCommand>,
-    deadman: &mut Deadman,
+    base: &mut BaseControl,
     health: &mut Health,
-) -> Result<Option<Header>, runtime::Error> {
-    let mut fresh = None;
+) -> Result<(), runtime::Error> {
     while let Some(c) = commands.receive()? {
         let received_ns = clock::now_ns();
-        let c = c.payload();
+        ctx.tap_input(received_ns, c.payload());
         health.count("commands", 1);
-        let mut obeyed = || {
-            let mut h = c.header;
-            h.stamp(Stage::MotorCommand, TraceEvent::Received, received_ns);
-            fresh = Some(h);
-        };
-        match deadman.command(c.v_mps, c.w_radps, c.valid_until_ns, received_ns) {
-            Accepted::Yes => obeyed(),
-            Accepted::Clamped => {
-                obeyed();
-                health.count("clamped_commands", 1);
-            }
+        match base.on_command(received_ns, c.payload()) {
+            Accepted::Yes => {}
+            Accepted::Clamped => health.count("clamped_commands", 1),
             Accepted::Expired => health.count("expired_commands", 1),
         }
     }
-    Ok(fresh)
-}
-
-/// `VEL` in mm/s and `RVEL` in deg/s, rounded to the wire's integers.
-fn send_velocity(port: &mut Port, v_mps: f64, w_radps: f64) -> Result<(), LinkError> {
-    let vel = (v_mps * 1000.0)
-        .round()
-        .clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16;
-    let rvel = w_radps
-        .to_degrees()
-        .round()
-        .clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16;
-    port.send(&Command::Vel(vel))?;
-    port.send(&Command::RotVel(rvel))
+    Ok(())
 }

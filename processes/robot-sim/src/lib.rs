@@ -32,9 +32,9 @@ use grabber::Grabber;
 use ipc_types::{DoorObservation, DoorSource, DoorState, GrabbedFrame, GroundTruth, Stage};
 use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
 use pty::VirtualPort;
-use runtime::poses::pose;
 use runtime::{CommonArgs, Context, Health, Publisher, Shutdown, clock};
 use sim::{BaseDevice, LaserDevice, Sim, SimConfig, World};
+use stages::poses::pose;
 use std::path::PathBuf;
 use std::time::Instant;
 

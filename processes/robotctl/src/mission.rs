@@ -9,8 +9,8 @@ use anyhow::{Context as _, Result, bail};
 use ipc_types::{
     DoorEstimate, DoorStatus, GroundTruth, Heartbeat, MotorCommand, Stage, TraceEvent,
 };
-use runtime::poses::pose2;
 use runtime::{Context, Subscriber, wait_once};
+use stages::poses::pose2;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};

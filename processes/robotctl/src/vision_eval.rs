@@ -188,7 +188,7 @@ pub fn summarize<'a>(records: impl IntoIterator<Item = &'a ViewRecord>) -> BandS
 /// The detector's config: the `[vision]` table of door-vision's config file at `path`, checked
 /// as door-vision checks it, or the defaults.
 pub fn load_vision_config(path: Option<&Path>) -> Result<vision::VisionConfig> {
-    let cfg = runtime::config::load_validated(path, door_vision::Config::validate)?;
+    let cfg = runtime::config::load_validated(path, stages::door_vision::Config::validate)?;
     Ok(cfg.vision)
 }
 

@@ -18,9 +18,9 @@
 
 use geometry::{Pose2, Vector2};
 use ipc_types::*;
-use runtime::poses::pose2;
 use runtime::{Context, Namespace, Publisher, Shutdown, Subscriber, clock, topic_ports};
 use sim::{OdometryConfig, Sim, SimConfig, World, point_segment_distance_sq};
+use stages::poses::pose2;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 

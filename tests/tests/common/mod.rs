@@ -85,7 +85,7 @@ pub fn signal(pid: u32, sig: Signal) {
         .unwrap_or_else(|e| panic!("sending {sig} to pid {pid}: {e}"));
 }
 
-pub use runtime::poses::pose2;
+pub use stages::poses::pose2;
 
 pub fn counter(hb: &Heartbeat, name: &str) -> Option<u64> {
     hb.counters().find(|(n, _)| n == name).map(|(_, v)| v)

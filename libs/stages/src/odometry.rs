@@ -1,8 +1,11 @@
-//! A short history of odometry samples and the pose and twist at any time near it.
+//! A short history of odometry samples and the pose and twist at any time near it: the one
+//! odometry history of the stages (scan-correction places each scan at its reference time with
+//! it, door-relocation each vision observation at its exposure time).
 
+use crate::poses::{odometry_jumped, pose2};
 use geometry::Pose2;
+use ipc_types::Odometry;
 use laser::{Twist, extrapolate};
-use runtime::poses::odometry_jumped;
 
 /// One odometry sample: robot in the odom frame, body twist, at `stamp_ns`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -10,6 +13,17 @@ pub struct OdomSample {
     pub stamp_ns: u64,
     pub pose: Pose2,
     pub twist: Twist,
+}
+
+impl OdomSample {
+    /// The sample an `odometry` topic sample carries.
+    pub fn of(o: &Odometry) -> OdomSample {
+        OdomSample {
+            stamp_ns: o.header.stamp_ns,
+            pose: pose2(&o.pose_odom),
+            twist: Twist::new(o.v_mps, o.w_radps),
+        }
+    }
 }
 
 /// Why no pose can be given for a time.
@@ -73,7 +87,7 @@ impl OdomHistory {
     }
 
     /// Adds a sample. A sample older than the newest one, or one that jumped from it
-    /// ([`runtime::poses::odometry_jumped`] with `max_jump_m`), means the odometry source
+    /// ([`crate::poses::odometry_jumped`] with `max_jump_m`), means the odometry source
     /// restarted (or a clock stepped): the history is dropped and starts again from it. Returns
     /// whether the history was reset.
     pub fn push(&mut self, s: OdomSample, max_jump_m: f64) -> bool {

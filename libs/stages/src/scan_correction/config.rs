@@ -1,30 +1,11 @@
-//! The process config: serde structs with `deny_unknown_fields` and documented defaults, then
-//! [`Config::validate`] without I/O (STYLE.md, "Errors and config").
+//! scan-correction's config: serde structs with `deny_unknown_fields` and documented defaults,
+//! then [`Config::validate`] without I/O.
 
+use crate::config::{ConfigError, require};
 use ipc_types::{MAX_SCANS_INTEGRATED, MAX_SECTORS};
 use laser::{IntegrationConfig, LaserConfig, LaserMount};
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
-
-/// A config value that cannot be used, naming the field.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ConfigError {
-    #[error("laser: {0}")]
-    Laser(#[from] laser::ConfigError),
-    #[error("{field}: {reason}")]
-    OutOfRange { field: &'static str, reason: String },
-}
-
-fn require(ok: bool, field: &'static str, reason: impl Into<String>) -> Result<(), ConfigError> {
-    if ok {
-        Ok(())
-    } else {
-        Err(ConfigError::OutOfRange {
-            field,
-            reason: reason.into(),
-        })
-    }
-}
 
 /// `deploy/config/scan-correction.toml`. Every key is optional; the defaults are documented on
 /// each field.
@@ -40,7 +21,7 @@ pub struct Config {
     /// A `scan/planar` is published for every N-th corrected scan (default 10: 1 Hz at 10 Hz).
     pub planar_every: u32,
     /// Consecutive odometry samples farther apart than this plus 2 m per second, or turned by
-    /// more than 0.5 rad plus 2 pi rad/s ([`runtime::poses::odometry_jumped`]: faster than any
+    /// more than 0.5 rad plus 2 pi rad/s ([`crate::poses::odometry_jumped`]: faster than any
     /// motor command may drive), mean the odometry was reset (a restarted base): the history and
     /// the integration start over (default 1.0 m).
     pub max_odometry_jump_m: f64,

@@ -1,14 +1,49 @@
-//! The process's algorithm without IPC, step-shaped: `on_odometry`, `on_observation`,
-//! `on_planar`, then `fill` an estimate. Every time comes from the samples; no clock is read.
+//! door-relocation's step (DESIGN.md section 5, "Door EKF" and "Hole detector"; the paper's
+//! relocation section): the door tracker with everything around it.
+//!
+//! Inputs:
+//! - `door/vision` ([`Relocator::on_observation`]): while there is no tracker, or it is lost, an
+//!   open door seen by vision (or the simulator's model) is a candidate; once
+//!   `confirm_observations` consecutive ones agree (see [`Relocator::on_observation`]) the
+//!   tracker starts from the last, `x0 = door_in_robot`, `P0 = covariance`, placed at the
+//!   odometry pose of its stamp and predicted to the newest odometry at once. While tracking,
+//!   observations change nothing ([`Relocator::wants_observations`] says so, so a harness need
+//!   not run vision then);
+//! - `odometry` ([`Relocator::on_odometry`]): every sample predicts the tracker from the pose its
+//!   state refers to, and gives a `door/estimate`;
+//! - `scan/planar` ([`Relocator::on_planar`]): the hole detector runs on it with the predicted
+//!   door (for its distance filter); each hole becomes a `DoorMeasurement` from its flanks,
+//!   measured through the laser mount the scan names at the scan's robot pose and re-expressed
+//!   in the robot frame of the latest odometry (the frame the EKF state is in); the chi-square
+//!   gated update follows. With `no_relocation` the scans are counted (and their holes) but
+//!   never update the tracker.
+//!
+//! Output, one per odometry sample ([`Estimated::fill`]): the door in the robot frame,
+//! covariance, goal beyond the door, status (tracker unknown -> `Predicted`, open, closed,
+//! lost; `Unknown` with no pose while there is no tracker yet), the width (vision's until the
+//! first relocation, then the accepted hole's), `last_mahalanobis_d2` (of the last accepted
+//! hole, `f64::MAX` before one), and the planar scans, holes and relocations counted since the
+//! first start (they survive restarts, through [`Saved`]). It carries the odometry sample's
+//! trace plus this stage's `received` stamp, and `header.stamp_ns` is the odometry sample's.
+//!
+//! [`Relocator::saved`] and [`Relocator::restore`] carry the tracker state, with the odometry
+//! pose it refers to, across a restart of the process.
 
-use crate::config::Config;
+pub mod config;
+
+pub use config::Config;
+
+use crate::config::ConfigError;
+use crate::odometry::{OdomHistory, OdomSample};
+use crate::poses::{odometry_jumped, pose, pose2};
 use geometry::{Matrix3, Pose2};
-use ipc_types::{DoorEstimate, DoorObservation, DoorSource, DoorState, PlanarScan, Pose};
+use ipc_types::{
+    DoorEstimate, DoorObservation, DoorSource, DoorState, Header, Odometry, PlanarScan, Stage,
+    TraceEvent,
+};
 use laser::{Beam, HoleDetector};
 use relocation::{DoorMeasurement, DoorTracker, EkfError, Flank, TrackerState};
-use runtime::poses::{odometry_jumped, pose, pose2};
 use serde::{Deserialize, Serialize};
-use std::collections::VecDeque;
 
 /// What is saved to resume after a restart (JSON through `runtime::state::JsonState`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -31,9 +66,6 @@ pub struct Saved {
 /// Why a saved state was not resumed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RestoreError {
-    /// Unreadable, of another format or from another boot.
-    #[error("saved state {0}")]
-    State(#[from] runtime::state::StateError),
     #[error("saved state is from before a reboot (its stamp is in the future)")]
     FromTheFuture,
     #[error("saved state is {age_s:.1} s old (limit {limit_s:.1} s)")]
@@ -94,8 +126,8 @@ impl Observation {
     }
 }
 
-/// The door tracker of one process with everything around it: the odometry it refers to, the
-/// hole detector, the counters that go into `door/estimate`.
+/// The step of door-relocation: the door tracker with everything around it: the odometry it
+/// refers to, the hole detector, the counters that go into `door/estimate`.
 #[derive(Debug)]
 pub struct Relocator {
     cfg: Config,
@@ -103,8 +135,8 @@ pub struct Relocator {
     beams: Vec<Beam>,
     measurements: Vec<DoorMeasurement>,
     widths: Vec<f64>,
-    /// (stamp, pose) of the last odometry samples, oldest first.
-    odometry: VecDeque<(u64, Pose2)>,
+    /// The last odometry samples, to place an observation at its own time.
+    odometry: OdomHistory,
     tracker: Option<DoorTracker>,
     /// The odometry pose the tracker state refers to, and its stamp.
     tracker_pose: Pose2,
@@ -138,15 +170,41 @@ fn re_express(
     DoorMeasurement::new(t.compose(&m.z), j * m.r * j.transpose())
 }
 
+/// The estimate one odometry sample gives ([`Relocator::on_odometry`]), to write into a
+/// `door/estimate` sample.
+#[derive(Debug)]
+pub struct Estimated<'a> {
+    relocator: &'a Relocator,
+    trigger: &'a Header,
+    received_ns: u64,
+    /// Why the odometry was not continuous, if it was not: it went back in time (the history
+    /// is dropped), or jumped (the tracker is re-anchored without a prediction).
+    pub anomaly: Option<&'static str>,
+}
+
+impl Estimated<'_> {
+    /// Writes the estimate into a (zeroed) `door/estimate` sample.
+    pub fn fill(&self, e: &mut DoorEstimate) {
+        e.header.continue_trace(self.trigger);
+        e.header.stamp(
+            Stage::DoorRelocation,
+            TraceEvent::Received,
+            self.received_ns,
+        );
+        e.header.stamp_ns = self.trigger.stamp_ns;
+        self.relocator.fill(e);
+    }
+}
+
 impl Relocator {
-    pub fn new(cfg: &Config) -> Result<Self, crate::ConfigError> {
+    pub fn new(cfg: &Config) -> Result<Self, ConfigError> {
         Ok(Relocator {
             cfg: cfg.clone(),
             detector: HoleDetector::new(&cfg.laser())?,
             beams: Vec::with_capacity(ipc_types::MAX_BEAMS),
             measurements: Vec::with_capacity(16),
             widths: Vec::with_capacity(16),
-            odometry: VecDeque::with_capacity(cfg.odometry_history),
+            odometry: OdomHistory::new(cfg.odometry_history),
             tracker: None,
             tracker_pose: Pose2::IDENTITY,
             tracker_stamp_ns: 0,
@@ -160,13 +218,26 @@ impl Relocator {
         })
     }
 
+    pub fn config(&self) -> &Config {
+        &self.cfg
+    }
+
     pub fn tracker(&self) -> Option<&DoorTracker> {
         self.tracker.as_ref()
     }
 
+    /// Whether a vision observation can change anything now: only while there is no tracker
+    /// or it is lost ([`Self::on_observation`] ignores them otherwise). A caller that must pay
+    /// for each observation (rendering and detecting, in the harness) asks this first.
+    pub fn wants_observations(&self) -> bool {
+        self.tracker
+            .as_ref()
+            .is_none_or(|t| t.status() == relocation::DoorStatus::Lost)
+    }
+
     /// The newest odometry sample (stamp, pose).
     pub fn newest_odometry(&self) -> Option<(u64, Pose2)> {
-        self.odometry.back().copied()
+        self.odometry.newest().map(|s| (s.stamp_ns, s.pose))
     }
 
     /// The state to save, once there is a tracker.
@@ -216,44 +287,38 @@ impl Relocator {
         Ok(())
     }
 
-    /// The robot pose at `t_ns`, from the odometry history: interpolated between samples,
-    /// clamped to the oldest and newest (the caller checks the age).
-    fn pose_at(&self, t_ns: u64) -> Option<Pose2> {
-        let after = self.odometry.iter().position(|(s, _)| *s > t_ns);
-        match after {
-            None => self.odometry.back().map(|(_, p)| *p),
-            Some(0) => self.odometry.front().map(|(_, p)| *p),
-            Some(k) => {
-                let (ta, a) = self.odometry[k - 1];
-                let (tb, b) = self.odometry[k];
-                let f = (t_ns - ta) as f64 / (tb - ta).max(1) as f64;
-                Some(a.interpolate(&b, f))
-            }
-        }
+    /// One `odometry` sample (validated by the subscriber), received at `received_ns`: predicts
+    /// the tracker from the pose its state refers to and gives the estimate to publish. An
+    /// error (the EKF refused the prediction) publishes nothing.
+    pub fn on_odometry<'a>(
+        &'a mut self,
+        received_ns: u64,
+        o: &'a Odometry,
+    ) -> Result<Estimated<'a>, EkfError> {
+        let anomaly = self.odometry_at(OdomSample::of(o))?;
+        Ok(Estimated {
+            relocator: self,
+            trigger: &o.header,
+            received_ns,
+            anomaly,
+        })
     }
 
     /// One odometry sample: predicts the tracker from the pose its state refers to.
     ///
-    /// Returns a reason when the odometry was not continuous: it went back in time (the history
-    /// is dropped), or the pose jumped farther than the base can drive or turn in the time
-    /// between ([`runtime::poses::odometry_jumped`]: an odometry reset). After a
-    /// jump the tracker is re-anchored at the new pose without a prediction, i.e. the robot is
-    /// taken not to have moved; the next planar scans correct what that assumption gets wrong.
-    pub fn on_odometry(
-        &mut self,
-        stamp_ns: u64,
-        p: &Pose,
-    ) -> Result<Option<&'static str>, EkfError> {
-        let new = pose2(p);
-        let mut anomaly = None;
-        if self.odometry.back().is_some_and(|(s, _)| stamp_ns < *s) {
-            self.odometry.clear();
-            anomaly = Some("odometry went back in time");
-        }
-        if self.odometry.len() >= self.cfg.odometry_history {
-            self.odometry.pop_front();
-        }
-        self.odometry.push_back((stamp_ns, new));
+    /// Returns a reason when the odometry was not continuous: it went back in time or jumped
+    /// (the history is dropped), and a jump farther than the base can drive or turn in the
+    /// time since the tracker's pose ([`crate::poses::odometry_jumped`]: an odometry reset)
+    /// re-anchors the tracker at the new pose without a prediction, i.e. the robot is taken not
+    /// to have moved; the next planar scans correct what that assumption gets wrong.
+    fn odometry_at(&mut self, sample: OdomSample) -> Result<Option<&'static str>, EkfError> {
+        let (stamp_ns, new) = (sample.stamp_ns, sample.pose);
+        let went_back = self
+            .odometry
+            .newest()
+            .is_some_and(|n| stamp_ns < n.stamp_ns);
+        let reset = self.odometry.push(sample, self.cfg.max_odometry_jump_m);
+        let mut anomaly = (reset && went_back).then_some("odometry went back in time");
         if let Some(pending) = self.pending.take() {
             // Observed before any odometry: taken as seen from this first pose.
             if stamp_ns.saturating_sub(pending.stamp_ns)
@@ -325,32 +390,42 @@ impl Relocator {
         Ok(())
     }
 
-    /// A door observation from vision. Used when there is no tracker yet, or when it is lost,
-    /// once `confirm_observations` consecutive observations agree (see [`Self::confirmed`]);
+    /// One `door/vision` sample (validated by the subscriber): an open door seen is an
+    /// [`Observation`] ([`Self::observe`]); anything else is ignored.
+    pub fn on_observation(&mut self, o: &DoorObservation) -> Result<ObservationOutcome, EkfError> {
+        match Observation::from_sample(o) {
+            Some(obs) => self.observe(&obs),
+            None => Ok(ObservationOutcome::Ignored("no open door seen")),
+        }
+    }
+
+    /// A door observation. Used when there is no tracker yet, or when it is lost, once
+    /// `confirm_observations` consecutive observations agree (see [`Self::confirmed`]);
     /// ignored while tracking (the laser relocates a tracked door better than a new fix would,
     /// and a fix of another door would throw the track away).
     ///
     /// The observation describes the door at its own stamp; the robot has moved since. The
     /// tracker starts at the odometry pose of that stamp (interpolated in the history) and is
     /// predicted to the newest odometry pose at once.
-    pub fn on_observation(&mut self, o: &Observation) -> Result<ObservationOutcome, EkfError> {
-        let lost = self
-            .tracker
-            .as_ref()
-            .map(|t| t.status() == relocation::DoorStatus::Lost);
-        if lost == Some(false) {
+    pub fn observe(&mut self, o: &Observation) -> Result<ObservationOutcome, EkfError> {
+        if !self.wants_observations() {
             return Ok(ObservationOutcome::Ignored("already tracking"));
         }
+        let lost = self.tracker.is_some();
         let Some((newest_ns, newest)) = self.newest_odometry() else {
             self.pending = Some(*o);
             return Ok(ObservationOutcome::Pending);
         };
-        if newest_ns.saturating_sub(o.stamp_ns) > self.cfg.max_observation_age_ms * 1_000_000 {
+        let max_age_ns = self.cfg.max_observation_age_ms * 1_000_000;
+        if newest_ns.saturating_sub(o.stamp_ns) > max_age_ns {
             return Ok(ObservationOutcome::Ignored(
                 "older than max_observation_age_ms",
             ));
         }
-        let at = self.pose_at(o.stamp_ns).unwrap_or(newest);
+        let at = self
+            .odometry
+            .at(o.stamp_ns, max_age_ns)
+            .map_or(newest, |(p, _)| p);
         if !self.confirmed(o, at) {
             return Ok(ObservationOutcome::Unconfirmed);
         }
@@ -360,7 +435,7 @@ impl Relocator {
         }
         self.tracker_pose = newest;
         self.tracker_stamp_ns = newest_ns;
-        Ok(if lost.is_some() {
+        Ok(if lost {
             ObservationOutcome::Reinitialised
         } else {
             ObservationOutcome::Initialised
@@ -448,8 +523,8 @@ impl Relocator {
         out
     }
 
-    /// Writes the estimate (everything but the header's trace) into a `door/estimate` sample.
-    pub fn fill(&self, e: &mut DoorEstimate) {
+    /// Writes the estimate (everything but the header) into a `door/estimate` sample.
+    fn fill(&self, e: &mut DoorEstimate) {
         if let Some((_, p)) = self.newest_odometry() {
             e.robot_in_odom = pose(&p);
         }
@@ -489,6 +564,7 @@ mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
     use geometry::Vector3;
+    use ipc_types::topics::Pose;
 
     const MS: u64 = 1_000_000;
 
@@ -508,22 +584,13 @@ mod tests {
         // The robot drives at 1 m/s along x: a door at x = 5 in the odom frame is seen at
         // 5 - t. One observation is only a candidate; another opening seen next replaces it.
         let side = observation(1000, Pose2::new(2.0, 2.5, 1.5));
-        assert_eq!(
-            r.on_observation(&side).unwrap(),
-            ObservationOutcome::Unconfirmed
-        );
+        assert_eq!(r.observe(&side).unwrap(), ObservationOutcome::Unconfirmed);
         let exit = observation(2000, Pose2::new(3.0, 0.0, 0.0));
-        assert_eq!(
-            r.on_observation(&exit).unwrap(),
-            ObservationOutcome::Unconfirmed
-        );
+        assert_eq!(r.observe(&exit).unwrap(), ObservationOutcome::Unconfirmed);
         assert!(r.tracker().is_none());
         // The same door again, 0.02 m off (within the gate): the tracker starts from it.
         let again = observation(2500, Pose2::new(2.52, 0.01, 0.01));
-        assert_eq!(
-            r.on_observation(&again).unwrap(),
-            ObservationOutcome::Initialised
-        );
+        assert_eq!(r.observe(&again).unwrap(), ObservationOutcome::Initialised);
         let door = r.tracker().unwrap().door();
         // Predicted to the newest odometry pose (x = 3): the door is 2 m ahead.
         assert!(
@@ -541,11 +608,22 @@ mod tests {
         }
     }
 
+    /// An `odometry` sample of the robot at `pose`, standing still.
+    fn odometry(stamp_ns: u64, pose: Pose) -> Box<Odometry> {
+        let mut o = <Odometry as ipc_types::Topic>::boxed_zeroed();
+        o.header.stamp_ns = stamp_ns;
+        o.pose_odom = pose;
+        o
+    }
+
     /// Driving straight at 1 m/s: odometry pose at t is (t, 0, 0).
     fn drive(r: &mut Relocator, from_ms: u64, to_ms: u64) {
         for t in (from_ms..=to_ms).step_by(100) {
-            r.on_odometry(t * MS, &Pose::new(t as f64 * 1e-3, 0.0, 0.0))
-                .unwrap();
+            r.on_odometry(
+                t * MS,
+                &odometry(t * MS, Pose::new(t as f64 * 1e-3, 0.0, 0.0)),
+            )
+            .unwrap();
         }
     }
 
@@ -566,7 +644,7 @@ mod tests {
         let mut r = relocator();
         drive(&mut r, 0, 1000);
         let out = r
-            .on_observation(&observation(450, Pose2::new(3.0, 0.2, 0.0)))
+            .observe(&observation(450, Pose2::new(3.0, 0.2, 0.0)))
             .unwrap();
         assert_eq!(out, ObservationOutcome::Initialised);
         let d = r.tracker().unwrap().door();
@@ -576,14 +654,14 @@ mod tests {
         );
         // while tracking, a new fix is ignored
         let again = r
-            .on_observation(&observation(1000, Pose2::new(1.0, 0.0, 0.0)))
+            .observe(&observation(1000, Pose2::new(1.0, 0.0, 0.0)))
             .unwrap();
         assert!(matches!(again, ObservationOutcome::Ignored(_)));
         // and one older than the limit too, for a fresh relocator
         let mut late = relocator();
         drive(&mut late, 0, 9000);
         let old = late
-            .on_observation(&observation(1000, Pose2::new(1.0, 0.0, 0.0)))
+            .observe(&observation(1000, Pose2::new(1.0, 0.0, 0.0)))
             .unwrap();
         assert!(matches!(old, ObservationOutcome::Ignored(_)));
         assert!(late.tracker().is_none());
@@ -593,7 +671,7 @@ mod tests {
     fn observation_before_any_odometry_waits_for_it() {
         let mut r = relocator();
         let out = r
-            .on_observation(&observation(0, Pose2::new(3.0, 0.0, 0.0)))
+            .observe(&observation(0, Pose2::new(3.0, 0.0, 0.0)))
             .unwrap();
         assert_eq!(out, ObservationOutcome::Pending);
         assert!(r.tracker().is_none());
@@ -609,7 +687,7 @@ mod tests {
     fn restored_state_continues_the_estimate() {
         let mut a = relocator();
         drive(&mut a, 0, 500);
-        a.on_observation(&observation(500, Pose2::new(4.0, -0.3, 0.1)))
+        a.observe(&observation(500, Pose2::new(4.0, -0.3, 0.1)))
             .unwrap();
         drive(&mut a, 600, 1500);
         let saved = a.saved().unwrap();
@@ -617,7 +695,8 @@ mod tests {
 
         let mut b = relocator();
         b.restore(&saved, 2300 * MS).unwrap();
-        b.on_odometry(2300 * MS, &Pose::new(2.3, 0.0, 0.0)).unwrap();
+        b.on_odometry(2300 * MS, &odometry(2300 * MS, Pose::new(2.3, 0.0, 0.0)))
+            .unwrap();
         let (da, db) = (a.tracker().unwrap().door(), b.tracker().unwrap().door());
         assert!(da.difference(&db).amax() < 1e-9, "{da:?} vs {db:?}");
         // One long increment instead of seven short ones: the alpha model's variance grows with
@@ -658,12 +737,12 @@ mod tests {
         cfg.relocation.odometry.trans_per_trans = 4.0; // 2 m per metre: lost within a few metres
         let mut r = Relocator::new(&cfg).unwrap();
         drive(&mut r, 0, 100);
-        r.on_observation(&observation(100, Pose2::new(8.0, 0.0, 0.0)))
+        r.observe(&observation(100, Pose2::new(8.0, 0.0, 0.0)))
             .unwrap();
         drive(&mut r, 200, 3000);
         assert_eq!(r.tracker().unwrap().status(), relocation::DoorStatus::Lost);
         let out = r
-            .on_observation(&observation(3000, Pose2::new(5.0, 0.1, 0.0)))
+            .observe(&observation(3000, Pose2::new(5.0, 0.1, 0.0)))
             .unwrap();
         assert_eq!(out, ObservationOutcome::Reinitialised);
         assert_ne!(r.tracker().unwrap().status(), relocation::DoorStatus::Lost);
@@ -697,28 +776,36 @@ mod tests {
     fn odometry_jump_re_anchors_instead_of_predicting() {
         let mut r = relocator();
         drive(&mut r, 0, 5000);
-        r.on_observation(&observation(5000, Pose2::new(3.0, 0.0, 0.0)))
+        r.observe(&observation(5000, Pose2::new(3.0, 0.0, 0.0)))
             .unwrap();
-        let out = r.on_odometry(5100 * MS, &Pose::new(0.0, 0.0, 0.0)).unwrap();
+        let out = r
+            .on_odometry(5100 * MS, &odometry(5100 * MS, Pose::new(0.0, 0.0, 0.0)))
+            .unwrap()
+            .anomaly;
         assert!(out.is_some());
         assert!((r.tracker().unwrap().door().x - 3.0).abs() < 1e-12);
         // and continues from the new origin
         assert_eq!(
-            r.on_odometry(5200 * MS, &Pose::new(0.1, 0.0, 0.0)).unwrap(),
+            r.on_odometry(5200 * MS, &odometry(5200 * MS, Pose::new(0.1, 0.0, 0.0)))
+                .unwrap()
+                .anomaly,
             None
         );
         assert!((r.tracker().unwrap().door().x - 2.9).abs() < 1e-9);
         // a long gap (a restart) allows a longer move
         assert_eq!(
-            r.on_odometry(9200 * MS, &Pose::new(3.0, 0.0, 0.0)).unwrap(),
+            r.on_odometry(9200 * MS, &odometry(9200 * MS, Pose::new(3.0, 0.0, 0.0)))
+                .unwrap()
+                .anomaly,
             None
         );
         assert!(r.tracker().unwrap().door().x.abs() < 1e-9);
         // a heading reset alone is a jump too, not a turn of the door around the robot
         let before = r.tracker().unwrap().door();
         assert!(
-            r.on_odometry(9300 * MS, &Pose::new(3.0, 0.0, 1.5))
+            r.on_odometry(9300 * MS, &odometry(9300 * MS, Pose::new(3.0, 0.0, 1.5)))
                 .unwrap()
+                .anomaly
                 .is_some()
         );
         assert_eq!(r.tracker().unwrap().door(), before);
@@ -748,7 +835,7 @@ mod tests {
         let scan = |mount_x: f64| {
             let mut r = relocator();
             drive(&mut r, 0, 1000);
-            r.on_observation(&observation(1000, Pose2::new(3.0, 0.0, 0.0)))
+            r.observe(&observation(1000, Pose2::new(3.0, 0.0, 0.0)))
                 .unwrap();
             let out = r.on_scan(
                 1000 * MS,

@@ -163,8 +163,8 @@ impl DeviceClock {
         if self.rejected_in_row < RESET_AFTER {
             return Err(why);
         }
-        // The sensor clock jumped for real: start afresh from this observation.
-        tracing::warn!(reason = %why, "laser clock jumped: offset estimate restarted");
+        // The sensor clock jumped for real: start afresh from this observation (the driver
+        // sees `resets` rise, and says so).
         self.window.clear();
         self.rejected_in_row = 0;
         self.accepted = 0;

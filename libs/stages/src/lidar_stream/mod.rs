@@ -1,5 +1,5 @@
-//! From the sensor's bytes to [`LidarScan`] samples, without a port: the code path the driver,
-//! the replay tests and the bench share.
+//! lidar-stream's step: from the sensor's bytes to [`LidarScan`] samples, without a port: the
+//! code path the driver, the Monte-Carlo harness, the replay tests and the bench share.
 //!
 //! [`ScanGeometry`] turns the `PP` parameters into the `MD` request (the full range `AMIN..AMAX`,
 //! no clustering, a scan interval that brings the published rate to [`PUBLISH_PERIOD_NS`]) and
@@ -8,7 +8,12 @@
 //! maps the sensor's timestamp with the [`DeviceClock`], and hands out one [`Frame`] per reply:
 //! a verified scan, or the reason a frame was dropped.
 
-use crate::clock::{ClockError, DeviceClock};
+pub mod clock;
+pub mod config;
+
+pub use config::Config;
+
+use clock::{ClockError, DeviceClock};
 use ipc_types::{LidarScan, MAX_BEAMS, Stage, TraceEvent};
 use protocols::scip::{
     Command, RangeEncoding, Reply, ReplyDecoder, Request, Scan, ScanMode, ScanRequest, ScipError,
@@ -74,14 +79,8 @@ impl ScanGeometry {
             return bad("DMIN", p.min_range_mm, "must be below DMAX");
         }
         let first_step = p.first_step;
+        // A sensor with more steps than a LidarScan holds is cut (the driver says so).
         let last_step = p.last_step.min(first_step + MAX_BEAMS as u32 - 1);
-        if last_step < p.last_step {
-            tracing::warn!(
-                amax = p.last_step,
-                used = last_step,
-                "sensor has more steps than a LidarScan holds"
-            );
-        }
         let period_ns = 60_000_000_000u64 / u64::from(p.scan_rpm);
         let step_rad = TAU / f64::from(p.steps_per_revolution);
         // Revolutions per publish period, rounded: SCAN is at most 100000 rpm, no overflow.

@@ -23,13 +23,13 @@
 //! jumps by the pose its last counters read: within the margin in the second case, in the
 //! first up to half the counters' range (16 m each way, half a turn).
 
+use crate::poses::{pose, pose2};
 use geometry::wrap_angle;
 use ipc_types::base_flags;
 use ipc_types::topics::Pose;
 use protocols::p2os::{
     POSITION_MODULUS, StandardSip, THETA_UNITS_PER_REV, position_delta_mm, theta_delta,
 };
-use runtime::poses::{pose, pose2};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
 

@@ -1,28 +1,10 @@
-//! The process config: serde structs with `deny_unknown_fields` and documented defaults, then
-//! [`Config::validate`] without I/O (STYLE.md, "Errors and config").
+//! motor-command's config: serde structs with `deny_unknown_fields` and documented defaults,
+//! then [`Config::validate`] without I/O.
 
+use crate::config::{ConfigError, require};
 use ipc_types::{MAX_V_MPS, MAX_W_RADPS};
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
-
-/// A config value that cannot be used, naming the field.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{field}: {reason}")]
-pub struct ConfigError {
-    pub field: &'static str,
-    pub reason: String,
-}
-
-fn require(ok: bool, field: &'static str, reason: &str) -> Result<(), ConfigError> {
-    if ok {
-        Ok(())
-    } else {
-        Err(ConfigError {
-            field,
-            reason: reason.to_owned(),
-        })
-    }
-}
 
 /// `deploy/config/motor-command.toml`. Every key is optional; the defaults are documented on
 /// each field.

@@ -1,20 +1,10 @@
 //! The navigator's config: serde structs with `deny_unknown_fields` and documented defaults,
 //! then [`Config::validate`] without I/O.
 
+use crate::config::{ConfigError, require};
 use navigation::NavConfig;
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
-
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ConfigError {
-    #[error("nav: {0}")]
-    Nav(#[from] navigation::ConfigError),
-    #[error("{field}: {reason}")]
-    OutOfRange {
-        field: &'static str,
-        reason: &'static str,
-    },
-}
 
 /// `deploy/config/navigator.toml`. Every key is optional.
 ///
@@ -46,14 +36,6 @@ impl Default for Config {
             max_estimate_age_ms: 500,
             nav: NavConfig::default(),
         }
-    }
-}
-
-fn require(ok: bool, field: &'static str, reason: &'static str) -> Result<(), ConfigError> {
-    if ok {
-        Ok(())
-    } else {
-        Err(ConfigError::OutOfRange { field, reason })
     }
 }
 

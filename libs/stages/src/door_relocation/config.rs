@@ -1,32 +1,11 @@
-//! The process config: serde structs with `deny_unknown_fields` and documented defaults, then
-//! [`Config::validate`] without I/O (STYLE.md, "Errors and config").
+//! door-relocation's config: serde structs with `deny_unknown_fields` and documented defaults,
+//! then [`Config::validate`] without I/O.
 
+use crate::config::{ConfigError, require};
 use laser::{HoleConfig, LaserConfig};
 use relocation::RelocationConfig;
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
-
-/// A config value that cannot be used, naming the field.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ConfigError {
-    #[error("laser: {0}")]
-    Laser(#[from] laser::ConfigError),
-    #[error("relocation: {0}")]
-    Relocation(#[from] relocation::ConfigError),
-    #[error("{field}: {reason}")]
-    OutOfRange {
-        field: &'static str,
-        reason: &'static str,
-    },
-}
-
-fn require(ok: bool, field: &'static str, reason: &'static str) -> Result<(), ConfigError> {
-    if ok {
-        Ok(())
-    } else {
-        Err(ConfigError::OutOfRange { field, reason })
-    }
-}
 
 /// `deploy/config/door-relocation.toml`. Every key is optional; the defaults are documented on
 /// each field.
@@ -62,7 +41,7 @@ pub struct Config {
     pub max_planar_age_ms: u64,
     /// The tracker is re-anchored instead of predicted when the odometry pose moves farther than
     /// this plus 2 m per second between two samples, or turns by more than 0.5 rad plus 2 pi
-    /// rad/s ([`runtime::poses::odometry_jumped`]: faster than any motor command may drive): the
+    /// rad/s ([`crate::poses::odometry_jumped`]: faster than any motor command may drive): the
     /// odometry was reset (default 1.0 m).
     pub max_odometry_jump_m: f64,
     /// Odometry samples kept to place a door observation at its own time (default 64: 6.4 s at

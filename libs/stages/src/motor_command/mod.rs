@@ -1,0 +1,252 @@
+//! motor-command's step (DESIGN.md sections 3, 4 and 6): what the driver of the P2OS base
+//! decides, without its serial port.
+//!
+//! - Commands ([`BaseControl::on_command`]): the newest `motor/command` is obeyed while it is
+//!   valid, speeds clamped to `max_v_mps` / `max_w_radps`, never longer than
+//!   `max_command_validity_ms` after it arrived ([`deadman::Deadman`]); once it expires, or
+//!   when none came, the base is commanded to stop.
+//! - The velocity to write now ([`BaseControl::drive`]), in the wire's units
+//!   ([`velocity_commands`]: `VEL` mm/s and `RVEL` deg/s), and the `motor/applied` sample it
+//!   completes: a new command's (its trace with this stage's `received` stamp), or the expired
+//!   command's for a deadman stop.
+//! - Status packets ([`BaseControl::on_sip`]): each SIP is an `odometry` sample
+//!   ([`odometry::OdometryTracker`]: pose unwrapped from the wrapping counters, `v` and `w` from
+//!   the wheel speeds and `wheelbase_m`, flags, battery), stamped with the host time of the read
+//!   that completed it. The `odom` frame continues across connections and restarts
+//!   ([`odometry::Continuity`], which the process saves).
+
+pub mod config;
+pub mod deadman;
+pub mod odometry;
+
+pub use config::Config;
+
+use deadman::{Accepted, Deadman};
+use ipc_types::{AppliedCommand, Header, MotorCommand, Odometry, Stage, TraceEvent};
+use odometry::{Continuity, OdometryState, OdometryTracker};
+use protocols::p2os::{Command, StandardSip};
+
+/// `VEL` in mm/s and `RVEL` in deg/s, rounded to the wire's integers: what the base is sent
+/// for the velocities `(v, w)`.
+pub fn velocity_commands(v_mps: f64, w_radps: f64) -> [Command; 2] {
+    let vel = (v_mps * 1000.0)
+        .round()
+        .clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16;
+    let rvel = w_radps
+        .to_degrees()
+        .round()
+        .clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16;
+    [Command::Vel(vel), Command::RotVel(rvel)]
+}
+
+/// The velocity to send now ([`BaseControl::drive`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Drive {
+    pub v_mps: f64,
+    pub w_radps: f64,
+    /// A command newer than the last drive is obeyed: send at once.
+    pub fresh: bool,
+    /// The command in force expired now: the deadman stop, send at once.
+    pub stopped_now: bool,
+    /// The chain this write completes: the fresh command's trace, or the expired one's.
+    applied: Option<Header>,
+}
+
+impl Drive {
+    /// Writes the `motor/applied` sample of this write, done at `written_ns`, when it completes
+    /// a chain (a fresh command or a deadman stop; a periodic resend completes none). Returns
+    /// whether there is one.
+    pub fn fill_applied(&self, a: &mut AppliedCommand, written_ns: u64) -> bool {
+        let Some(trace) = &self.applied else {
+            return false;
+        };
+        a.header.continue_trace(trace);
+        a.header.stamp_ns = trace.stamp_ns;
+        a.header
+            .stamp(Stage::MotorCommand, TraceEvent::Written, written_ns);
+        a.v_mps = self.v_mps;
+        a.w_radps = self.w_radps;
+        a.deadman = u8::from(self.stopped_now);
+        true
+    }
+
+    /// Whether this write completes a chain ([`Self::fill_applied`]).
+    pub fn completes_a_chain(&self) -> bool {
+        self.applied.is_some()
+    }
+}
+
+/// One SIP as an `odometry` sample ([`BaseControl::on_sip`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sip {
+    rx_ns: u64,
+    pub state: OdometryState,
+}
+
+impl Sip {
+    /// Writes the `odometry` sample into a (zeroed) sample.
+    pub fn fill(&self, s: &mut Odometry) {
+        s.header.stamp_ns = self.rx_ns;
+        s.header
+            .stamp(Stage::MotorCommand, TraceEvent::Acquired, self.rx_ns);
+        s.pose_odom = self.state.pose_odom;
+        s.v_mps = self.state.v_mps;
+        s.w_radps = self.state.w_radps;
+        s.battery_v = self.state.battery_v;
+        s.flags = self.state.flags;
+    }
+}
+
+/// The step of motor-command: commands to velocities under the deadman, status packets to
+/// odometry.
+#[derive(Debug, Clone)]
+pub struct BaseControl {
+    wheelbase_m: f64,
+    deadman: Deadman,
+    tracker: OdometryTracker,
+    /// The `odom` frame at the last SIP: what the next connection continues.
+    last: Option<Continuity>,
+    /// The trace of the command in force (with this stage's `received` stamp), for the
+    /// `motor/applied` sample of its deadman stop.
+    obeyed: Option<Header>,
+    /// The trace of a command obeyed since the last [`Self::drive`].
+    fresh: Option<Header>,
+}
+
+impl BaseControl {
+    /// `continue_from`: the saved [`Continuity`] of the last SIP of an earlier process, if any.
+    pub fn new(cfg: &Config, continue_from: Option<Continuity>) -> Self {
+        BaseControl {
+            wheelbase_m: cfg.wheelbase_m,
+            deadman: Deadman::new(
+                cfg.max_v_mps,
+                cfg.max_w_radps,
+                cfg.max_command_validity_ms * 1_000_000,
+            ),
+            tracker: OdometryTracker::new(cfg.wheelbase_m, continue_from),
+            last: continue_from,
+            obeyed: None,
+            fresh: None,
+        }
+    }
+
+    /// A new connection to the base: it starts stopped (no command in force), and its first
+    /// SIP continues the `odom` frame of the last one.
+    pub fn connected(&mut self) {
+        self.tracker = OdometryTracker::new(self.wheelbase_m, self.last);
+        self.deadman.clear();
+        self.obeyed = None;
+        self.fresh = None;
+    }
+
+    /// A `motor/command` (validated by the subscriber) received at `received_ns`: the newest
+    /// replaces the one in force, unless it already expired.
+    pub fn on_command(&mut self, received_ns: u64, c: &MotorCommand) -> Accepted {
+        let accepted = self
+            .deadman
+            .command(c.v_mps, c.w_radps, c.valid_until_ns, received_ns);
+        if accepted != Accepted::Expired {
+            let mut h = c.header;
+            h.stamp(Stage::MotorCommand, TraceEvent::Received, received_ns);
+            self.fresh = Some(h);
+            self.obeyed = Some(h);
+        }
+        accepted
+    }
+
+    /// The velocity to write at `now_ns`.
+    pub fn drive(&mut self, now_ns: u64) -> Drive {
+        let out = self.deadman.output(now_ns);
+        let fresh = self.fresh.take();
+        let applied = if out.stopped_now {
+            self.obeyed.take()
+        } else {
+            fresh
+        };
+        Drive {
+            v_mps: out.v_mps,
+            w_radps: out.w_radps,
+            fresh: fresh.is_some(),
+            stopped_now: out.stopped_now,
+            applied,
+        }
+    }
+
+    /// Nanoseconds until the command in force expires, so the caller wakes exactly then.
+    pub fn expires_in_ns(&self, now_ns: u64) -> Option<u64> {
+        self.deadman.expires_in_ns(now_ns)
+    }
+
+    /// One standard SIP, completed by the read at `rx_ns`: the `odometry` sample.
+    pub fn on_sip(&mut self, rx_ns: u64, sip: &StandardSip) -> Sip {
+        let state = self.tracker.update(sip);
+        self.last = self.tracker.continuity();
+        Sip { rx_ns, state }
+    }
+
+    /// The `odom` frame at the last SIP, to save.
+    pub fn continuity(&self) -> Option<Continuity> {
+        self.last
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use ipc_types::Topic;
+
+    fn command(v: f64, valid_until_ns: u64) -> Box<MotorCommand> {
+        let mut c = MotorCommand::boxed_zeroed();
+        c.v_mps = v;
+        c.valid_until_ns = valid_until_ns;
+        c.header.stamp_ns = 7;
+        c.header.stamp(Stage::Navigator, TraceEvent::Published, 8);
+        c
+    }
+
+    /// A new command is sent at once and completes its chain; resends complete none; its
+    /// expiry is the deadman stop, which completes the expired command's chain.
+    #[test]
+    fn commands_drive_until_they_expire() {
+        let mut b = BaseControl::new(&Config::default(), None);
+        b.connected();
+        assert_eq!(b.on_command(100, &command(0.3, 1000)), Accepted::Yes);
+        let d = b.drive(110);
+        assert!(d.fresh && !d.stopped_now && d.v_mps == 0.3);
+        let mut a = AppliedCommand::boxed_zeroed();
+        assert!(d.fill_applied(&mut a, 120));
+        assert_eq!(a.header.stamps().len(), 3);
+        assert_eq!(
+            a.header.find(Stage::MotorCommand, TraceEvent::Received),
+            Some(100)
+        );
+        let resend = b.drive(500);
+        assert!(!resend.fresh && !resend.completes_a_chain() && resend.v_mps == 0.3);
+        let stop = b.drive(1000);
+        assert!(stop.stopped_now && stop.v_mps == 0.0);
+        let mut a = AppliedCommand::boxed_zeroed();
+        assert!(stop.fill_applied(&mut a, 1001));
+        assert_eq!(a.deadman, 1);
+        assert_eq!(a.header.stamp_ns, 7);
+        // an expired command never moves the base
+        assert_eq!(b.on_command(2000, &command(0.3, 2000)), Accepted::Expired);
+        assert_eq!(b.drive(2001).v_mps, 0.0);
+        // a new connection starts stopped
+        b.on_command(3000, &command(0.3, 9000));
+        b.connected();
+        assert_eq!(b.drive(3001).v_mps, 0.0);
+    }
+
+    #[test]
+    fn wire_velocities_round_to_mm_and_degrees() {
+        assert_eq!(
+            velocity_commands(0.2504, -0.5),
+            [Command::Vel(250), Command::RotVel(-29)]
+        );
+        assert_eq!(
+            velocity_commands(100.0, 1e9),
+            [Command::Vel(i16::MAX), Command::RotVel(i16::MAX)]
+        );
+    }
+}

@@ -1,0 +1,531 @@
+//! The navigator's step (DESIGN.md section 5, "Navigation"; the paper's reactive navigation
+//! with wall following and door passing).
+//!
+//! Inputs: the newest `door/estimate` ([`Pilot::on_estimate`]) and `odometry`
+//! ([`Pilot::on_odometry`]), kept; each `scan/sectors` sample ([`Pilot::on_sectors`], with the
+//! time it was received) is a cycle: [`navigation::Navigator`] runs on its points (in the robot
+//! frame) toward the door, and the cycle's `motor/command` ([`Command`]) is valid for
+//! `command_validity_ms` from the scan's arrival and carries the scan's trace. A scan received
+//! longer than `deadline_ms` after it was taken is not driven on ([`OnSectors::Stale`]): a
+//! restarted navigator is handed the last one published, however old, and the caller's
+//! deadline then runs on.
+//!
+//! The door estimate refers to the robot at its own odometry pose; the sector points to the
+//! robot at the scan's. The door and the goal beyond it (door-relocation's `goal_in_robot`, the
+//! one place its distance is configured) are re-expressed at the scan's pose through the two
+//! odometry poses, so the command is computed in one consistent frame.
+//!
+//! Stop (zero velocities, [`StopReason`]) when there is no door estimate, it is stale, the door
+//! is unknown or closed, or its goal is not past the door; and on a missed deadline
+//! ([`Pilot::on_missed_deadline`]). Such a stop is immediate; the navigation crate's rate
+//! limiters then ramp up from it, and its stuck detector does not count the held cycles. A lost
+//! estimate (too uncertain to drive to) makes the robot turn in place at `nav.search_w_radps`
+//! so the cameras sweep the room until vision finds the door again.
+
+pub mod config;
+
+pub use config::Config;
+
+use crate::poses::pose2;
+use ipc_types::{
+    DoorEstimate, DoorStatus, Header, MAX_SECTOR_POINTS, MotorCommand, Odometry, SectorScan, Stage,
+    TraceEvent,
+};
+use nalgebra::Vector2;
+use navigation::{NavInputs, Navigator, Target};
+
+/// Why the navigator commands a stop this cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    MissedDeadline,
+    NoEstimate,
+    StaleEstimate,
+    DoorUnknown,
+    DoorClosed,
+    DoorLost,
+    /// The estimate is usable but its goal is not past the door (navigation's `InvalidTarget`).
+    InvalidGoal,
+}
+
+impl StopReason {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            StopReason::MissedDeadline => "stopped: no scan/sectors within the deadline",
+            StopReason::NoEstimate => "stopped: no door estimate",
+            StopReason::StaleEstimate => "stopped: door estimate stale",
+            StopReason::DoorUnknown => "stopped: no door found yet",
+            StopReason::DoorClosed => "stopped: the door is closed",
+            StopReason::DoorLost => "searching: door estimate lost, turning to find it",
+            StopReason::InvalidGoal => "stopped: the estimate's goal is not past the door",
+        }
+    }
+
+    pub fn counter(self) -> &'static str {
+        match self {
+            StopReason::MissedDeadline => "missed_deadlines",
+            _ => "stops_no_goal",
+        }
+    }
+}
+
+/// The navigation crate's clock: `CLOCK_MONOTONIC` in seconds.
+fn seconds(ns: u64) -> f64 {
+    ns as f64 * 1e-9
+}
+
+/// The command of one cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decision {
+    pub v: f64,
+    pub w: f64,
+    /// `Ok(mode)` when driving, the stop reason otherwise.
+    pub outcome: Result<navigation::Mode, StopReason>,
+}
+
+impl Decision {
+    pub fn stop(reason: StopReason) -> Self {
+        Decision {
+            v: 0.0,
+            w: 0.0,
+            outcome: Err(reason),
+        }
+    }
+}
+
+/// A `motor/command` to publish: the decision, with the header it carries.
+#[derive(Debug, Clone, Copy)]
+pub struct Command<'a> {
+    pub decision: Decision,
+    /// The scan whose trace the command continues, and when it was received; none for a stop
+    /// commanded without a scan.
+    trigger: Option<(&'a Header, u64)>,
+    stamp_ns: u64,
+    valid_until_ns: u64,
+}
+
+impl Command<'_> {
+    /// Writes the command into a (zeroed) `motor/command` sample.
+    pub fn fill(&self, c: &mut MotorCommand) {
+        if let Some((header, received_ns)) = self.trigger {
+            c.header.continue_trace(header);
+            c.header
+                .stamp(Stage::Navigator, TraceEvent::Received, received_ns);
+        }
+        c.header.stamp_ns = self.stamp_ns;
+        c.v_mps = self.decision.v;
+        c.w_radps = self.decision.w;
+        c.valid_until_ns = self.valid_until_ns;
+    }
+}
+
+/// What a `scan/sectors` sample gave.
+#[derive(Debug, Clone, Copy)]
+pub enum OnSectors<'a> {
+    /// The cycle's command (a stop of the navigator's own included).
+    Command(Command<'a>),
+    /// Received more than `deadline_ms` after it was taken: not a scan to drive on.
+    Stale { age_ns: u64 },
+}
+
+/// The step of the navigator: sector points and the door estimate in, a command out.
+#[derive(Debug)]
+pub struct Pilot {
+    cfg: Config,
+    nav: Navigator,
+    points: Vec<Vector2<f64>>,
+    estimate: Option<DoorEstimate>,
+    odometry: Option<Odometry>,
+}
+
+impl Pilot {
+    pub fn new(cfg: &Config) -> Self {
+        Pilot {
+            cfg: cfg.clone(),
+            nav: Navigator::new(&cfg.nav),
+            points: Vec::with_capacity(MAX_SECTOR_POINTS),
+            estimate: None,
+            odometry: None,
+        }
+    }
+
+    pub fn config(&self) -> &Config {
+        &self.cfg
+    }
+
+    /// The newest `door/estimate`, for the next cycles.
+    pub fn on_estimate(&mut self, e: &DoorEstimate) {
+        self.estimate = Some(*e);
+    }
+
+    /// The newest `odometry` (its measured speeds feed the rate limiters).
+    pub fn on_odometry(&mut self, o: &Odometry) {
+        self.odometry = Some(*o);
+    }
+
+    /// One cycle on a `scan/sectors` sample received at `received_ns`. A stop of the
+    /// navigator's own (no usable estimate) is immediate; the navigator's rate limiters then
+    /// continue from it.
+    pub fn on_sectors<'a>(&mut self, received_ns: u64, sectors: &'a SectorScan) -> OnSectors<'a> {
+        let age_ns = received_ns.saturating_sub(sectors.header.stamp_ns);
+        if age_ns > self.cfg.deadline_ms * 1_000_000 {
+            return OnSectors::Stale { age_ns };
+        }
+        let decision = self.decide(sectors);
+        if decision.outcome.is_err() {
+            self.nav
+                .commanded(seconds(sectors.header.stamp_ns), decision.v, decision.w);
+        }
+        OnSectors::Command(Command {
+            decision,
+            trigger: Some((&sectors.header, received_ns)),
+            stamp_ns: sectors.header.stamp_ns,
+            valid_until_ns: self.valid_until(received_ns),
+        })
+    }
+
+    /// No scan within the deadline at `now_ns`: stop now rather than let the last command run
+    /// out.
+    pub fn on_missed_deadline(&mut self, now_ns: u64) -> Command<'static> {
+        self.nav.commanded(seconds(now_ns), 0.0, 0.0);
+        self.stop(now_ns)
+    }
+
+    /// A stop commanded at `now_ns` that is no cycle (the last command before the process
+    /// exits).
+    pub fn stop(&self, now_ns: u64) -> Command<'static> {
+        Command {
+            decision: Decision::stop(StopReason::MissedDeadline),
+            trigger: None,
+            stamp_ns: now_ns,
+            valid_until_ns: self.valid_until(now_ns),
+        }
+    }
+
+    fn valid_until(&self, from_ns: u64) -> u64 {
+        from_ns.saturating_add(self.cfg.command_validity_ms * 1_000_000)
+    }
+
+    fn decide(&mut self, sectors: &SectorScan) -> Decision {
+        let Some(est) = &self.estimate else {
+            return Decision::stop(StopReason::NoEstimate);
+        };
+        let age_ns = sectors.header.stamp_ns.abs_diff(est.header.stamp_ns);
+        if age_ns > self.cfg.max_estimate_age_ms * 1_000_000 {
+            return Decision::stop(StopReason::StaleEstimate);
+        }
+        match est.status() {
+            Some(DoorStatus::Predicted | DoorStatus::Open) => {}
+            Some(DoorStatus::Closed) => return Decision::stop(StopReason::DoorClosed),
+            Some(DoorStatus::Lost) => {
+                // Turning in place is always safe for a round robot and lets vision look around.
+                return Decision {
+                    w: self.cfg.nav.search_w_radps,
+                    ..Decision::stop(StopReason::DoorLost)
+                };
+            }
+            Some(DoorStatus::Unknown) | None => return Decision::stop(StopReason::DoorUnknown),
+        }
+        // The door and its goal, re-expressed from the estimate's robot pose to the scan's.
+        let robot_at_scan = pose2(&sectors.robot_in_odom);
+        let estimate_in_scan = robot_at_scan.relative(&pose2(&est.robot_in_odom));
+        let door = estimate_in_scan.compose(&pose2(&est.door_in_robot));
+        let goal = estimate_in_scan
+            .compose(&pose2(&est.goal_in_robot))
+            .position();
+        // The sample names the laser frame its points are in: the mount is configured in
+        // scan-correction only.
+        let mount = pose2(&sectors.laser_in_robot);
+        self.points.clear();
+        self.points.extend(
+            sectors
+                .points()
+                .iter()
+                .map(|p| mount.transform_point(Vector2::new(f64::from(p.x_m), f64::from(p.y_m)))),
+        );
+        let (measured_v, measured_w) = self
+            .odometry
+            .as_ref()
+            .map_or((0.0, 0.0), |o| (o.v_mps, o.w_radps));
+        let out = self.nav.step(
+            seconds(sectors.header.stamp_ns),
+            &NavInputs {
+                obstacles: &self.points,
+                target: Target::Door { door, goal },
+                measured_v,
+                measured_w,
+            },
+        );
+        Decision {
+            v: out.v,
+            w: out.w,
+            outcome: match out.reason {
+                navigation::Reason::InvalidTarget => Err(StopReason::InvalidGoal),
+                _ => Ok(out.mode),
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::panic)]
+    use super::*;
+    use crate::poses::pose;
+    use ipc_types::Topic;
+    use ipc_types::topics::Pose;
+
+    fn zeroed_sectors() -> Box<SectorScan> {
+        let mut s = SectorScan::boxed_zeroed();
+        s.laser_in_robot = Pose::new(0.15, 0.0, 0.0);
+        s.sectors = 72;
+        s.scans = 1;
+        s.header.stamp_ns = 1_000_000_000;
+        s
+    }
+
+    /// An estimate whose goal is 1 m beyond the door, as door-relocation ships it.
+    fn estimate(status: DoorStatus, stamp_ns: u64, door: Pose, robot: Pose) -> DoorEstimate {
+        let goal = pose2(&door).compose(&geometry::Pose2::new(1.0, 0.0, 0.0));
+        DoorEstimate {
+            header: ipc_types::Header {
+                stamp_ns,
+                ..Default::default()
+            },
+            door_in_robot: door,
+            covariance: [0.01, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.001],
+            goal_in_robot: pose(&goal),
+            robot_in_odom: robot,
+            width_m: 0.9,
+            last_mahalanobis_d2: f64::MAX,
+            planar_scans: 0,
+            holes_seen: 0,
+            relocations: 0,
+            status: status as u8,
+            _reserved: [0; 3],
+        }
+    }
+
+    /// The cycle's decision on a scan received as it was taken.
+    fn cycle(p: &mut Pilot, s: &SectorScan, e: Option<&DoorEstimate>) -> Decision {
+        if let Some(e) = e {
+            p.on_estimate(e);
+        }
+        match p.on_sectors(s.header.stamp_ns, s) {
+            OnSectors::Command(c) => c.decision,
+            stale => panic!("{stale:?}"),
+        }
+    }
+
+    #[test]
+    fn stops_without_a_usable_door() {
+        let cfg = Config::default().validate().unwrap();
+        let mut p = Pilot::new(&cfg);
+        let s = zeroed_sectors();
+        assert_eq!(
+            cycle(&mut p, &s, None),
+            Decision::stop(StopReason::NoEstimate)
+        );
+        let door = Pose::new(3.0, 0.0, 0.0);
+        for (status, reason) in [
+            (DoorStatus::Unknown, StopReason::DoorUnknown),
+            (DoorStatus::Closed, StopReason::DoorClosed),
+        ] {
+            let e = estimate(status, s.header.stamp_ns, door, Pose::default());
+            assert_eq!(cycle(&mut p, &s, Some(&e)), Decision::stop(reason));
+        }
+        // Lost: no forward motion, a slow turn in place to let vision find the door again.
+        let e = estimate(DoorStatus::Lost, s.header.stamp_ns, door, Pose::default());
+        let d = cycle(&mut p, &s, Some(&e));
+        assert_eq!((d.v, d.w, d.outcome), (0.0, 0.3, Err(StopReason::DoorLost)));
+        let old = estimate(DoorStatus::Open, 0, door, Pose::default());
+        assert_eq!(
+            cycle(&mut p, &s, Some(&old)),
+            Decision::stop(StopReason::StaleEstimate)
+        );
+    }
+
+    /// The command continues the scan's trace, is valid for `command_validity_ms` from the
+    /// scan's arrival, and a scan older than the deadline on arrival gives none; a missed
+    /// deadline gives a stop of its own.
+    #[test]
+    fn commands_carry_the_trace_and_stale_scans_give_none() {
+        let cfg = Config::default().validate().unwrap();
+        let mut p = Pilot::new(&cfg);
+        let mut s = zeroed_sectors();
+        s.header
+            .stamp(Stage::ScanCorrection, TraceEvent::Published, 999_000_000);
+        let received = s.header.stamp_ns + 2_000_000;
+        let OnSectors::Command(c) = p.on_sectors(received, &s) else {
+            panic!("a fresh scan is a cycle");
+        };
+        let mut m = MotorCommand::boxed_zeroed();
+        c.fill(&mut m);
+        assert_eq!(m.header.stamps().len(), 2);
+        assert_eq!(
+            m.header.find(Stage::Navigator, TraceEvent::Received),
+            Some(received)
+        );
+        assert_eq!(m.header.stamp_ns, s.header.stamp_ns);
+        assert_eq!(m.valid_until_ns, received + 300_000_000);
+        let late = s.header.stamp_ns + 151_000_000;
+        assert!(matches!(
+            p.on_sectors(late, &s),
+            OnSectors::Stale {
+                age_ns: 151_000_000
+            }
+        ));
+        let mut stop = MotorCommand::boxed_zeroed();
+        p.on_missed_deadline(late).fill(&mut stop);
+        assert_eq!((stop.v_mps, stop.w_radps), (0.0, 0.0));
+        assert_eq!(stop.header.stamp_ns, late);
+        assert_eq!(stop.header.stamps().len(), 0);
+    }
+
+    /// The door straight ahead of the estimate's pose is to the left of a robot that has since
+    /// turned right: the navigator turns left toward it.
+    #[test]
+    fn the_door_is_re_expressed_at_the_scan_pose() {
+        let cfg = Config::default().validate().unwrap();
+        let mut p = Pilot::new(&cfg);
+        let mut s = zeroed_sectors();
+        s.robot_in_odom = Pose::new(0.0, 0.0, -0.5);
+        let e = estimate(
+            DoorStatus::Open,
+            s.header.stamp_ns,
+            Pose::new(4.0, 0.0, 0.0),
+            Pose::new(0.0, 0.0, 0.0),
+        );
+        let d = cycle(&mut p, &s, Some(&e));
+        assert!(d.outcome.is_ok(), "{d:?}");
+        assert!(d.w > 0.0, "turns left toward the door: {d:?}");
+    }
+
+    /// The goal is the estimate's, re-expressed at the scan pose like the door: 0.3 m ahead of
+    /// the estimate's pose is where the robot now stands, so it has arrived.
+    #[test]
+    fn the_goal_comes_from_the_estimate() {
+        let cfg = Config::default().validate().unwrap();
+        let mut p = Pilot::new(&cfg);
+        let mut s = zeroed_sectors();
+        s.robot_in_odom = Pose::new(0.3, 0.0, 0.0);
+        let mut e = estimate(
+            DoorStatus::Open,
+            s.header.stamp_ns,
+            Pose::new(-0.2, 0.0, 0.0),
+            Pose::new(0.0, 0.0, 0.0),
+        );
+        e.goal_in_robot = Pose::new(0.3, 0.0, 0.0);
+        let d = cycle(&mut p, &s, Some(&e));
+        assert_eq!(d.outcome, Ok(navigation::Mode::Reached), "{d:?}");
+        // A goal on the door line is refused, with its own reason.
+        e.goal_in_robot = Pose::new(-0.2, 0.0, 0.0);
+        let d = cycle(&mut p, &s, Some(&e));
+        assert_eq!(d.outcome, Err(StopReason::InvalidGoal), "{d:?}");
+    }
+
+    /// After a stop of its own (a stale estimate for one scan) the navigator ramps up again from
+    /// zero within the acceleration limit, not back to the speed before the stop.
+    #[test]
+    fn driving_resumes_from_a_stop_within_the_acceleration_limit() {
+        let cfg = Config::default().validate().unwrap();
+        let mut p = Pilot::new(&cfg);
+        let mut s = zeroed_sectors();
+        let door = Pose::new(4.0, 0.0, 0.0);
+        let mut at = |k: u64, p: &mut Pilot, estimate_stamp: Option<u64>| {
+            s.header.stamp_ns = 1_000_000_000 + k * 100_000_000;
+            let stamp = estimate_stamp.unwrap_or(s.header.stamp_ns);
+            let e = estimate(DoorStatus::Open, stamp, door, Pose::default());
+            cycle(p, &s, Some(&e))
+        };
+        // Within the stuck window (50 cycles of driving; the pose never changes here).
+        let cruise =
+            |range: std::ops::Range<u64>,
+             p: &mut Pilot,
+             at: &mut dyn FnMut(u64, &mut Pilot, Option<u64>) -> Decision| {
+                let v = range.map(|k| at(k, p, None).v).last().unwrap_or(0.0);
+                assert!(v > 0.3, "cruising: {v}");
+            };
+        let ramp = cfg.nav.accel_mps2 * cfg.nav.period_s;
+        let one_cycle_from_zero = |d: Decision| {
+            assert!(
+                d.v > 0.0 && d.v <= ramp + 1e-9,
+                "{} after the stop, limit {ramp}",
+                d.v
+            );
+        };
+        cruise(0..10, &mut p, &mut at);
+        // One stale scan...
+        let d = at(10, &mut p, Some(0));
+        assert_eq!((d.v, d.outcome), (0.0, Err(StopReason::StaleEstimate)));
+        one_cycle_from_zero(at(11, &mut p, None));
+        cruise(12..20, &mut p, &mut at);
+        // ...four (still within max_dt_s of the last step)...
+        for k in 20..24 {
+            assert_eq!(at(k, &mut p, Some(0)).v, 0.0);
+        }
+        one_cycle_from_zero(at(24, &mut p, None));
+        cruise(25..33, &mut p, &mut at);
+        // ...and a missed deadline's stop.
+        p.on_missed_deadline(1_000_000_000 + 33 * 100_000_000);
+        one_cycle_from_zero(at(34, &mut p, None));
+    }
+
+    /// Short holds between driving cycles do not switch the stuck detector off: a robot that
+    /// makes no progress (its pose never changes here) while every other scan is held still
+    /// starts wall following, once it has driven for the stuck window.
+    #[test]
+    fn short_holds_do_not_switch_the_stuck_detector_off() {
+        let cfg = Config::default().validate().unwrap();
+        let mut p = Pilot::new(&cfg);
+        let mut s = zeroed_sectors();
+        let door = Pose::new(6.0, 0.0, 0.0);
+        let mut first = None;
+        for k in 0..300u64 {
+            s.header.stamp_ns = 1_000_000_000 + k * 100_000_000;
+            let status = if k % 2 == 0 {
+                DoorStatus::Open
+            } else {
+                DoorStatus::Unknown
+            };
+            let e = estimate(status, s.header.stamp_ns, door, Pose::default());
+            if cycle(&mut p, &s, Some(&e)).outcome == Ok(navigation::Mode::WallFollow) {
+                first = first.or(Some(k));
+            }
+        }
+        // 5 s of driving cycles in every other scan: about 10 s in.
+        let window = (cfg.nav.stuck_window_s / cfg.nav.period_s) as u64;
+        assert!(
+            first.is_some_and(|k| (2 * window - 4..=2 * window + 4).contains(&k)),
+            "first wall following at scan {first:?}"
+        );
+    }
+
+    /// A hold longer than the stuck window (the door unknown for 6 s, as while vision looks for
+    /// it again) does not count as lack of progress: the robot resumes its approach instead of
+    /// starting to follow a wall in free space.
+    #[test]
+    fn a_long_hold_is_not_taken_for_being_stuck() {
+        let cfg = Config::default().validate().unwrap();
+        assert!(cfg.nav.stuck_window_s < 6.0);
+        let mut p = Pilot::new(&cfg);
+        let mut s = zeroed_sectors();
+        let door = Pose::new(6.0, 0.0, 0.0);
+        let mut at = |k: u64, p: &mut Pilot, status: DoorStatus| {
+            s.header.stamp_ns = 1_000_000_000 + k * 100_000_000;
+            let e = estimate(status, s.header.stamp_ns, door, Pose::default());
+            cycle(p, &s, Some(&e))
+        };
+        for k in 0..20 {
+            assert_eq!(
+                at(k, &mut p, DoorStatus::Open).outcome,
+                Ok(navigation::Mode::GoToApproach)
+            );
+        }
+        for k in 20..80 {
+            let d = at(k, &mut p, DoorStatus::Unknown);
+            assert_eq!(d.outcome, Err(StopReason::DoorUnknown));
+        }
+        let d = at(80, &mut p, DoorStatus::Open);
+        assert_eq!(d.outcome, Ok(navigation::Mode::GoToApproach), "{d:?}");
+    }
+}
