@@ -97,6 +97,11 @@ pub trait Topic:
         }
     }
 
+    /// Sets every byte to zero, as a publisher's loan starts.
+    fn clear(&mut self) {
+        self.as_mut_bytes().fill(0);
+    }
+
     /// The sample whose bytes are `bytes` (as [`Topic::bytes`] gave them), on the heap; `None`
     /// when their length is not the type's size. Not validated: call [`Topic::validate`].
     fn boxed_from_bytes(bytes: &[u8]) -> Option<Box<Self>> {

@@ -287,8 +287,13 @@ impl LaserNoise {
 #[serde(deny_unknown_fields)]
 pub struct StatusConfig {
     /// The door must give a hole when its predicted centre is nearer than this (default 3.0 m:
-    /// at 0.25 deg per beam a 0.9 m door is still ~70 beams wide there).
+    /// at 0.25 deg per beam a 0.9 m door is still ~70 beams wide there) ...
     pub check_distance_m: f64,
+    /// ... and not nearer than this (default 1.0 m). Closer, the robot is passing the door: the
+    /// laser, ahead of the base centre, reaches the door line and the opening stops being a
+    /// hole between two flanks, so misses there say nothing about a closed door: they
+    /// would stop a robot in the doorway as "door closed".
+    pub min_check_distance_m: f64,
     /// ... and within this bearing of the robot's heading (default 1.2 rad, well inside the
     /// laser's 135 deg half field of view), and the robot is in front of the door.
     pub check_bearing_rad: f64,
@@ -304,6 +309,7 @@ impl Default for StatusConfig {
     fn default() -> Self {
         StatusConfig {
             check_distance_m: 3.0,
+            min_check_distance_m: 1.0,
             check_bearing_rad: 1.2,
             misses_for_closed: 3,
             lost_position_sigma_m: 1.0,
@@ -314,6 +320,13 @@ impl Default for StatusConfig {
 impl StatusConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         positive("status.check_distance_m", self.check_distance_m)?;
+        if !(self.min_check_distance_m >= 0.0 && self.min_check_distance_m < self.check_distance_m)
+        {
+            return Err(ConfigError::OutOfRange {
+                field: "status.min_check_distance_m",
+                reason: "must be at least 0 and below check_distance_m",
+            });
+        }
         positive("status.check_bearing_rad", self.check_bearing_rad)?;
         if self.misses_for_closed == 0 {
             return Err(ConfigError::OutOfRange {
@@ -426,7 +439,7 @@ mod tests {
     #[test]
     fn config_rejects_unknown_fields_and_fills_defaults() {
         let c: RelocationConfig =
-            serde_json::from_str(r#"{"gate_probability": 0.95, "status": {"check_distance_m": 2.0, "check_bearing_rad": 1.0, "misses_for_closed": 5, "lost_position_sigma_m": 0.8}}"#)
+            serde_json::from_str(r#"{"gate_probability": 0.95, "status": {"check_distance_m": 2.0, "min_check_distance_m": 0.5, "check_bearing_rad": 1.0, "misses_for_closed": 5, "lost_position_sigma_m": 0.8}}"#)
                 .unwrap();
         assert_eq!(c.status.misses_for_closed, 5);
         assert_eq!(c.odometry, OdometryNoise::default());

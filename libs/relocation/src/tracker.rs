@@ -175,14 +175,15 @@ impl DoorTracker {
         }
     }
 
-    /// Whether the door should be clearly visible as a hole now: its predicted centre is within
-    /// `check_distance_m` and `check_bearing_rad`, and the robot is on the near side (the
-    /// normal, pointing away from the robot, points away from it).
+    /// Whether the door should be clearly visible as a hole now: its predicted centre is
+    /// between `min_check_distance_m` and `check_distance_m` away and within
+    /// `check_bearing_rad`, and the robot is on the near side (the normal, pointing away from
+    /// the robot, points away from it).
     pub fn door_checkable(&self) -> bool {
         let d = self.ekf.door();
         let p = d.position();
         let s = &self.cfg.status;
-        p.norm() <= s.check_distance_m
+        (s.min_check_distance_m..=s.check_distance_m).contains(&p.norm())
             && p.y.atan2(p.x).abs() <= s.check_bearing_rad
             && self.door_normal().dot(&p) > 0.0
     }
@@ -286,6 +287,7 @@ mod tests {
             Pose2::new(6.0, 0.0, 0.0),                         // too far
             Pose2::new(-1.5, 0.5, std::f64::consts::PI),       // behind
             Pose2::new(0.2, 2.0, std::f64::consts::FRAC_PI_2), // beside, > 1.2 rad
+            Pose2::new(0.5, 0.05, 0.0),                        // being passed, < 1 m
         ] {
             let mut t = tracker(door);
             for _ in 0..10 {

@@ -39,6 +39,12 @@ pub struct LaserDevice {
 }
 
 impl LaserDevice {
+    /// The sensor clock's start of a run: an arbitrary value, different per seed, as a real
+    /// sensor's is.
+    pub fn clock_offset_ms(seed: u64) -> u32 {
+        (seed.wrapping_mul(2_654_435_761) % u64::from(1u32 << 23)) as u32
+    }
+
     pub fn new(cfg: &LidarConfig, clock_offset_ms: u32) -> LaserDevice {
         let res = cfg.steps_per_rev;
         // Beam i is step i: AMIN is 0, and the front step is where the angle is zero.
@@ -314,6 +320,8 @@ pub struct BaseDevice {
 
 impl BaseDevice {
     pub const WATCHDOG_S: f64 = 2.0;
+    /// A fully charged 12 V lead-acid pack, as the simulated base reports it.
+    pub const BATTERY_V: f64 = 12.8;
     /// Pioneer 2/3 `Vel2Divisor`: VEL2 units are 20 mm/s.
     const VEL2_DIVISOR_MPS: f64 = 0.020;
 

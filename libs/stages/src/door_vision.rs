@@ -13,6 +13,7 @@
 use crate::config::{ConfigError, require};
 use crate::poses::pose;
 use geometry::camera::Rig;
+use geometry::{Matrix3, Pose2};
 use ipc_types::{DoorObservation, DoorSource, DoorState, Stage, TraceEvent, TrinocularFrame};
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
@@ -71,15 +72,13 @@ impl Detected<'_> {
             .stamp(Stage::DoorVision, TraceEvent::Received, self.received_ns);
         out.header.stamp_ns = self.frame.header.stamp_ns;
         match &self.detection.door {
-            Some(door) => {
-                out.door_in_robot = pose(&door.pose);
-                // Row-major, and symmetric to the last bit (validate() checks it).
-                let p = (door.covariance + door.covariance.transpose()) * 0.5;
-                out.covariance.copy_from_slice(p.transpose().as_slice());
-                out.width_m = door.width_m;
-                out.state = DoorState::Open as u8;
-                out.source = DoorSource::Vision as u8;
-            }
+            Some(door) => fill_door(
+                out,
+                &door.pose,
+                &door.covariance,
+                door.width_m,
+                DoorSource::Vision,
+            ),
             None => {
                 out.state = DoorState::Unknown as u8;
                 out.source = DoorSource::None as u8;
@@ -118,6 +117,37 @@ impl Detected<'_> {
             reasons.join(", ")
         )
     }
+}
+
+/// An open door in a `door/vision` sample: its pose in the robot frame, `P0`, width, source.
+fn fill_door(
+    out: &mut DoorObservation,
+    door_in_robot: &Pose2,
+    covariance: &Matrix3<f64>,
+    width_m: f64,
+    source: DoorSource,
+) {
+    out.door_in_robot = pose(door_in_robot);
+    // Row-major, and symmetric to the last bit (validate() checks it).
+    let p = (covariance + covariance.transpose()) * 0.5;
+    out.covariance.copy_from_slice(p.transpose().as_slice());
+    out.width_m = width_m;
+    out.state = DoorState::Open as u8;
+    out.source = source as u8;
+}
+
+/// Writes a door seen at `stamp_ns` by the simulator's vision error model (robot-sim's
+/// `--door-hint`, `robotctl experiment --vision model`) into a (zeroed) `door/vision` sample,
+/// `source = Model`: what door-relocation takes like a detection.
+pub fn fill_model_observation(
+    out: &mut DoorObservation,
+    stamp_ns: u64,
+    door_in_robot: &Pose2,
+    covariance: &Matrix3<f64>,
+    width_m: f64,
+) {
+    out.header.stamp_ns = stamp_ns;
+    fill_door(out, door_in_robot, covariance, width_m, DoorSource::Model);
 }
 
 fn reason_kind(r: &Rejection) -> &'static str {

@@ -144,6 +144,11 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
                 Ok(ObservationOutcome::Unconfirmed) => {
                     tracing::info!(door = ?o.door_in_robot, "door observation kept until the next one confirms it");
                 }
+                Ok(ObservationOutcome::Replaced) => {
+                    health.count("confirmations_rejected", 1);
+                    tracing::info!(door = ?o.door_in_robot,
+                        "door observation disagrees with the one before: it replaces it until the next one confirms it");
+                }
                 Ok(outcome) => {
                     tracing::info!(?outcome, door = ?o.door_in_robot, "door observation used");
                     if let Some(s) = relocator.saved() {

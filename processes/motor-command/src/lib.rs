@@ -100,8 +100,10 @@ struct Driver<'a> {
 pub const CONNECTED_EVENT: &str = "connected";
 /// ... the bytes of one read of the port, at the read's time ...
 pub const SERIAL_EVENT: &str = "serial";
-/// ... and a velocity decision ([`BaseControl::drive`]).
+/// ... a velocity decision ([`BaseControl::drive`]) ...
 pub const DRIVE_EVENT: &str = "drive";
+/// ... and, at start, the saved `odom` frame continued (its JSON).
+pub const RESTORE_EVENT: &str = "restore";
 
 /// The key of the saved [`Continuity`] in the process's [`StateStore`] ...
 pub const STATE_KEY: &str = "odometry.json";
@@ -142,6 +144,14 @@ pub fn run(
         STATE_FORMAT,
         "start a new odom frame",
     );
+    let continue_from = load_continuity(&saved);
+    if let (Some(tap), Some(c)) = (ctx.tap(), &continue_from) {
+        tap.event(
+            clock::now_ns(),
+            RESTORE_EVENT,
+            &serde_json::to_vec(c).unwrap_or_default(),
+        );
+    }
     let mut driver = Driver {
         ctx: &ctx,
         cfg: &cfg,
@@ -149,7 +159,7 @@ pub fn run(
         odometry: Publisher::new(&ctx).context("odometry publisher")?,
         applied: Publisher::new(&ctx).context("motor/applied publisher")?,
         health: Health::new(&ctx)?,
-        base: BaseControl::new(&cfg, load_continuity(&saved)),
+        base: BaseControl::new(&cfg, continue_from),
         continuity: JsonWriter::spawn(saved).context("the state writer thread")?,
     };
     for counter in [

@@ -29,7 +29,7 @@ use anyhow::{Context as _, Result, bail};
 use faults::{Device, LineNoise, Unplug, parse_rate};
 use geometry::Pose2;
 use grabber::Grabber;
-use ipc_types::{DoorObservation, DoorSource, DoorState, GrabbedFrame, GroundTruth, Stage};
+use ipc_types::{DoorObservation, GrabbedFrame, GroundTruth, Stage};
 use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
 use pty::VirtualPort;
 use runtime::{CommonArgs, Context, Health, Publisher, Shutdown, clock};
@@ -99,8 +99,6 @@ const TRUTH_PERIOD_S: f64 = 0.1;
 const HINT_PERIOD_S: f64 = 1.0;
 /// The grabber's random stream (exposure, sensor noise) among the run's auxiliary streams.
 const GRABBER_STREAM: u64 = 1;
-/// A fully charged 12 V lead-acid pack, as the base reports it.
-const BATTERY_V: f64 = 12.8;
 
 /// One serial device: its port (absent while unplugged) and the bytes it sends.
 struct Line {
@@ -160,7 +158,7 @@ pub fn run(args: &Args, shutdown: Shutdown) -> Result<Outcome> {
     };
     let mut health = Health::new(&ctx)?;
 
-    let mut laser = LaserDevice::new(&cfg.lidar, clock_offset(args.seed));
+    let mut laser = LaserDevice::new(&cfg.lidar, LaserDevice::clock_offset_ms(args.seed));
     let mut base = BaseDevice::new(&cfg.base).resetting_odometry(args.base_resets_odometry);
     let mut lines = [Device::Lidar, Device::Base].map(|device| Line {
         device,
@@ -208,7 +206,10 @@ pub fn run(args: &Args, shutdown: Shutdown) -> Result<Outcome> {
                     "device unplugged"
                 );
                 match u.device {
-                    Device::Lidar => laser = LaserDevice::new(&cfg.lidar, clock_offset(args.seed)),
+                    Device::Lidar => {
+                        laser =
+                            LaserDevice::new(&cfg.lidar, LaserDevice::clock_offset_ms(args.seed))
+                    }
                     Device::Base => base.disconnect(),
                 }
             } else if *out && now >= u.at_s + u.for_s {
@@ -241,7 +242,7 @@ pub fn run(args: &Args, shutdown: Shutdown) -> Result<Outcome> {
             let step = sim.step(PHYSICS_DT_S);
             if let Some(c) = step.collision {
                 // The base reports the stall before the run ends.
-                base.sip(&sim.odometry(), true, BATTERY_V);
+                base.sip(&sim.odometry(), true, BaseDevice::BATTERY_V);
                 lines[Device::Base as usize].send(base.take_output());
                 publish_truth(&mut truth, &sim, true)?;
                 return Ok(Outcome::Collision {
@@ -255,7 +256,7 @@ pub fn run(args: &Args, shutdown: Shutdown) -> Result<Outcome> {
             // Each SIP reports the odometry of its own time, as the base's 100 ms cycle does,
             // also when this loop catches up after the process was stalled.
             while sim.now() >= next_sip {
-                base.sip(&sim.odometry(), false, BATTERY_V);
+                base.sip(&sim.odometry(), false, BaseDevice::BATTERY_V);
                 next_sip += SIP_PERIOD_S;
             }
         }
@@ -319,11 +320,6 @@ pub fn run(args: &Args, shutdown: Shutdown) -> Result<Outcome> {
     Ok(outcome)
 }
 
-/// The device clock of a run: an arbitrary start, different per seed, as a sensor's is.
-fn clock_offset(seed: u64) -> u32 {
-    (seed.wrapping_mul(2_654_435_761) % u64::from(1u32 << 23)) as u32
-}
-
 fn publish_truth(truth: &mut Publisher<GroundTruth>, sim: &Sim, collision: bool) -> Result<()> {
     let odom = sim.odometry();
     let now = clock::now_ns();
@@ -349,13 +345,13 @@ fn publish_hint(hint: &mut Publisher<DoorObservation>, sim: &mut Sim) -> Result<
     let width = sim.door_truth().width;
     let now = clock::now_ns();
     hint.send(|d| {
-        d.header.stamp_ns = now;
-        d.door_in_robot = pose(&obs.door_in_robot);
-        d.covariance
-            .copy_from_slice(obs.covariance.transpose().as_slice());
-        d.width_m = width;
-        d.state = DoorState::Open as u8;
-        d.source = DoorSource::Model as u8;
+        stages::door_vision::fill_model_observation(
+            d,
+            now,
+            &obs.door_in_robot,
+            &obs.covariance,
+            width,
+        );
     })?;
     Ok(())
 }

@@ -4,7 +4,7 @@
 //! `cargo bench -p robotctl --bench trial`
 
 use nix::sys::resource::{UsageWho, getrusage};
-use robotctl::experiment::{TrialConfig, run_trial};
+use robotctl::experiment::{Robot, TrialConfig, run_trial};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -26,7 +26,14 @@ fn main() {
             std::process::exit(1);
         }
     };
-    let cfg = TrialConfig::default();
+    let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/config");
+    let cfg = match Robot::load(&config, None) {
+        Ok(robot) => TrialConfig::new(robot),
+        Err(e) => {
+            eprintln!("{e:#}");
+            std::process::exit(1);
+        }
+    };
     let mut cpu_ms = Vec::new();
     let mut ratio = Vec::new();
     for seed in 1..=40 {

@@ -3,8 +3,14 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use robotctl::experiment::{TrialConfig, run_trial, summarize};
+use robotctl::experiment::{Robot, TrialConfig, run_trial, summarize};
 use std::path::Path;
+
+/// The robot of `deploy/config`, as the processes run it.
+fn shipped() -> TrialConfig {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/config");
+    TrialConfig::new(Robot::load(&dir, None).unwrap())
+}
 
 fn world(name: &str) -> sim::World {
     let p = Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -17,7 +23,7 @@ fn world(name: &str) -> sim::World {
 #[test]
 fn same_seed_same_trajectory_bit_for_bit() {
     let w = world("paper-room.toml");
-    let cfg = TrialConfig::default();
+    let cfg = shipped();
     let a = run_trial(&w, 11, &cfg).unwrap();
     let b = run_trial(&w, 11, &cfg).unwrap();
     assert!(!a.trajectory.is_empty());
@@ -41,13 +47,13 @@ fn short_monte_carlo_on_paper_room() {
     let w = world("paper-room.toml");
     let baseline = TrialConfig {
         relocation_enabled: false,
-        ..TrialConfig::default()
+        ..shipped()
     };
     // Both halves in parallel: the debug build is slow and the machine has two cores.
     let (with, without) = std::thread::scope(|s| {
         let with = s.spawn(|| {
             (1..=20)
-                .map(|seed| run_trial(&w, seed, &TrialConfig::default()).unwrap())
+                .map(|seed| run_trial(&w, seed, &shipped()).unwrap())
                 .collect::<Vec<_>>()
         });
         let without: Vec<_> = (1..=20)
@@ -64,4 +70,73 @@ fn short_monte_carlo_on_paper_room() {
     );
     assert!(a.relocations_per_run >= 5.0 && b.relocations_per_run == 0.0);
     assert!(a.median_door_error_m < 0.05, "{a:?}");
+}
+
+/// Vision runs only while door-relocation can use it. A trial that renders and detects every
+/// camera frame gives the same record and trajectory, bit for bit, as one that skips the frames
+/// taken while the door is tracked: door-relocation ignores those, and each frame's noise has
+/// its own place in the run's stream.
+#[test]
+fn skipping_vision_while_the_door_is_tracked_changes_nothing() {
+    let w = world("paper-room.toml");
+    let skip = run_trial(&w, 3, &shipped()).unwrap();
+    let every = run_trial(
+        &w,
+        3,
+        &TrialConfig {
+            every_frame: true,
+            ..shipped()
+        },
+    )
+    .unwrap();
+    assert!(skip.success && skip.vision_fixes >= 1, "{skip:?}");
+    assert!(
+        every.vision_frames >= skip.vision_frames + 20,
+        "{} frames with every frame, {} skipping",
+        every.vision_frames,
+        skip.vision_frames
+    );
+    let record = |r: &robotctl::experiment::TrialRecord| {
+        let mut v = serde_json::to_value(r).unwrap();
+        v["vision_frames"] = 0.into();
+        v
+    };
+    assert_eq!(record(&skip), record(&every));
+    assert_eq!(skip.trajectory, every.trajectory);
+}
+
+/// `robotctl experiment --json` writes the same bytes on one thread and on two: every trial
+/// is deterministic on its own, and the records keep world and seed order.
+#[test]
+fn the_experiment_json_does_not_depend_on_the_threads() {
+    let dir = tempfile::tempdir().unwrap();
+    let deploy = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy");
+    let run = |threads: &str| {
+        let out = dir.path().join(format!("t{threads}.jsonl"));
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_robotctl"))
+            .arg("experiment")
+            .arg("--world")
+            .arg(deploy.join("worlds/paper-room.toml"))
+            .arg("--world")
+            .arg(deploy.join("worlds/near-side-door-0.8.toml"))
+            .args(["--seeds", "2", "--threads", threads, "--config-dir"])
+            .arg(deploy.join("config"))
+            .arg("--json")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        std::fs::read(&out).unwrap()
+    };
+    let (one, two) = (run("1"), run("2"));
+    assert_eq!(String::from_utf8_lossy(&one).lines().count(), 4);
+    assert!(one == two, "the JSON differs between 1 and 2 threads");
+}
+
+/// A config folder without the processes' files is refused, naming the file.
+#[test]
+fn a_missing_config_file_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let e = Robot::load(dir.path(), None).unwrap_err().to_string();
+    assert!(e.contains("lidar-stream.toml"), "{e}");
 }

@@ -26,7 +26,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use geometry::chi2::{Confidence, nees_bounds};
-use robotctl::experiment::{TrialConfig, TrialRecord, run_trial};
+use robotctl::experiment::{Robot, TrialConfig, TrialRecord, run_trial};
 use std::path::Path;
 
 fn world(name: &str) -> sim::World {
@@ -36,9 +36,15 @@ fn world(name: &str) -> sim::World {
     sim::World::load(&p).unwrap()
 }
 
+/// The robot of `deploy/config`, as the processes run it.
+fn shipped() -> TrialConfig {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/config");
+    TrialConfig::new(Robot::load(&dir, None).unwrap())
+}
+
 /// Seeds `1..=n` on two threads (odd and even seeds), in seed order.
 fn trials(w: &sim::World, n: u64) -> Vec<TrialRecord> {
-    trials_with(w, n, &TrialConfig::default())
+    trials_with(w, n, &shipped())
 }
 
 fn trials_with(w: &sim::World, n: u64, cfg: &TrialConfig) -> Vec<TrialRecord> {
@@ -121,7 +127,7 @@ fn door_ekf_is_consistent_on_paper_room_200_runs() {
     let with = trials(&w, 200);
     let baseline = TrialConfig {
         relocation_enabled: false,
-        ..TrialConfig::default()
+        ..shipped()
     };
     let without = trials_with(&w, 200, &baseline);
     let ok = |r: &[TrialRecord]| r.iter().filter(|t| t.success).count();

@@ -5,15 +5,21 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use robotctl::experiment::{TrialConfig, run_trial, summarize, world_files};
+use robotctl::experiment::{Robot, TrialConfig, run_trial, summarize, world_files};
 use std::path::{Path, PathBuf};
+
+/// The robot of `deploy/config`, as the processes run it.
+fn shipped() -> TrialConfig {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/config");
+    TrialConfig::new(Robot::load(&dir, None).unwrap())
+}
 
 fn worlds_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/worlds")
 }
 
 /// The folder expands to every world file, sorted; each parses, its target door is 0.8-1.0 m
-/// wide and its start sees it (the trial initialises the door estimate from vision there).
+/// wide, and a trial starts in it.
 #[test]
 fn every_world_file_parses_and_starts() {
     let files = world_files(&[worlds_dir()]).unwrap();
@@ -41,16 +47,18 @@ fn every_world_file_parses_and_starts() {
             "{}: the first line must say what the world tests",
             path.display()
         );
-        // A one-second trial: the door is in view from the start.
         let cfg = TrialConfig {
             time_limit_s: 1.0,
-            ..TrialConfig::default()
+            ..shipped()
         };
         run_trial(&w, 1, &cfg).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     }
 }
 
-/// Two seeds on every world, with relocation: at least 90% success, no collision.
+/// Two seeds on every world, with relocation: at least 90% success, no collision. With the
+/// simulator's vision error model: from the start pose of most of these worlds the cameras do
+/// not see the door whole (occluded, too far or at the edge of the view), and a robot that
+/// does not yet search for it waits there.
 #[test]
 fn short_monte_carlo_over_the_benchmark_worlds() {
     let worlds: Vec<_> = world_files(&[worlds_dir()])
@@ -58,7 +66,10 @@ fn short_monte_carlo_over_the_benchmark_worlds() {
         .iter()
         .map(|p| sim::World::load(p).unwrap())
         .collect();
-    let cfg = TrialConfig::default();
+    let cfg = TrialConfig {
+        vision: robotctl::experiment::VisionSource::Model,
+        ..shipped()
+    };
     // Two threads: the debug build is slow and the machine has two cores.
     let (even, odd): (Vec<_>, Vec<_>) = worlds.iter().enumerate().partition(|(i, _)| i % 2 == 0);
     let run = |set: Vec<(usize, &sim::World)>| {

@@ -122,7 +122,7 @@ pub struct Pipeline {
     pub collision: bool,
     pub passed_door: Option<Instant>,
     // Removed last, after the processes are gone.
-    _run_dir: tempfile::TempDir,
+    pub run_dir: tempfile::TempDir,
     pub state_dir: tempfile::TempDir,
     _work: tempfile::TempDir,
 }
@@ -132,6 +132,21 @@ impl Pipeline {
     /// its own run dir and `ROBOT_STATE_DIR`. The observer subscribes first, so it sees the first
     /// heartbeats.
     pub fn start(tag: &str) -> Pipeline {
+        Self::start_with(tag, false)
+    }
+
+    /// [`Self::start`], every process tapping what it steps on and publishes into
+    /// [`Self::tap_dir`] (`runtime::tap`).
+    pub fn start_tapped(tag: &str) -> Pipeline {
+        Self::start_with(tag, true)
+    }
+
+    /// The folder of the taps: `tap/` in the run folder.
+    pub fn tap_dir(&self) -> PathBuf {
+        self.run_dir.path().join("tap")
+    }
+
+    fn start_with(tag: &str, tapped: bool) -> Pipeline {
         let bin_dir = bin_dir();
         let ns = unique_ns(tag);
         let run_dir = tempfile::tempdir().expect("run dir");
@@ -157,7 +172,13 @@ impl Pipeline {
             .open(&log)
             .expect("log file");
         let err = out.try_clone().expect("log file");
-        let child = Command::new(bin_dir.join("supervisor"))
+        let mut command = Command::new(bin_dir.join("supervisor"));
+        if tapped {
+            command.env(runtime::tap::TAP_DIR_ENV, run_dir.path().join("tap"));
+        } else {
+            command.env_remove(runtime::tap::TAP_DIR_ENV);
+        }
+        let child = command
             .arg("--manifest")
             .arg(deploy_dir().join("sim.toml"))
             .args(["--namespace", &ns, "--run-dir"])
@@ -191,7 +212,7 @@ impl Pipeline {
             pids: BTreeMap::new(),
             collision: false,
             passed_door: None,
-            _run_dir: run_dir,
+            run_dir,
             state_dir,
             _work: work,
         }
@@ -348,7 +369,7 @@ impl Pipeline {
 
     /// SIGTERM to the supervisor, SIGKILL after `grace`; then SIGKILL to any process of the run
     /// still alive (identified by pid and by its executable being one of ours).
-    fn stop(&mut self, grace: Duration) {
+    pub fn stop(&mut self, grace: Duration) {
         self.obs = None;
         if self.child.try_wait().ok().flatten().is_none() {
             let _ = kill(Pid::from_raw(self.child.id() as i32), Signal::SIGTERM);

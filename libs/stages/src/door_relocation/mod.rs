@@ -86,6 +86,9 @@ pub enum ObservationOutcome {
     /// Kept as the candidate until the next observations agree with it
     /// (`confirm_observations`).
     Unconfirmed,
+    /// It disagreed with the candidate, which it replaces: a confirmation rejected (another
+    /// opening seen, or the same one too far off).
+    Replaced,
     /// Not used, with the reason.
     Ignored(&'static str),
 }
@@ -323,7 +326,7 @@ impl Relocator {
             // Observed before any odometry: taken as seen from this first pose.
             if stamp_ns.saturating_sub(pending.stamp_ns)
                 <= self.cfg.max_observation_age_ms * 1_000_000
-                && self.confirmed(&pending, new)
+                && self.confirmed(&pending, new).is_ok()
             {
                 self.start(&pending, new, stamp_ns)?;
             }
@@ -345,8 +348,9 @@ impl Relocator {
     /// Whether `o`, seen from the odometry pose `at`, completes `confirm_observations`
     /// consecutive observations of one door: each agrees with the previous one when their doors
     /// in the odom frame pass the EKF's gate on the sum of their covariances (the odometry
-    /// between them, a second or two, is neglected). Otherwise `o` becomes the candidate.
-    fn confirmed(&mut self, o: &Observation, at: Pose2) -> bool {
+    /// between them, a second or two, is neglected). Otherwise `o` becomes the candidate
+    /// (returned: `Unconfirmed`, or `Replaced` when it disagreed with the one before).
+    fn confirmed(&mut self, o: &Observation, at: Pose2) -> Result<(), ObservationOutcome> {
         let j = at.j2_compose();
         let door_in_odom = at.compose(&o.door_in_robot);
         let covariance = j * o.covariance * j.transpose();
@@ -365,16 +369,21 @@ impl Relocator {
             Some(c) if agrees => c.agreeing + 1,
             _ => 1,
         };
+        let replaced = self.candidate.is_some() && !agrees;
         if agreeing >= self.cfg.confirm_observations {
             self.candidate = None;
-            return true;
+            return Ok(());
         }
         self.candidate = Some(Candidate {
             door_in_odom,
             covariance,
             agreeing,
         });
-        false
+        Err(if replaced {
+            ObservationOutcome::Replaced
+        } else {
+            ObservationOutcome::Unconfirmed
+        })
     }
 
     fn start(&mut self, o: &Observation, at: Pose2, stamp_ns: u64) -> Result<(), EkfError> {
@@ -426,8 +435,8 @@ impl Relocator {
             .odometry
             .at(o.stamp_ns, max_age_ns)
             .map_or(newest, |(p, _)| p);
-        if !self.confirmed(o, at) {
-            return Ok(ObservationOutcome::Unconfirmed);
+        if let Err(outcome) = self.confirmed(o, at) {
+            return Ok(outcome);
         }
         self.start(o, at, o.stamp_ns)?;
         if let Some(t) = &mut self.tracker {
@@ -586,7 +595,7 @@ mod tests {
         let side = observation(1000, Pose2::new(2.0, 2.5, 1.5));
         assert_eq!(r.observe(&side).unwrap(), ObservationOutcome::Unconfirmed);
         let exit = observation(2000, Pose2::new(3.0, 0.0, 0.0));
-        assert_eq!(r.observe(&exit).unwrap(), ObservationOutcome::Unconfirmed);
+        assert_eq!(r.observe(&exit).unwrap(), ObservationOutcome::Replaced);
         assert!(r.tracker().is_none());
         // The same door again, 0.02 m off (within the gate): the tracker starts from it.
         let again = observation(2500, Pose2::new(2.52, 0.01, 0.01));

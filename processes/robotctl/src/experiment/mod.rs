@@ -1,17 +1,20 @@
 //! `robotctl experiment`: the paper's experiment as a Monte-Carlo harness (DESIGN.md section 8).
 //!
-//! The whole closed loop runs in this process on simulated time ([`trial::run_trial`]), so it is
-//! deterministic per seed and about a thousand times faster than real time. It prints a summary
-//! table, and optionally one JSON record per trial and the paper's Fig. 6 as SVG.
+//! The whole closed loop runs in this process on simulated time ([`trial::run_trial`]): the
+//! stage step types of the processes, with the processes' configs (`--config-dir`, the rig of
+//! `--cameras`), vision in the loop. It is deterministic per seed, whatever the number of
+//! threads the trials run on (`--threads`; results are kept in world and seed order). It prints
+//! a summary table, and optionally one JSON record per trial and the paper's Fig. 6 as SVG.
 
 mod plot;
 pub mod trial;
 
 use anyhow::{Context as _, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
 use std::io::Write;
 use std::path::PathBuf;
-pub use trial::{TrialConfig, TrialRecord, run_trial};
+pub use trial::{Robot, TrialConfig, TrialRecord, VisionSource, run_trial};
 
 #[derive(Debug, clap::Args)]
 pub struct ExperimentArgs {
@@ -27,6 +30,25 @@ pub struct ExperimentArgs {
     /// Never update the door estimate from the laser: the paper's baseline.
     #[arg(long)]
     pub no_relocation: bool,
+    /// The processes' config files (lidar-stream.toml, motor-command.toml, camera-capture.toml,
+    /// door-vision.toml, scan-correction.toml, door-relocation.toml, navigator.toml): the
+    /// robot the trials run.
+    #[arg(long, value_name = "DIR", default_value = "deploy/config")]
+    pub config_dir: PathBuf,
+    /// The camera rig; `cameras.toml` in the config folder without it.
+    #[arg(long, value_name = "FILE")]
+    pub cameras: Option<PathBuf>,
+    /// Where door fixes come from: rendered frames through door-vision's detector, or the
+    /// simulator's vision error model (no images; for comparison only).
+    #[arg(long, value_enum, default_value_t = VisionSource::Detector)]
+    pub vision: VisionSource,
+    /// Run vision on every camera frame, also while door-relocation ignores it (by default it
+    /// runs only while it can change what the robot does; this checks that claim).
+    #[arg(long)]
+    pub vision_every_frame: bool,
+    /// Threads the trials run on (default: every core).
+    #[arg(long, value_name = "N")]
+    pub threads: Option<usize>,
     /// Give up on a trial after this many simulated seconds.
     #[arg(long, default_value_t = 120.0, value_name = "SECONDS", value_parser = crate::seconds)]
     pub time_limit: f64,
@@ -51,6 +73,11 @@ pub struct Summary {
     pub relocations_per_run: f64,
     pub median_door_error_m: f64,
     pub mean_nees: f64,
+    /// Over the trials with a fix.
+    pub mean_time_to_first_fix_s: f64,
+    pub vision_fixes_per_run: f64,
+    pub false_door_fixes: u32,
+    pub confirmations_rejected: u32,
 }
 
 pub fn summarize(records: &[TrialRecord]) -> Summary {
@@ -77,6 +104,17 @@ pub fn summarize(records: &[TrialRecord]) -> Summary {
         relocations_per_run: mean(&|r| f64::from(r.relocations)),
         median_door_error_m: errors.get(errors.len() / 2).copied().unwrap_or(f64::NAN),
         mean_nees: finite_nees.iter().sum::<f64>() / finite_nees.len().max(1) as f64,
+        mean_time_to_first_fix_s: {
+            let fixes: Vec<f64> = records
+                .iter()
+                .map(|r| r.time_to_first_fix_s)
+                .filter(|t| t.is_finite())
+                .collect();
+            fixes.iter().sum::<f64>() / fixes.len().max(1) as f64
+        },
+        vision_fixes_per_run: mean(&|r| f64::from(r.vision_fixes)),
+        false_door_fixes: records.iter().map(|r| r.false_door_fixes).sum(),
+        confirmations_rejected: records.iter().map(|r| r.confirmations_rejected).sum(),
     }
 }
 
@@ -113,10 +151,16 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     if args.seeds == 0 {
         bail!("--seeds must be at least 1");
     }
+    if args.threads == Some(0) {
+        bail!("--threads must be at least 1");
+    }
+    let robot = Robot::load(&args.config_dir, args.cameras.as_deref())?;
     let cfg = TrialConfig {
         time_limit_s: args.time_limit,
         relocation_enabled: !args.no_relocation,
-        ..TrialConfig::default()
+        vision: args.vision,
+        every_frame: args.vision_every_frame,
+        ..TrialConfig::new(robot)
     };
     let mut json = match &args.json {
         Some(p) => Some(std::io::BufWriter::new(
@@ -124,15 +168,51 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         )),
         None => None,
     };
-    let worlds = world_files(&args.world)?;
-    let total = args.seeds * worlds.len() as u64;
-    let bar = ProgressBar::new(total).with_style(
+    let files = world_files(&args.world)?;
+    let worlds = files
+        .iter()
+        .map(|path| sim::World::load(path).map_err(|e| anyhow::anyhow!("{e}")))
+        .collect::<Result<Vec<_>>>()?;
+    let seeds = args.first_seed..args.first_seed + args.seeds;
+    let jobs: Vec<(usize, u64)> = (0..worlds.len())
+        .flat_map(|w| seeds.clone().map(move |seed| (w, seed)))
+        .collect();
+    let bar = ProgressBar::new(jobs.len() as u64).with_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} trials, {eta} left")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    let mut all = Vec::new();
+    let threads = args.threads.unwrap_or_else(|| {
+        std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+    });
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .context("starting the trial threads")?;
+    // Each trial is deterministic on its own; collecting keeps world and seed order.
+    let results: Vec<Result<TrialRecord>> = pool.install(|| {
+        jobs.par_iter()
+            .map(|&(w, seed)| {
+                let record = run_trial(&worlds[w], seed, &cfg)
+                    .with_context(|| format!("{} seed {seed}", files[w].display()));
+                bar.inc(1);
+                record
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    let mut by_world: Vec<Vec<TrialRecord>> = vec![Vec::new(); worlds.len()];
+    for (&(w, _), record) in jobs.iter().zip(results) {
+        let record = record?;
+        if let Some(out) = &mut json {
+            let mut value = serde_json::to_value(&record)?;
+            value["world"] = serde_json::json!(worlds[w].name());
+            serde_json::to_writer(&mut *out, &value)?;
+            writeln!(out)?;
+        }
+        by_world[w].push(record);
+    }
     println!(
-        "{:<24} {:>6} {:>8} {:>6} {:>6} {:>8} {:>7} {:>7} {:>9} {:>6}",
+        "{:<24} {:>6} {:>8} {:>6} {:>6} {:>8} {:>7} {:>7} {:>9} {:>6} {:>6} {:>6}",
         "world",
         "trials",
         "success",
@@ -142,34 +222,22 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         "planar",
         "reloc",
         "door_err",
-        "NEES"
+        "NEES",
+        "fix_s",
+        "false"
     );
-    let mut rows = Vec::new();
-    for path in &worlds {
-        let world = sim::World::load(path).map_err(|e| anyhow::anyhow!("{e}"))?;
-        let mut records = Vec::new();
-        for seed in args.first_seed..args.first_seed + args.seeds {
-            let record = run_trial(&world, seed, &cfg)
-                .with_context(|| format!("{} seed {seed}", path.display()))?;
-            if let Some(out) = &mut json {
-                let mut value = serde_json::to_value(&record)?;
-                value["world"] = serde_json::json!(world.name());
-                serde_json::to_writer(&mut *out, &value)?;
-                writeln!(out)?;
-            }
-            records.push(record);
-            bar.inc(1);
-        }
-        rows.push((world.name().to_owned(), summarize(&records)));
-        all.extend(records);
-    }
-    bar.finish_and_clear();
+    let mut rows: Vec<(String, Summary)> = worlds
+        .iter()
+        .zip(&by_world)
+        .map(|(w, r)| (w.name().to_owned(), summarize(r)))
+        .collect();
     if worlds.len() > 1 {
+        let all: Vec<TrialRecord> = by_world.concat();
         rows.push((format!("all ({} worlds)", worlds.len()), summarize(&all)));
     }
     for (name, s) in &rows {
         println!(
-            "{:<24} {:>6} {:>7.1}% {:>6} {:>6} {:>8.1} {:>7.1} {:>7.1} {:>8.3}m {:>6.2}",
+            "{:<24} {:>6} {:>7.1}% {:>6} {:>6} {:>8.1} {:>7.1} {:>7.1} {:>8.3}m {:>6.2} {:>6.1} {:>6}",
             name,
             s.trials,
             100.0 * s.success as f64 / s.trials.max(1) as f64,
@@ -179,24 +247,31 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
             s.planar_scans_per_run,
             s.relocations_per_run,
             s.median_door_error_m,
-            s.mean_nees
+            s.mean_nees,
+            s.mean_time_to_first_fix_s,
+            s.false_door_fixes
         );
     }
     println!(
-        "relocation {}; door_err is the median estimated-vs-true door position as the robot crosses the door line",
+        "relocation {}, vision {}; door_err is the median estimated-vs-true door position as the robot \
+         crosses the door line, fix_s the mean time to the first door fix, false the fixes on a door \
+         that is not the exit",
         if cfg.relocation_enabled {
             "on"
         } else {
             "off (baseline)"
+        },
+        match cfg.vision {
+            VisionSource::Detector => "detector (rendered frames)",
+            VisionSource::Model => "error model",
         }
     );
     if let Some(out) = &mut json {
         out.flush()?;
     }
     if let Some(svg) = &args.plot {
-        let world = sim::World::load(&worlds[0]).map_err(|e| anyhow::anyhow!("{e}"))?;
         let with = run_trial(
-            &world,
+            &worlds[0],
             args.first_seed,
             &TrialConfig {
                 relocation_enabled: true,
@@ -204,14 +279,14 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
             },
         )?;
         let without = run_trial(
-            &world,
+            &worlds[0],
             args.first_seed,
             &TrialConfig {
                 relocation_enabled: false,
                 ..cfg
             },
         )?;
-        plot::draw(svg, &world, &with, Some(&without))?;
+        plot::draw(svg, &worlds[0], &with, Some(&without))?;
         println!("figure written to {}", svg.display());
     }
     Ok(())

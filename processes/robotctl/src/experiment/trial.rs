@@ -1,38 +1,178 @@
-//! One closed-loop trial on simulated time: the world and its drifting base (`sim`), the laser
-//! with per-beam timing, motion correction and 10-scan integration (`laser`), the door EKF with
-//! its hole gating (`relocation`) and the potential-field navigator (`navigation`): the same
-//! libraries and the same order of operations as the pipeline processes, without IPC.
+//! One closed-loop trial on simulated time: the robot of the pipeline, not a model of it.
+//!
+//! The simulated world (`sim`) is driven the way robot-sim drives it, in 10 ms physics steps,
+//! and its devices speak their protocols: the laser's SCIP 2.0 bytes, the base's P2OS status
+//! packets, the grabber's RGB frames. From those bytes on, every sample is built by the stage
+//! step types the processes run (`stages`), with the shipped configs, in the pipeline's order
+//! and at its rates, on simulated time and without IPC:
+//!
+//! - each status packet (10 Hz) -> motor-command's [`BaseControl`] -> `odometry` -> scan-correction
+//!   (history), door-relocation (-> `door/estimate` -> the navigator) and the navigator;
+//! - each scan, once its last beam is measured (10 Hz, per-beam timing) -> lidar-stream's
+//!   [`ScanStream`] -> `lidar/scan` -> scan-correction -> `scan/sectors` (and every 10th
+//!   `scan/planar` -> door-relocation) -> the navigator -> `motor/command` -> motor-command's
+//!   deadman and wire velocities -> the simulated base, which drives from its next physics step;
+//!   no scan within the navigator's deadline -> its stop;
+//! - each camera tick (camera-capture's `rate_hz`) -> the three cameras rendered from the true
+//!   pose -> `sim/frame_grabber` -> camera-capture's [`Capture`] -> `camera/trinocular` ->
+//!   door-vision's detector -> `door/vision` -> door-relocation.
+//!
+//! Vision runs only while door-relocation can use what it sees
+//! ([`Relocator::wants_observations`]: no door yet, or the door lost): its output changes
+//! nothing otherwise, which `tests/tests/one_robot.rs` checks on a live run and
+//! `tests/experiment.rs` here. Each frame's noise is drawn from its own position in the run's
+//! stream ([`frame_rng`]), so skipping a frame changes no other. `--vision model` replaces
+//! rendering and detection by the simulator's vision error model (as robot-sim's
+//! `--door-hint`), for comparison; the record says which was used.
+//!
+//! What is idealised: every stage reacts at the instant its input is complete (the pipeline
+//! takes well under a millisecond per stage, door-vision about 10 ms), and a frame is exposed at
+//! the camera tick itself (robot-sim's grabber exposes at 2 Hz and camera-capture takes the
+//! newest at its tick).
 
+use anyhow::Result;
 use geometry::Pose2;
-use laser::{HoleDetector, LaserConfig, ScanCorrector, ScanGeometry, ScanIntegrator, Twist};
-use nalgebra::Vector2;
-use navigation::{Mode, NavConfig, NavInputs, Navigator, Target};
-use relocation::{DoorMeasurement, DoorStatus, DoorTracker, Flank, RelocationConfig};
-use sim::{Sim, SimConfig, World};
+use geometry::camera::Rig;
+use ipc_types::{
+    DoorEstimate, DoorObservation, DoorStatus, GrabbedFrame, IMAGE_HEIGHT, IMAGE_PIXELS,
+    IMAGE_WIDTH, LidarScan, MotorCommand, Odometry, PlanarScan, SectorScan, Stage, Topic,
+    TraceEvent, TrinocularFrame, interleave_channels,
+};
+use protocols::p2os::{self, HostDecoder, ServerPacket};
+use rand_chacha::ChaCha8Rng;
+use runtime::Deadline;
+use sim::{BaseDevice, LaserDevice, Renderer, Sim, SimConfig, World};
+use stages::camera_capture::{Capture, Ticker};
+use stages::door_relocation::{ObservationOutcome, Relocator};
+use stages::door_vision::DoorVision;
+use stages::lidar_stream::clock::DeviceClock;
+use stages::lidar_stream::{Frame, ScanGeometry, ScanStream};
+use stages::motor_command::{BaseControl, velocity_commands};
+use stages::navigator::{OnSectors, Pilot};
+use stages::poses::pose2;
+use stages::scan_correction::Correction;
+use std::path::Path;
+
+/// robot-sim's physics step.
+const PHYSICS_DT_NS: u64 = 10_000_000;
+/// The base's status packet period.
+const SIP_PERIOD_NS: u64 = 100_000_000;
+/// The grabber's random stream among the run's auxiliary streams (robot-sim's too).
+const GRABBER_STREAM: u64 = 1;
+/// Room for one frame's draws in the grabber's stream (a frame takes about 2 million words).
+const WORDS_PER_FRAME: u128 = 1 << 32;
+/// A fix farther than this from the target door's centre is of another door
+/// ([`crate::vision_eval::MATCH_RADIUS_M`]: the same rule as the detector's evaluation).
+const SAME_DOOR_M: f64 = crate::vision_eval::MATCH_RADIUS_M;
+
+/// Where the first door estimate and every re-acquisition come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum VisionSource {
+    /// Rendered frames through door-vision's detector: the robot.
+    #[default]
+    Detector,
+    /// The simulator's vision error model (depth 10 cm, lateral 4 cm, 3 deg), no images.
+    Model,
+}
+
+/// The robot: every stage's config and the camera rig, as the processes read them.
+#[derive(Debug, Clone)]
+pub struct Robot {
+    pub lidar: stages::lidar_stream::Config,
+    pub motor: stages::motor_command::Config,
+    pub camera: stages::camera_capture::Config,
+    pub vision: stages::door_vision::Config,
+    pub scan: stages::scan_correction::Config,
+    pub relocation: stages::door_relocation::Config,
+    pub navigator: stages::navigator::Config,
+    pub rig: Rig,
+}
+
+impl Robot {
+    /// The stages' configs from `dir` (`deploy/config`: `lidar-stream.toml`,
+    /// `motor-command.toml`, ...), each checked as its process checks it, and the rig of
+    /// `cameras` (`dir/cameras.toml` when not given).
+    pub fn load(dir: &Path, cameras: Option<&Path>) -> Result<Robot> {
+        fn file<T, V, E>(
+            dir: &Path,
+            name: &str,
+            validate: impl FnOnce(T) -> Result<V, E>,
+        ) -> Result<V>
+        where
+            T: serde::de::DeserializeOwned + Default,
+            E: std::fmt::Display,
+        {
+            let path = dir.join(name);
+            if !path.is_file() {
+                anyhow::bail!(
+                    "{}: no such config file (--config-dir names the folder of the processes' configs, deploy/config)",
+                    path.display()
+                );
+            }
+            Ok(runtime::config::load_validated(Some(&path), validate)?)
+        }
+        let cameras = cameras.map_or_else(|| dir.join("cameras.toml"), Path::to_owned);
+        Ok(Robot {
+            lidar: file(
+                dir,
+                "lidar-stream.toml",
+                stages::lidar_stream::Config::validate,
+            )?,
+            motor: file(
+                dir,
+                "motor-command.toml",
+                stages::motor_command::Config::validate,
+            )?,
+            camera: file(
+                dir,
+                "camera-capture.toml",
+                stages::camera_capture::Config::validate,
+            )?,
+            vision: file(
+                dir,
+                "door-vision.toml",
+                stages::door_vision::Config::validate,
+            )?,
+            scan: file(
+                dir,
+                "scan-correction.toml",
+                stages::scan_correction::Config::validate,
+            )?,
+            relocation: file(
+                dir,
+                "door-relocation.toml",
+                stages::door_relocation::Config::validate,
+            )?,
+            navigator: file(dir, "navigator.toml", stages::navigator::Config::validate)?,
+            rig: runtime::config::load_rig(Some(&cameras))?,
+        })
+    }
+}
 
 /// Everything a trial needs besides the world and the seed.
 #[derive(Debug, Clone)]
 pub struct TrialConfig {
-    pub laser: LaserConfig,
-    pub relocation: RelocationConfig,
-    pub nav: NavConfig,
-    /// Planar scans (relocation updates) every this many scans: 10, one per second as in the paper.
-    pub planar_every: u32,
+    pub robot: Robot,
     /// Give up after this much simulated time.
     pub time_limit_s: f64,
-    /// Update the door estimate from laser holes; `false` is the paper's baseline.
+    /// Update the door estimate from laser holes; `false` is the paper's baseline (it sets
+    /// door-relocation's `no_relocation`).
     pub relocation_enabled: bool,
+    pub vision: VisionSource,
+    /// Run vision on every camera tick, also while door-relocation ignores it (to check that
+    /// skipping those frames changes nothing).
+    pub every_frame: bool,
 }
 
-impl Default for TrialConfig {
-    fn default() -> Self {
+impl TrialConfig {
+    pub fn new(robot: Robot) -> TrialConfig {
         TrialConfig {
-            laser: LaserConfig::default(),
-            relocation: RelocationConfig::default(),
-            nav: NavConfig::default(),
-            planar_every: 10,
+            robot,
             time_limit_s: 120.0,
             relocation_enabled: true,
+            vision: VisionSource::Detector,
+            every_frame: false,
         }
     }
 }
@@ -53,6 +193,8 @@ pub struct EstimateSample {
 pub struct TrialRecord {
     pub seed: u64,
     pub relocation: bool,
+    /// Where the door fixes came from.
+    pub vision: VisionSource,
     pub success: bool,
     pub collision: bool,
     pub stuck: bool,
@@ -70,14 +212,25 @@ pub struct TrialRecord {
     pub max_position_sigma_m: f64,
     /// Planar scans at which the estimate was lost (too uncertain to drive to).
     pub lost_scans: u32,
+    /// When door-relocation first started its tracker from vision (NaN: never).
+    pub time_to_first_fix_s: f64,
+    /// Tracker starts from vision: the first fix and every re-acquisition.
+    pub vision_fixes: u32,
+    /// Of them, fixes on a door that is not the target (farther than 0.2 m from its centre).
+    pub false_door_fixes: u32,
+    /// Observations that disagreed with the candidate before them (door-relocation's
+    /// confirmation rule rejected the pair).
+    pub confirmations_rejected: u32,
+    /// Camera frames rendered and run through the detector (or model observations drawn).
+    pub vision_frames: u32,
     pub final_mode: String,
     #[serde(skip)]
     pub trajectory: Vec<[f64; 2]>,
     #[serde(skip)]
     pub estimates: Vec<EstimateSample>,
-    /// NEES of the door estimate after every scan step (10 Hz; step `k` ends at
-    /// `(k + 1) * scan_period`), NaN where the covariance is singular. Kept per step so that
-    /// a Monte-Carlo can average over runs at each time step before averaging over time.
+    /// NEES of the door estimate at every odometry sample (10 Hz) while there is one, NaN where
+    /// the covariance is singular. Kept per step so that a Monte-Carlo can average over runs at
+    /// each time step before averaging over time.
     #[serde(skip)]
     pub nees: Vec<f64>,
 }
@@ -87,214 +240,523 @@ pub struct TrialRecord {
 pub enum TrialError {
     #[error("world: {0}")]
     World(#[from] sim::WorldError),
-    #[error("laser config: {0}")]
-    Laser(#[from] laser::ConfigError),
-    #[error("the target door is not in view of the cameras from the start pose")]
-    DoorNotInView,
-    #[error("door tracker: {0}")]
-    Tracker(#[from] relocation::EkfError),
+    #[error("stage config: {0}")]
+    Config(#[from] stages::ConfigError),
+    #[error("camera rig: {0}")]
+    Render(#[from] sim::RenderError),
+    #[error("laser: {0}")]
+    Laser(String),
 }
 
 fn pose_array(p: &Pose2) -> [f64; 3] {
     [p.x, p.y, p.theta]
 }
 
+fn seconds(ns: u64) -> f64 {
+    ns as f64 * 1e-9
+}
+
+/// The grabber's random stream positioned at frame `tick` of the run of `seed`: each frame
+/// draws its exposure and noise from its own part of the stream, whatever other frames were
+/// rendered.
+pub fn frame_rng(seed: u64, tick: u64) -> ChaCha8Rng {
+    let mut rng = Sim::auxiliary_rng(seed, GRABBER_STREAM);
+    rng.set_word_pos(u128::from(tick) * WORDS_PER_FRAME);
+    rng
+}
+
+/// One topic of the harness: a sample written in place as a publisher's loan is (zeroed,
+/// filled, then the publisher's sequence number and `published` stamp).
+#[derive(Debug)]
+struct Port<T: Topic> {
+    sample: Box<T>,
+    seq: u64,
+    stage: Stage,
+}
+
+impl<T: Topic> Port<T> {
+    fn new(stage: Stage) -> Self {
+        Port {
+            sample: T::boxed_zeroed(),
+            seq: 0,
+            stage,
+        }
+    }
+
+    fn publish(&mut self, t_ns: u64, fill: impl FnOnce(&mut T)) -> &T {
+        self.sample.clear();
+        fill(&mut self.sample);
+        let header = self.sample.header_mut();
+        header.seq = self.seq;
+        header.stamp(self.stage, TraceEvent::Published, t_ns);
+        self.seq += 1;
+        &self.sample
+    }
+}
+
+/// The samples of the run, one buffer per topic.
+#[derive(Debug)]
+struct Ports {
+    odometry: Port<Odometry>,
+    scan: Port<LidarScan>,
+    sectors: Port<SectorScan>,
+    planar: Port<PlanarScan>,
+    estimate: Port<DoorEstimate>,
+    command: Port<MotorCommand>,
+    grabbed: Port<GrabbedFrame>,
+    frame: Port<TrinocularFrame>,
+    door: Port<DoorObservation>,
+}
+
+impl Ports {
+    fn new() -> Ports {
+        Ports {
+            odometry: Port::new(Stage::MotorCommand),
+            scan: Port::new(Stage::LidarStream),
+            sectors: Port::new(Stage::ScanCorrection),
+            planar: Port::new(Stage::ScanCorrection),
+            estimate: Port::new(Stage::DoorRelocation),
+            command: Port::new(Stage::Navigator),
+            grabbed: Port::new(Stage::RobotSim),
+            frame: Port::new(Stage::CameraCapture),
+            door: Port::new(Stage::DoorVision),
+        }
+    }
+}
+
+/// The stages of the pipeline, one step type each.
+#[derive(Debug)]
+struct Stages {
+    base: BaseControl,
+    base_packets: HostDecoder,
+    scans: ScanStream,
+    correction: Correction,
+    relocator: Relocator,
+    pilot: Pilot,
+    ticker: Ticker,
+    capture: Capture,
+    vision: Option<DoorVision>,
+    nav_deadline: Deadline,
+    cycle_ns: u64,
+    last_send_ns: Option<u64>,
+}
+
+/// The simulated devices and what the harness keeps of the run.
+#[derive(Debug)]
+struct Run<'a> {
+    cfg: &'a TrialConfig,
+    seed: u64,
+    sim: Sim,
+    laser: LaserDevice,
+    base: BaseDevice,
+    renderer: Option<Renderer>,
+    images: Vec<u8>,
+    stages: Stages,
+    ports: Ports,
+    record: TrialRecord,
+    nees_sum: f64,
+    frame_tick: u64,
+    /// The last mode the navigator drove in.
+    reached: bool,
+}
+
 pub fn run_trial(world: &World, seed: u64, cfg: &TrialConfig) -> Result<TrialRecord, TrialError> {
-    let sim_cfg = SimConfig::from_world(world);
-    let mut sim = Sim::new(world.clone(), seed, &sim_cfg)?;
-    let lidar = &sim_cfg.lidar;
-    let geom = ScanGeometry {
-        first_angle_rad: lidar.first_angle_deg.to_radians(),
-        angle_step_rad: lidar.step_deg().to_radians(),
-        beam_dt_s: lidar.beam_dt_s(),
-        min_range_m: lidar.min_range,
-        max_range_m: lidar.max_range,
-    };
-    // The pipeline's laser mount must be the robot's: take it from the simulated world.
-    let mut laser_cfg = cfg.laser;
-    let mount = lidar.mount_pose();
-    laser_cfg.mount.x_m = mount.x;
-    laser_cfg.mount.y_m = mount.y;
-    laser_cfg.mount.theta_rad = mount.theta;
-    let mut corrector = ScanCorrector::from_config(&laser_cfg)?;
-    let mut integrator = ScanIntegrator::new(&laser_cfg)?;
-    let mut detector = HoleDetector::new(&laser_cfg)?;
-    let mut nav = Navigator::new(&cfg.nav);
+    let mut run = Run::start(world, seed, cfg)?;
+    run.drive();
+    Ok(run.finish())
+}
 
-    let obs = sim.observe_door().ok_or(TrialError::DoorNotInView)?;
-    let mut tracker = DoorTracker::new(obs.door_in_robot, obs.covariance, &cfg.relocation)?;
+impl<'a> Run<'a> {
+    fn start(world: &World, seed: u64, cfg: &'a TrialConfig) -> Result<Run<'a>, TrialError> {
+        let robot = &cfg.robot;
+        let sim_cfg = SimConfig::from_world(world);
+        let sim = Sim::new(world.clone(), seed, &sim_cfg)?;
 
-    let period = lidar.scan_period_s;
-    let mut ranges = Vec::with_capacity(lidar.beams);
-    let mut ranges_f32 = Vec::with_capacity(lidar.beams);
-    let mut obstacles: Vec<Vector2<f64>> = Vec::with_capacity(2000);
-    let mut prev_odom = sim.odometry().pose;
-    let mut record = TrialRecord {
-        seed,
-        relocation: cfg.relocation_enabled,
-        success: false,
-        collision: false,
-        stuck: false,
-        passed_door: false,
-        time_s: 0.0,
-        planar_scans: 0,
-        relocations: 0,
-        door_error_m: f64::NAN,
-        odometry_error_m: f64::NAN,
-        nees_mean: 0.0,
-        max_position_sigma_m: 0.0,
-        lost_scans: 0,
-        final_mode: String::new(),
-        trajectory: Vec::new(),
-        estimates: Vec::new(),
-        nees: Vec::new(),
-    };
-    let (mut nees_sum, mut nees_n) = (0.0, 0u32);
-    let (mut v_cmd, mut w_cmd) = (0.0, 0.0);
-    let mut k: u64 = 0;
+        // The laser: lidar-stream's geometry of the sensor's parameters, then its MD request.
+        let mut laser = LaserDevice::new(&sim_cfg.lidar, LaserDevice::clock_offset_ms(seed));
+        let geometry = ScanGeometry::from_parameters(laser.parameters())
+            .map_err(|e| TrialError::Laser(e.to_string()))?;
+        let md = geometry
+            .request()
+            .encode()
+            .map_err(|e| TrialError::Laser(e.to_string()))?;
+        laser.receive(&md, 0.0);
+        let clock = DeviceClock::new(robot.lidar.clock_window(), robot.lidar.clock_tolerance());
+        let scans = ScanStream::expecting(geometry, clock);
 
-    loop {
-        let t0 = k as f64 * period;
-        // The scan of [t0, t0 + period) is measured while the last command drives the base.
-        sim.set_command(v_cmd, w_cmd);
-        let before = sim.true_pose();
-        let step = sim.step(period);
-        record
-            .trajectory
-            .push([sim.true_pose().x, sim.true_pose().y]);
-        if step.collision.is_some() {
-            record.collision = true;
-            break;
+        // The base: motor-command's handshake, then its first connection.
+        let mut base = BaseDevice::new(&sim_cfg.base);
+        for c in [
+            p2os::Command::Sync0,
+            p2os::Command::Sync1,
+            p2os::Command::Sync2,
+            p2os::Command::Open,
+            p2os::Command::Enable(true),
+        ] {
+            if let Ok(bytes) = c.encode() {
+                base.receive(&bytes, 0.0);
+            }
         }
-        if step.crossed_door && !record.passed_door {
-            record.passed_door = true;
-            let est = before.compose(&tracker.door());
-            let truth = sim.door_truth().pose;
-            record.door_error_m = (est.position() - truth.position()).norm();
-            record.odometry_error_m =
-                (sim.dead_reckoning_pose().position() - sim.true_pose().position()).norm();
-        }
-        let now = sim.now();
-        sim.scan_into(t0, &mut ranges);
-        ranges_f32.clear();
-        ranges_f32.extend(ranges.iter().map(|&r| r as f32));
-        let odom = sim.odometry();
-        let twist = Twist::new(odom.v, odom.w);
-        let stamp_ns = (t0 * 1e9) as u64;
-        let Ok(corrected) = corrector.correct(stamp_ns, &geom, &ranges_f32, twist) else {
-            break;
+        let mut base_control = BaseControl::new(&robot.motor, None);
+        base_control.connected();
+
+        let mut relocation = robot.relocation.clone();
+        relocation.no_relocation = !cfg.relocation_enabled;
+        let (renderer, vision) = match cfg.vision {
+            VisionSource::Detector => (
+                Some(Renderer::new(world, &robot.rig, world.render_config())?),
+                Some(DoorVision::new(&robot.vision, &robot.rig)?),
+            ),
+            VisionSource::Model => (None, None),
         };
-        let ref_s = corrected.stamp_ns as f64 * 1e-9;
-        let odom_ref = laser::extrapolate(&odom.pose, twist, ref_s - now);
+        let stages = Stages {
+            base: base_control,
+            base_packets: HostDecoder::new(),
+            scans,
+            correction: Correction::new(&robot.scan)?,
+            relocator: Relocator::new(&relocation)?,
+            pilot: Pilot::new(&robot.navigator),
+            ticker: Ticker::new(&robot.camera),
+            capture: Capture::new(&robot.camera),
+            vision,
+            nav_deadline: Deadline::new(robot.navigator.deadline(), 0),
+            cycle_ns: robot.motor.cycle_ms * 1_000_000,
+            last_send_ns: None,
+        };
+        Ok(Run {
+            cfg,
+            seed,
+            sim,
+            laser,
+            base,
+            renderer,
+            images: vec![0; 3 * IMAGE_PIXELS],
+            stages,
+            ports: Ports::new(),
+            record: TrialRecord {
+                seed,
+                relocation: cfg.relocation_enabled,
+                vision: cfg.vision,
+                success: false,
+                collision: false,
+                stuck: false,
+                passed_door: false,
+                time_s: 0.0,
+                planar_scans: 0,
+                relocations: 0,
+                door_error_m: f64::NAN,
+                odometry_error_m: f64::NAN,
+                nees_mean: f64::NAN,
+                max_position_sigma_m: 0.0,
+                lost_scans: 0,
+                time_to_first_fix_s: f64::NAN,
+                vision_fixes: 0,
+                false_door_fixes: 0,
+                confirmations_rejected: 0,
+                vision_frames: 0,
+                final_mode: String::new(),
+                trajectory: Vec::new(),
+                estimates: Vec::new(),
+                nees: Vec::new(),
+            },
+            nees_sum: 0.0,
+            frame_tick: 0,
+            reached: false,
+        })
+    }
 
-        // Door: predict to the scan's reference time, relocate there, then predict to now.
-        let _ = tracker.predict_odometry(&prev_odom, &odom_ref);
-        if k % u64::from(cfg.planar_every) == u64::from(cfg.planar_every) - 1 {
-            record.planar_scans += 1;
-            if cfg.relocation_enabled {
-                let door_now = tracker.door();
-                let holes = detector.detect(&corrected.beams, Some(&door_now));
-                let measurements: Vec<DoorMeasurement> = holes
-                    .iter()
-                    .filter_map(|h| {
-                        DoorMeasurement::from_flanks(
-                            Flank::new(h.start.rho_m, h.start.theta_rad),
-                            Flank::new(h.end.rho_m, h.end.theta_rad),
-                            &mount,
-                            &cfg.relocation.laser,
-                        )
-                        .ok()
-                    })
-                    .collect();
-                let outcome = tracker.update(&measurements);
-                if outcome.update.matched.is_some() {
-                    record.relocations += 1;
+    /// Physics steps until the goal is reached, a collision, or the time limit.
+    fn drive(&mut self) {
+        let lidar = self.sim.config().lidar.clone();
+        let scan_period_ns = (lidar.scan_period_s * 1e9).round() as u64;
+        let scan_duration_ns = (lidar.scan_duration_s() * 1e9).round() as u64;
+        let limit_ns = (self.cfg.time_limit_s * 1e9) as u64;
+        let mut ranges = Vec::with_capacity(lidar.beams);
+        let (mut t_ns, mut next_sip_ns, mut next_scan_t0_ns) = (0u64, SIP_PERIOD_NS, 0u64);
+        loop {
+            // The base drives under the command it last received, as in robot-sim.
+            let wheels = self.base.wheel_command(self.sim.now());
+            self.sim.set_wheel_speeds(wheels.left_mps, wheels.right_mps);
+            let step = self.sim.step(seconds(PHYSICS_DT_NS));
+            t_ns += PHYSICS_DT_NS;
+            if t_ns.is_multiple_of(SIP_PERIOD_NS) {
+                let p = self.sim.true_pose();
+                self.record.trajectory.push([p.x, p.y]);
+            }
+            if step.collision.is_some() {
+                self.record.collision = true;
+                return;
+            }
+            if step.crossed_door && !self.record.passed_door {
+                self.passed_door();
+            }
+            if t_ns >= next_sip_ns {
+                self.base
+                    .sip(&self.sim.odometry(), false, BaseDevice::BATTERY_V);
+                next_sip_ns += SIP_PERIOD_NS;
+                let bytes = self.base.take_output();
+                self.on_base_bytes(t_ns, &bytes);
+            }
+            while t_ns >= next_scan_t0_ns + scan_duration_ns {
+                if self.laser.wants_scan() {
+                    self.sim.scan_into(seconds(next_scan_t0_ns), &mut ranges);
+                    self.laser.on_scan(seconds(next_scan_t0_ns), &ranges);
                 }
+                next_scan_t0_ns += scan_period_ns;
             }
-            record.max_position_sigma_m =
-                record.max_position_sigma_m.max(tracker.position_sigma_m());
-            if tracker.status() == DoorStatus::Lost {
-                record.lost_scans += 1;
+            let bytes = self.laser.take_output();
+            self.on_laser_bytes(t_ns, &bytes);
+            if self.stages.nav_deadline.missed(t_ns) {
+                let stop = self.stages.pilot.on_missed_deadline(t_ns);
+                let command = self.ports.command.publish(t_ns, |c| stop.fill(c));
+                self.stages.base.on_command(t_ns, command);
             }
-            let true_pose = sim.true_pose();
-            let door_world = true_pose.compose(&tracker.door());
-            let c =
-                true_pose.j2_compose() * tracker.covariance() * true_pose.j2_compose().transpose();
-            record.estimates.push(EstimateSample {
-                t_s: now,
-                door_world: pose_array(&door_world),
-                cov_world: [c[(0, 0)], c[(0, 1)], c[(1, 1)]],
-                relocated: record.relocations > 0,
-            });
+            // Frames once the base reports (camera-capture starts after robot-sim).
+            if next_sip_ns > SIP_PERIOD_NS && self.stages.ticker.due(t_ns) {
+                self.camera_tick(t_ns);
+            }
+            self.send_velocity(t_ns);
+            if self.reached {
+                self.record.success = self.record.passed_door;
+                return;
+            }
+            if t_ns >= limit_ns {
+                self.record.stuck = true;
+                return;
+            }
         }
-        let _ = tracker.predict_odometry(&odom_ref, &odom.pose);
-        prev_odom = odom.pose;
+    }
 
-        // NEES of the door estimate against the truth, in the current robot frame.
+    /// The door estimate against the truth as the robot crosses the door line.
+    fn passed_door(&mut self) {
+        self.record.passed_door = true;
+        let est = &self.ports.estimate.sample;
+        if est.status().is_some_and(|s| s != DoorStatus::Unknown) {
+            let at = self.sim.pose_at(seconds(est.header.stamp_ns));
+            let door = at.compose(&pose2(&est.door_in_robot));
+            self.record.door_error_m =
+                (door.position() - self.sim.door_truth().pose.position()).norm();
+        }
+        self.record.odometry_error_m =
+            (self.sim.dead_reckoning_pose().position() - self.sim.true_pose().position()).norm();
+    }
+
+    /// Status packets from the base, read at `t_ns`.
+    fn on_base_bytes(&mut self, t_ns: u64, bytes: &[u8]) {
+        self.stages.base_packets.push(bytes);
+        while let Some(packet) = self.stages.base_packets.next_packet() {
+            let Ok(ServerPacket::Sip(sip)) = packet else {
+                continue;
+            };
+            let state = self.stages.base.on_sip(t_ns, &sip);
+            let odometry = self.ports.odometry.publish(t_ns, |o| state.fill(o));
+            self.stages.correction.on_odometry(odometry);
+            self.stages.pilot.on_odometry(odometry);
+            if let Ok(e) = self.stages.relocator.on_odometry(t_ns, odometry) {
+                let estimate = self.ports.estimate.publish(t_ns, |s| e.fill(s));
+                self.stages.pilot.on_estimate(estimate);
+            }
+            self.nees_now();
+        }
+    }
+
+    /// NEES of the door estimate against the truth, in the robot frame of the odometry sample
+    /// just taken (the true pose now).
+    fn nees_now(&mut self) {
+        let Some(tracker) = self.stages.relocator.tracker() else {
+            return;
+        };
         let est = tracker.door();
-        let e = relocation::align_normal(&sim.door_in_robot(), &est).difference(&est);
+        let e = relocation::align_normal(&self.sim.door_in_robot(), &est).difference(&est);
         let nees = match tracker.covariance().try_inverse() {
             Some(inv) => {
                 let d2 = (e.transpose() * inv * e)[(0, 0)];
-                nees_sum += d2;
-                nees_n += 1;
+                self.nees_sum += d2;
                 d2
             }
             None => f64::NAN,
         };
-        record.nees.push(nees);
+        self.record.nees.push(nees);
+    }
 
-        // Navigate on the integrated sector points (laser frame at the reference time).
-        let sectors = integrator.step(&odom_ref, corrected);
-        obstacles.clear();
-        if let Ok(sectors) = sectors {
-            obstacles.extend(sectors.points().map(|p| mount.transform_point(p)));
-        }
-        // Lost, as in the pipeline: turn in place so vision can find the door, and restart the
-        // tracker from the first new fix (door-relocation does the same with door/vision).
-        if tracker.status() == DoorStatus::Lost
-            && let Some(obs) = sim.observe_door()
-        {
-            tracker.reinitialize(obs.door_in_robot, obs.covariance)?;
-        }
-        // Lost: the navigator process does not step its navigator but holds it and turns in
-        // place (its Pilot); the same here, so a lost door is evaluated as the robot runs it.
-        if tracker.status() == DoorStatus::Lost {
-            (v_cmd, w_cmd) = (0.0, cfg.nav.search_w_radps);
-            nav.commanded(now, v_cmd, w_cmd);
-        } else {
-            let out = nav.step(
-                now,
-                &NavInputs {
-                    obstacles: &obstacles,
-                    target: Target::Door {
-                        door: tracker.door(),
-                        goal: tracker.goal().position(),
-                    },
-                    measured_v: odom.v,
-                    measured_w: odom.w,
-                },
-            );
-            (v_cmd, w_cmd) = (out.v, out.w);
-            record.final_mode = out.mode.as_str().to_owned();
-            if out.mode == Mode::Reached {
-                record.success = record.passed_door;
-                break;
+    /// Laser bytes read at `t_ns`: each verified scan through the control loop.
+    fn on_laser_bytes(&mut self, t_ns: u64, bytes: &[u8]) {
+        let Run {
+            sim,
+            stages,
+            ports,
+            record,
+            reached,
+            ..
+        } = self;
+        stages.scans.push(bytes, t_ns);
+        while let Some(frame) = stages.scans.next_frame() {
+            let Frame::Scan(decoded) = frame else {
+                continue;
+            };
+            let geometry = stages.scans.geometry();
+            let scan = ports.scan.publish(t_ns, |s| decoded.fill(geometry, s));
+
+            let Ok(c) = stages.correction.on_scan(t_ns, scan) else {
+                continue;
+            };
+            if c.planar_due {
+                let planar = ports.planar.publish(t_ns, |p| {
+                    c.fill_planar(p);
+                });
+                let out = stages.relocator.on_planar(planar);
+                if out.skipped.is_none() {
+                    planar_record(record, &stages.relocator, sim, t_ns);
+                }
+            }
+            let sectors = ports.sectors.publish(t_ns, |s| c.fill_sectors(s));
+            match stages.pilot.on_sectors(t_ns, sectors) {
+                OnSectors::Command(command) => {
+                    stages.nav_deadline.met(t_ns);
+                    if let Ok(mode) = command.decision.outcome {
+                        record.final_mode = mode.as_str().to_owned();
+                        *reached |= mode == navigation::Mode::Reached;
+                    }
+                    let sample = ports.command.publish(t_ns, |m| command.fill(m));
+
+                    stages.base.on_command(t_ns, sample);
+                }
+                OnSectors::Stale { .. } => {}
             }
         }
-        if now >= cfg.time_limit_s {
-            record.stuck = true;
-            break;
-        }
-        k += 1;
     }
-    record.time_s = sim.now();
-    record.nees_mean = if nees_n > 0 {
-        nees_sum / f64::from(nees_n)
-    } else {
-        f64::NAN
+
+    /// A camera tick at `t_ns`: a door observation, when door-relocation can use one.
+    fn camera_tick(&mut self, t_ns: u64) {
+        let tick = self.frame_tick;
+        self.frame_tick += 1;
+        let wanted = self.stages.relocator.wants_observations();
+        if !(wanted || self.cfg.every_frame) {
+            return;
+        }
+        let observation = match self.cfg.vision {
+            VisionSource::Detector => self.detect(t_ns, tick),
+            VisionSource::Model => self.model_observation(t_ns),
+        };
+        let Some(o) = observation else {
+            return;
+        };
+        self.record.vision_frames += 1;
+        match self.stages.relocator.on_observation(&o) {
+            Ok(ObservationOutcome::Initialised | ObservationOutcome::Reinitialised) => {
+                self.record.vision_fixes += 1;
+                if self.record.time_to_first_fix_s.is_nan() {
+                    self.record.time_to_first_fix_s = seconds(t_ns);
+                }
+                let at = self.sim.pose_at(seconds(o.header.stamp_ns));
+                let door = at.compose(&pose2(&o.door_in_robot));
+                let target = self.sim.door_truth().pose;
+                if (door.position() - target.position()).norm() > SAME_DOOR_M {
+                    self.record.false_door_fixes += 1;
+                }
+            }
+            Ok(ObservationOutcome::Replaced) => self.record.confirmations_rejected += 1,
+            _ => {}
+        }
+    }
+
+    /// The three cameras rendered from the true pose at `t_ns`, grabbed, captured and detected.
+    fn detect(&mut self, t_ns: u64, tick: u64) -> Option<DoorObservation> {
+        let renderer = self.renderer.as_mut()?;
+        let mut rng = frame_rng(self.seed, tick);
+        let (a, rest) = self.images.split_at_mut(IMAGE_PIXELS);
+        let (b, c) = rest.split_at_mut(IMAGE_PIXELS);
+        renderer
+            .render(self.sim.true_pose(), &mut rng, [a, b, c])
+            .ok()?;
+        let images = &self.images;
+        let grabbed = self.ports.grabbed.publish(t_ns, |g| {
+            g.header.stamp_ns = t_ns;
+            g.width = IMAGE_WIDTH as u32;
+            g.height = IMAGE_HEIGHT as u32;
+            g.frame_index = tick;
+            let (a, rest) = images.split_at(IMAGE_PIXELS);
+            let (b, c) = rest.split_at(IMAGE_PIXELS);
+            interleave_channels([a, b, c], &mut g.rgb);
+        });
+        let captured = self.stages.capture.on_grabbed(t_ns, grabbed).ok()?;
+        let frame = self.ports.frame.publish(t_ns, |f| captured.fill(f));
+        let detected = self.stages.vision.as_mut()?.on_frame(t_ns, frame).ok()?;
+        let door = self.ports.door.publish(t_ns, |d| detected.fill(d));
+        Some(*door)
+    }
+
+    /// The simulator's vision error model at `t_ns`, as robot-sim's `--door-hint` publishes it.
+    fn model_observation(&mut self, t_ns: u64) -> Option<DoorObservation> {
+        let obs = self.sim.observe_door()?;
+        let width = self.sim.door_truth().width;
+        let door = self.ports.door.publish(t_ns, |d| {
+            stages::door_vision::fill_model_observation(
+                d,
+                t_ns,
+                &obs.door_in_robot,
+                &obs.covariance,
+                width,
+            );
+        });
+        Some(*door)
+    }
+
+    /// motor-command's velocities at `t_ns`: at once on a new command or a deadman stop, and
+    /// every cycle, in the wire's units, to the simulated base.
+    fn send_velocity(&mut self, t_ns: u64) {
+        let drive = self.stages.base.drive(t_ns);
+        let cycle_due = self
+            .stages
+            .last_send_ns
+            .is_none_or(|t| t_ns - t >= self.stages.cycle_ns);
+        if !(drive.fresh || drive.stopped_now || cycle_due) {
+            return;
+        }
+        for c in velocity_commands(drive.v_mps, drive.w_radps) {
+            if let Ok(bytes) = c.encode() {
+                self.base.receive(&bytes, self.sim.now());
+            }
+        }
+        self.stages.last_send_ns = Some(t_ns);
+    }
+
+    fn finish(mut self) -> TrialRecord {
+        self.record.time_s = self.sim.now();
+        if let Some(s) = self.stages.relocator.saved() {
+            self.record.planar_scans = s.planar_scans;
+            self.record.relocations = s.relocations;
+        }
+        let n = self.record.nees.iter().filter(|e| e.is_finite()).count();
+        if n > 0 {
+            self.record.nees_mean = self.nees_sum / n as f64;
+        }
+        self.record
+    }
+}
+
+/// What a planar scan left in the tracker, for the record and the figure.
+fn planar_record(record: &mut TrialRecord, relocator: &Relocator, sim: &Sim, t_ns: u64) {
+    let Some(tracker) = relocator.tracker() else {
+        return;
     };
-    Ok(record)
+    record.max_position_sigma_m = record.max_position_sigma_m.max(tracker.position_sigma_m());
+    if tracker.status() == relocation::DoorStatus::Lost {
+        record.lost_scans += 1;
+    }
+    let at = relocator
+        .newest_odometry()
+        .map_or_else(|| sim.true_pose(), |(stamp, _)| sim.pose_at(seconds(stamp)));
+    let door_world = at.compose(&tracker.door());
+    let j = at.j2_compose();
+    let c = j * tracker.covariance() * j.transpose();
+    let relocations = relocator.saved().map_or(0, |s| s.relocations);
+    record.estimates.push(EstimateSample {
+        t_s: seconds(t_ns),
+        door_world: pose_array(&door_world),
+        cov_world: [c[(0, 0)], c[(0, 1)], c[(1, 1)]],
+        relocated: relocations > 0,
+    });
 }
 
 /// The position covariance ellipse of an estimate sample: semi-axes for `k` sigma and the angle.
