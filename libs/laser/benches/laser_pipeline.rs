@@ -108,7 +108,7 @@ fn main() {
                     measurements.push(m);
                 }
             }
-            black_box(tracker.update(&measurements));
+            black_box(tracker.update(&measurements, relocation::DoorView::Unseen));
         },
     );
 }

@@ -29,6 +29,28 @@ pub struct Hole {
     pub end: Flank,
 }
 
+/// What a planar scan shows in a door's opening ([`HoleDetector::opening`]): the laser's
+/// evidence that a door is open or closed, whether or not a hole was detected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Opening {
+    /// Most beams into the middle of the opening return at or before its line (within
+    /// `edge_margin_m`): a surface across it, a closed leaf (or something in the way).
+    Blocked,
+    /// Most of them pass it: no return, or a return beyond the line.
+    Clear,
+    /// Too few beams into the middle of the opening to tell (out of the field of view, seen
+    /// edge-on, the laser on the line), or no clear majority.
+    Unseen,
+}
+
+/// Beams needed into the middle half of an opening to tell what it shows...
+const OPENING_MIN_BEAMS: usize = 5;
+/// ...and the fraction of them that must agree.
+const OPENING_QUORUM: f64 = 0.8;
+/// Beams more oblique to the door line than this (the cosine of their angle to its normal) do
+/// not count: they graze the jambs.
+const OPENING_MIN_COSINE: f64 = 0.2;
+
 /// Step-shaped detector: `HoleDetector::new(&cfg)`, then `detect` once per planar scan. Scratch
 /// buffers are reused, so a steady-state call does not allocate.
 #[derive(Debug, Clone)]
@@ -197,6 +219,55 @@ impl HoleDetector {
     pub fn last(&self) -> &[Hole] {
         &self.holes
     }
+
+    /// What `beams` (one planar scan, laser frame, as for [`Self::detect`]) show in the opening
+    /// of the door `door_in_robot`, `width_m` wide: the beams that cross its line within the
+    /// middle half of the opening (a lateral error of the prediction up to a quarter of the
+    /// width keeps them in it) either return at or before the line, within `edge_margin_m`
+    /// ([`Opening::Blocked`]), or pass it ([`Opening::Clear`]), by a quorum of 80 %.
+    pub fn opening(&self, beams: &[Beam], door_in_robot: &Pose2, width_m: f64) -> Opening {
+        let door_l = self.mount.relative(door_in_robot);
+        let c = door_l.position();
+        let mut normal = Vector2::new(door_l.theta.cos(), door_l.theta.sin());
+        let mut offset = normal.dot(&c);
+        if !(offset.is_finite() && width_m.is_finite()) || offset.abs() < 1e-3 {
+            return Opening::Unseen;
+        }
+        if offset < 0.0 {
+            normal = -normal;
+            offset = -offset;
+        }
+        let tangent = Vector2::new(-normal.y, normal.x);
+        let (mut blocked, mut clear) = (0usize, 0usize);
+        for b in beams.iter().filter(|b| b.theta_rad.is_finite()) {
+            let d = Vector2::new(b.theta_rad.cos(), b.theta_rad.sin());
+            let cosine = d.dot(&normal);
+            if cosine < OPENING_MIN_COSINE {
+                continue;
+            }
+            let to_line = offset / cosine;
+            if (d * to_line - c).dot(&tangent).abs() > width_m / 4.0 {
+                continue;
+            }
+            let returned = b.rho_m.is_finite() && b.rho_m > 0.0;
+            if returned && b.rho_m <= to_line + self.cfg.edge_margin_m {
+                blocked += 1;
+            } else {
+                clear += 1;
+            }
+        }
+        let seen = blocked + clear;
+        let quorum = (OPENING_QUORUM * seen as f64).ceil() as usize;
+        if seen < OPENING_MIN_BEAMS {
+            Opening::Unseen
+        } else if blocked >= quorum {
+            Opening::Blocked
+        } else if clear >= quorum {
+            Opening::Clear
+        } else {
+            Opening::Unseen
+        }
+    }
 }
 
 #[cfg(test)]
@@ -358,6 +429,39 @@ mod tests {
             assert!(det.detect(&beams, Some(&predicted(&robot))).is_empty());
             assert!(det.detect(&beams, None).is_empty());
         }
+    }
+
+    /// The opening of a door predicted 15 cm off (as the EKF would) shows the next room when the
+    /// door is open and a surface on its line when it is closed, from the front and obliquely;
+    /// with a partly hidden door (no door-sized hole) it is still seen clear; seen edge-on from
+    /// along the door line, or behind the laser, it is unseen.
+    #[test]
+    fn the_opening_shows_open_or_closed() {
+        let det = detector(3);
+        for robot in [Pose2::new(2.0, 2.0, 0.0), Pose2::new(3.5, 0.8, 0.4)] {
+            let p = predicted(&robot);
+            let open = scan(&room_with_door(), &robot, 6);
+            assert_eq!(det.opening(&open, &p, 0.9), Opening::Clear, "{robot:?}");
+            let closed = scan(&room_without_door(), &robot, 7);
+            assert_eq!(det.opening(&closed, &p, 0.9), Opening::Blocked, "{robot:?}");
+        }
+        let robot = Pose2::new(2.0, 2.0, 0.0);
+        let mut hidden = room_with_door();
+        hidden.push(seg([5.7, 2.25], [5.7, 2.8]));
+        let beams = scan(&hidden, &robot, 8);
+        assert_eq!(det.opening(&beams, &predicted(&robot), 0.9), Opening::Clear);
+        let beside = Pose2::new(5.9, 3.6, -std::f64::consts::FRAC_PI_2);
+        let beams = scan(&room_with_door(), &beside, 9);
+        assert_eq!(
+            det.opening(&beams, &beside.relative(&door_world()), 0.9),
+            Opening::Unseen
+        );
+        let behind = Pose2::new(2.0, 2.0, std::f64::consts::PI);
+        let beams = scan(&room_without_door(), &behind, 10);
+        assert_eq!(
+            det.opening(&beams, &behind.relative(&door_world()), 0.9),
+            Opening::Unseen
+        );
     }
 
     #[test]

@@ -33,6 +33,6 @@ pub use config::{
     ConfigError, HoleConfig, IntegrationConfig, LaserConfig, LaserMount, ScanGeometry,
 };
 pub use deskew::{Beam, CorrectedScan, ScanCorrector, ScanError, Twist, extrapolate, motion_delta};
-pub use holes::{Flank, Hole, HoleDetector};
+pub use holes::{Flank, Hole, HoleDetector, Opening};
 pub use integrate::{PoseError, ScanIntegrator};
 pub use sectors::{SectorLayout, SectorScan};

@@ -73,6 +73,6 @@ fn main() {
     });
     measure("update: gate 4 holes + Joseph update", 100_000, || {
         let mut t = tracker0.clone();
-        black_box(t.update(black_box(&holes)));
+        black_box(t.update(black_box(&holes), relocation::DoorView::Unseen));
     });
 }

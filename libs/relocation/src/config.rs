@@ -294,6 +294,10 @@ pub struct StatusConfig {
     /// hole between two flanks, so misses there say nothing about a closed door: they
     /// would stop a robot in the doorway as "door closed".
     pub min_check_distance_m: f64,
+    /// ... and only while the door's position is known to this (largest position standard
+    /// deviation, default 0.2 m: under a quarter of the narrowest door, so the middle half of
+    /// the predicted opening, where the laser looks, lies in the real one).
+    pub max_check_sigma_m: f64,
     /// ... and within this bearing of the robot's heading (default 1.2 rad, well inside the
     /// laser's 135 deg half field of view), and the robot is in front of the door.
     pub check_bearing_rad: f64,
@@ -310,6 +314,7 @@ impl Default for StatusConfig {
         StatusConfig {
             check_distance_m: 3.0,
             min_check_distance_m: 1.0,
+            max_check_sigma_m: 0.2,
             check_bearing_rad: 1.2,
             misses_for_closed: 3,
             lost_position_sigma_m: 1.0,
@@ -328,6 +333,7 @@ impl StatusConfig {
             });
         }
         positive("status.check_bearing_rad", self.check_bearing_rad)?;
+        positive("status.max_check_sigma_m", self.max_check_sigma_m)?;
         if self.misses_for_closed == 0 {
             return Err(ConfigError::OutOfRange {
                 field: "status.misses_for_closed",
@@ -439,7 +445,7 @@ mod tests {
     #[test]
     fn config_rejects_unknown_fields_and_fills_defaults() {
         let c: RelocationConfig =
-            serde_json::from_str(r#"{"gate_probability": 0.95, "status": {"check_distance_m": 2.0, "min_check_distance_m": 0.5, "check_bearing_rad": 1.0, "misses_for_closed": 5, "lost_position_sigma_m": 0.8}}"#)
+            serde_json::from_str(r#"{"gate_probability": 0.95, "status": {"check_distance_m": 2.0, "min_check_distance_m": 0.5, "max_check_sigma_m": 0.1, "check_bearing_rad": 1.0, "misses_for_closed": 5, "lost_position_sigma_m": 0.8}}"#)
                 .unwrap();
         assert_eq!(c.status.misses_for_closed, 5);
         assert_eq!(c.odometry, OdometryNoise::default());

@@ -41,5 +41,6 @@ pub use ekf::{
 };
 pub use measurement::{DoorMeasurement, Flank, MeasurementError, door_pose_from_flanks};
 pub use tracker::{
-    BiasState, DoorStatus, DoorTracker, ScanOutcome, TrackerState, door_normal, point_on_normal,
+    BiasState, DoorStatus, DoorTracker, DoorView, ScanOutcome, TrackerState, door_normal,
+    point_on_normal,
 };

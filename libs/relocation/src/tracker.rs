@@ -16,8 +16,8 @@ pub enum DoorStatus {
     Unknown = 0,
     /// The last checkable planar scan had a matching hole.
     Open = 1,
-    /// `misses_for_closed` consecutive planar scans without a matching hole while the door was
-    /// near and in view.
+    /// `misses_for_closed` consecutive planar scans without a matching hole, each showing a
+    /// surface across the opening ([`DoorView::Blocked`]), while the door was checkable.
     Closed = 2,
     /// The position uncertainty grew past `lost_position_sigma_m`: a new vision fix is needed.
     Lost = 3,
@@ -52,11 +52,24 @@ pub struct BiasState {
     pub covariance: [[f64; 5]; 5],
 }
 
+/// What a planar scan showed of the door's opening, besides its holes: the laser's own
+/// open/closed evidence (the laser crate measures it, `HoleDetector::opening`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DoorView {
+    /// A surface across the opening, on or before the door line.
+    Blocked,
+    /// The beams pass through the opening.
+    Clear,
+    /// Not enough of the opening in view to tell.
+    Unseen,
+}
+
 /// What one planar scan did to the tracker.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ScanOutcome {
     pub update: UpdateOutcome,
-    /// Whether the door was near and in view, so a missing hole counts as a miss.
+    /// Whether the door was near, in view and well enough known that a blocked opening
+    /// without a hole counts as a miss.
     pub checkable: bool,
     pub status: DoorStatus,
 }
@@ -144,8 +157,15 @@ impl DoorTracker {
         Ok(())
     }
 
-    /// One planar scan's holes (as measurements; see [`DoorMeasurement::from_flanks`]).
-    pub fn update(&mut self, holes: &[DoorMeasurement]) -> ScanOutcome {
+    /// One planar scan's holes (as measurements; see [`DoorMeasurement::from_flanks`]) and
+    /// what it showed in the predicted opening.
+    ///
+    /// A matched hole opens the door. Without one, a checkable door whose opening is
+    /// [`DoorView::Blocked`] counts a miss, and `misses_for_closed` in a row close it; one
+    /// whose opening is [`DoorView::Clear`] is open to the laser although no hole matched (a
+    /// flank hidden, the prediction off), and the misses start over. Absence of a hole alone
+    /// is no evidence: it is what an uncertain or oblique prediction gives too.
+    pub fn update(&mut self, holes: &[DoorMeasurement], view: DoorView) -> ScanOutcome {
         let checkable = self.door_checkable();
         let update = self.ekf.update(holes);
         self.scans += 1;
@@ -153,11 +173,13 @@ impl DoorTracker {
             self.matches += 1;
             self.consecutive_misses = 0;
             self.status = DoorStatus::Open;
-        } else if checkable {
+        } else if checkable && view == DoorView::Blocked {
             self.consecutive_misses = self.consecutive_misses.saturating_add(1);
             if self.consecutive_misses >= self.cfg.status.misses_for_closed {
                 self.status = DoorStatus::Closed;
             }
+        } else if view == DoorView::Clear {
+            self.consecutive_misses = 0;
         }
         self.refresh_lost();
         ScanOutcome {
@@ -177,13 +199,15 @@ impl DoorTracker {
 
     /// Whether the door should be clearly visible as a hole now: its predicted centre is
     /// between `min_check_distance_m` and `check_distance_m` away and within
-    /// `check_bearing_rad`, and the robot is on the near side (the normal, pointing away from
-    /// the robot, points away from it).
+    /// `check_bearing_rad`, its position known to `max_check_sigma_m` (or the opening the
+    /// laser is asked about may not be the door's), and the robot is on the near side (the
+    /// normal, pointing away from the robot, points away from it).
     pub fn door_checkable(&self) -> bool {
         let d = self.ekf.door();
         let p = d.position();
         let s = &self.cfg.status;
         (s.min_check_distance_m..=s.check_distance_m).contains(&p.norm())
+            && self.position_sigma_m() <= s.max_check_sigma_m
             && p.y.atan2(p.x).abs() <= s.check_bearing_rad
             && self.door_normal().dot(&p) > 0.0
     }
@@ -268,16 +292,30 @@ mod tests {
         let door = Pose2::new(2.0, 0.1, 0.0);
         let mut t = tracker(door);
         assert_eq!(t.status(), DoorStatus::Unknown);
-        assert_eq!(t.update(&[hole(door)]).status, DoorStatus::Open);
-        // the door is 2 m ahead: misses count
+        assert_eq!(
+            t.update(&[hole(door)], DoorView::Clear).status,
+            DoorStatus::Open
+        );
+        // the door is 2 m ahead and the laser sees a surface across it: misses count
         for k in 1..3 {
-            let out = t.update(&[]);
+            let out = t.update(&[], DoorView::Blocked);
             assert!(out.checkable);
             assert_eq!(out.status, DoorStatus::Open, "after {k} misses");
         }
-        assert_eq!(t.update(&[]).status, DoorStatus::Closed);
+        // one scan that sees through it (no hole matched) starts the count over
+        t.update(&[], DoorView::Clear);
+        assert_eq!(t.state().consecutive_misses, 0);
+        for _ in 0..2 {
+            t.update(&[], DoorView::Blocked);
+        }
+        // an unseen opening counts nothing
+        assert_eq!(t.update(&[], DoorView::Unseen).status, DoorStatus::Open);
+        assert_eq!(t.update(&[], DoorView::Blocked).status, DoorStatus::Closed);
         // a matching hole reopens it and resets the count
-        assert_eq!(t.update(&[hole(door)]).status, DoorStatus::Open);
+        assert_eq!(
+            t.update(&[hole(door)], DoorView::Clear).status,
+            DoorStatus::Open
+        );
         assert_eq!(t.state().consecutive_misses, 0);
     }
 
@@ -291,10 +329,21 @@ mod tests {
         ] {
             let mut t = tracker(door);
             for _ in 0..10 {
-                assert!(!t.update(&[]).checkable);
+                assert!(!t.update(&[], DoorView::Blocked).checkable);
             }
             assert_eq!(t.status(), DoorStatus::Unknown, "{door:?}");
         }
+        // Too uncertain: the opening the laser looks at may not be the door's.
+        let mut t = DoorTracker::new(
+            Pose2::new(2.0, 0.1, 0.0),
+            Matrix3::from_diagonal(&Vector3::new(0.09, 0.09, 0.01)),
+            &RelocationConfig::default(),
+        )
+        .unwrap();
+        for _ in 0..10 {
+            assert!(!t.update(&[], DoorView::Blocked).checkable);
+        }
+        assert_eq!(t.status(), DoorStatus::Unknown);
     }
 
     #[test]
@@ -341,8 +390,8 @@ mod tests {
         let mut t = tracker(door);
         t.predict_odometry(&Pose2::IDENTITY, &Pose2::new(0.1, 0.0, 0.02))
             .unwrap();
-        t.update(&[hole(Pose2::new(1.9, 0.1, 0.03))]);
-        t.update(&[]);
+        t.update(&[hole(Pose2::new(1.9, 0.1, 0.03))], DoorView::Clear);
+        t.update(&[], DoorView::Blocked);
         let s = t.state();
         let json = serde_json::to_string(&s).unwrap();
         let back: TrackerState = serde_json::from_str(&json).unwrap();

@@ -1,10 +1,14 @@
-//! CPU cost of one closed-loop paper-room trial (about 45 s of robot time): the budget is 50 ms
-//! (1000 times real time), so 200 Monte-Carlo trials take seconds.
+//! What the Monte-Carlo harness costs, with vision in the loop (rendered frames through the
+//! detector, the shipped configs of deploy/config):
+//! - CPU of one paper-room trial (about 45 s of robot time), 40 seeds on one thread, and the
+//!   frames each rendered and detected;
+//! - wall time of paper-room's 200 seeds on every core, as `robotctl experiment --seeds 200`
+//!   runs them (the target: under 5 minutes on a 2-core machine).
 //!
-//! `cargo bench -p robotctl --bench trial`
+//! `cargo bench -p robotctl --bench trial` (`-- --quick`: 10 and 20 seeds)
 
 use nix::sys::resource::{UsageWho, getrusage};
-use robotctl::experiment::{Robot, TrialConfig, run_trial};
+use robotctl::experiment::{Robot, TrialConfig, run_trial, run_trials};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -17,55 +21,70 @@ fn cpu() -> Duration {
     })
 }
 
+fn fail(e: impl std::fmt::Display) -> ! {
+    eprintln!("{e}");
+    std::process::exit(1);
+}
+
 fn main() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/worlds/paper-room.toml");
-    let world = match sim::World::load(&path) {
-        Ok(w) => w,
-        Err(e) => {
-            eprintln!("{e}");
-            std::process::exit(1);
-        }
-    };
-    let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/config");
-    let cfg = match Robot::load(&config, None) {
-        Ok(robot) => TrialConfig::new(robot),
-        Err(e) => {
-            eprintln!("{e:#}");
-            std::process::exit(1);
-        }
-    };
+    let quick = std::env::args().any(|a| a == "--quick");
+    let (single, parallel) = if quick { (10, 20) } else { (40, 200) };
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let world =
+        sim::World::load(root.join("deploy/worlds/paper-room.toml")).unwrap_or_else(|e| fail(e));
+    let cfg = TrialConfig::new(
+        Robot::load(&root.join("deploy/config"), None).unwrap_or_else(|e| fail(format!("{e:#}"))),
+    );
     let mut cpu_ms = Vec::new();
     let mut ratio = Vec::new();
-    for seed in 1..=40 {
+    let mut frames = Vec::new();
+    for seed in 1..=single {
         let (c0, w0) = (cpu(), Instant::now());
-        let record = match run_trial(&world, seed, &cfg) {
-            Ok(r) => r,
-            Err(e) => {
-                eprintln!("seed {seed}: {e}");
-                std::process::exit(1);
-            }
-        };
+        let record = run_trial(&world, seed, &cfg).unwrap_or_else(|e| fail(e));
         let (c, w) = (cpu() - c0, w0.elapsed());
         cpu_ms.push(c.as_secs_f64() * 1e3);
         ratio.push(record.time_s / w.as_secs_f64());
+        frames.push(f64::from(record.vision_frames));
     }
-    cpu_ms.sort_by(f64::total_cmp);
-    ratio.sort_by(f64::total_cmp);
+    let worlds = [world];
+    let jobs: Vec<(usize, u64)> = (1..=parallel).map(|seed| (0, seed)).collect();
+    let w0 = Instant::now();
+    let records = run_trials(&worlds, &jobs, &cfg, None, || {}).unwrap_or_else(|e| fail(e));
+    let wall = w0.elapsed();
+    let successes = records
+        .iter()
+        .filter(|r| r.as_ref().is_ok_and(|r| r.success))
+        .count();
+    for v in [&mut cpu_ms, &mut ratio, &mut frames] {
+        v.sort_by(f64::total_cmp);
+    }
     let q = |v: &[f64], f: f64| v[((v.len() - 1) as f64 * f) as usize];
-    println!("robotctl experiment: one paper-room trial, 40 seeds");
-    println!("{:<34} {:>10} {:>10} {:>10}", "", "median", "p90", "max");
+    println!("robotctl experiment: paper-room, vision in the loop");
+    println!("{:<40} {:>10} {:>10} {:>10}", "", "median", "p90", "max");
     println!(
-        "{:<34} {:>10.1} {:>10.1} {:>10.1}",
-        "CPU per trial (ms, budget 50)",
+        "{:<40} {:>10.1} {:>10.1} {:>10.1}",
+        format!("CPU per trial (ms, {single} seeds, 1 thread)"),
         q(&cpu_ms, 0.5),
         q(&cpu_ms, 0.9),
         q(&cpu_ms, 1.0)
     );
     println!(
-        "{:<34} {:>10.0} {:>10.0} {:>10.0}",
+        "{:<40} {:>10.0} {:>10.0} {:>10.0}",
+        "frames rendered and detected per trial",
+        q(&frames, 0.5),
+        q(&frames, 0.9),
+        q(&frames, 1.0)
+    );
+    println!(
+        "{:<40} {:>10.0} {:>10.0} {:>10.0}",
         "times real time (robot s / wall s)",
         q(&ratio, 0.5),
         q(&ratio, 0.1),
         q(&ratio, 0.0)
+    );
+    let threads = std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
+    println!(
+        "{parallel} seeds on {threads} threads: {:.1} s wall (target 300 s), {successes} successes",
+        wall.as_secs_f64()
     );
 }

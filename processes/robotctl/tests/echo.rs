@@ -368,12 +368,12 @@ fn output_into_a_closed_pipe_ends_by_sigpipe() {
     use std::os::unix::process::ExitStatusExt as _;
     let (reader, writer) = std::io::pipe().unwrap();
     drop(reader);
-    let world = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../deploy/worlds/paper-room.toml"
-    );
+    let deploy = concat!(env!("CARGO_MANIFEST_DIR"), "/../../deploy");
+    let world = format!("{deploy}/worlds/paper-room.toml");
+    let config = format!("{deploy}/config");
     let o = Command::new(env!("CARGO_BIN_EXE_robotctl"))
-        .args(["experiment", "--world", world, "--seeds", "1"])
+        .args(["experiment", "--world", &world, "--seeds", "1"])
+        .args(["--config-dir", &config])
         .stdout(writer)
         .output()
         .unwrap();

@@ -15,8 +15,9 @@
 //!   door (for its distance filter); each hole becomes a `DoorMeasurement` from its flanks,
 //!   measured through the laser mount the scan names at the scan's robot pose and re-expressed
 //!   in the robot frame of the latest odometry (the frame the EKF state is in); the chi-square
-//!   gated update follows. With `no_relocation` the scans are counted (and their holes) but
-//!   never update the tracker.
+//!   gated update follows, with what the scan shows in the predicted opening (a surface across
+//!   it, or beams through it: the tracker's open/closed evidence). With `no_relocation` the
+//!   scans are counted (and their holes) but never update the tracker.
 //!
 //! Output, one per odometry sample ([`Estimated::fill`]): the door in the robot frame,
 //! covariance, goal beyond the door, status (tracker unknown -> `Predicted`, open, closed,
@@ -42,7 +43,7 @@ use ipc_types::{
     TraceEvent,
 };
 use laser::{Beam, HoleDetector};
-use relocation::{DoorMeasurement, DoorTracker, EkfError, Flank, TrackerState};
+use relocation::{DoorMeasurement, DoorTracker, DoorView, EkfError, Flank, TrackerState};
 use serde::{Deserialize, Serialize};
 
 /// What is saved to resume after a restart (JSON through `runtime::state::JsonState`).
@@ -104,6 +105,8 @@ pub struct PlanarOutcome {
     pub relocated: bool,
     /// Smallest `D^2` among the holes.
     pub d2_min: Option<f64>,
+    /// What the scan showed in the predicted opening (the open/closed evidence).
+    pub view: Option<DoorView>,
 }
 
 /// A door seen by vision: `door_in_robot` at `stamp_ns`, with its covariance `P0`.
@@ -519,7 +522,16 @@ impl Relocator {
                 self.widths.push(h.width_m);
             }
         }
-        let outcome = tracker.update(&self.measurements);
+        let view = match self
+            .detector
+            .opening(&self.beams, &predicted_at_scan, self.width_m)
+        {
+            laser::Opening::Blocked => DoorView::Blocked,
+            laser::Opening::Clear => DoorView::Clear,
+            laser::Opening::Unseen => DoorView::Unseen,
+        };
+        out.view = Some(view);
+        let outcome = tracker.update(&self.measurements, view);
         out.d2_min = outcome.update.d2_min;
         if let Some(i) = outcome.update.matched {
             out.relocated = true;

@@ -81,7 +81,15 @@ pub struct Summary {
 }
 
 pub fn summarize(records: &[TrialRecord]) -> Summary {
-    let n = records.len().max(1) as f64;
+    let n = records.len() as f64;
+    // The mean of nothing is no number.
+    let mean_of = |v: &[f64]| {
+        if v.is_empty() {
+            f64::NAN
+        } else {
+            v.iter().sum::<f64>() / v.len() as f64
+        }
+    };
     let mean = |f: &dyn Fn(&TrialRecord) -> f64| records.iter().map(f).sum::<f64>() / n;
     let mut errors: Vec<f64> = records
         .iter()
@@ -103,15 +111,14 @@ pub fn summarize(records: &[TrialRecord]) -> Summary {
         planar_scans_per_run: mean(&|r| f64::from(r.planar_scans)),
         relocations_per_run: mean(&|r| f64::from(r.relocations)),
         median_door_error_m: errors.get(errors.len() / 2).copied().unwrap_or(f64::NAN),
-        mean_nees: finite_nees.iter().sum::<f64>() / finite_nees.len().max(1) as f64,
-        mean_time_to_first_fix_s: {
-            let fixes: Vec<f64> = records
+        mean_nees: mean_of(&finite_nees),
+        mean_time_to_first_fix_s: mean_of(
+            &records
                 .iter()
                 .map(|r| r.time_to_first_fix_s)
                 .filter(|t| t.is_finite())
-                .collect();
-            fixes.iter().sum::<f64>() / fixes.len().max(1) as f64
-        },
+                .collect::<Vec<_>>(),
+        ),
         vision_fixes_per_run: mean(&|r| f64::from(r.vision_fixes)),
         false_door_fixes: records.iter().map(|r| r.false_door_fixes).sum(),
         confirmations_rejected: records.iter().map(|r| r.confirmations_rejected).sum(),
@@ -145,6 +152,34 @@ pub fn world_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
         files.extend(found);
     }
     Ok(files)
+}
+
+/// Runs the trials `jobs` (world index, seed) on `threads` threads (every core when `None`),
+/// calling `done` after each; the records come back in the order of `jobs`, whatever the
+/// threads: each trial is deterministic on its own.
+pub fn run_trials(
+    worlds: &[sim::World],
+    jobs: &[(usize, u64)],
+    cfg: &TrialConfig,
+    threads: Option<usize>,
+    done: impl Fn() + Sync,
+) -> Result<Vec<Result<TrialRecord, trial::TrialError>>> {
+    let threads = threads.unwrap_or_else(|| {
+        std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+    });
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .context("starting the trial threads")?;
+    Ok(pool.install(|| {
+        jobs.par_iter()
+            .map(|&(w, seed)| {
+                let record = run_trial(&worlds[w], seed, cfg);
+                done();
+                record
+            })
+            .collect()
+    }))
 }
 
 pub fn run(args: &ExperimentArgs) -> Result<()> {
@@ -181,28 +216,11 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         ProgressStyle::with_template("{bar:40} {pos}/{len} trials, {eta} left")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    let threads = args.threads.unwrap_or_else(|| {
-        std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
-    });
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .context("starting the trial threads")?;
-    // Each trial is deterministic on its own; collecting keeps world and seed order.
-    let results: Vec<Result<TrialRecord>> = pool.install(|| {
-        jobs.par_iter()
-            .map(|&(w, seed)| {
-                let record = run_trial(&worlds[w], seed, &cfg)
-                    .with_context(|| format!("{} seed {seed}", files[w].display()));
-                bar.inc(1);
-                record
-            })
-            .collect()
-    });
+    let results = run_trials(&worlds, &jobs, &cfg, args.threads, || bar.inc(1))?;
     bar.finish_and_clear();
     let mut by_world: Vec<Vec<TrialRecord>> = vec![Vec::new(); worlds.len()];
-    for (&(w, _), record) in jobs.iter().zip(results) {
-        let record = record?;
+    for (&(w, seed), record) in jobs.iter().zip(results) {
+        let record = record.with_context(|| format!("{} seed {seed}", files[w].display()))?;
         if let Some(out) = &mut json {
             let mut value = serde_json::to_value(&record)?;
             value["world"] = serde_json::json!(worlds[w].name());

@@ -106,7 +106,7 @@ impl Robot {
             let path = dir.join(name);
             if !path.is_file() {
                 anyhow::bail!(
-                    "{}: no such config file (--config-dir names the folder of the processes' configs, deploy/config)",
+                    "{}: no such config file (--config-dir names the folder of the processes' configs, deploy/config of the repository by default, relative to the current folder)",
                     path.display()
                 );
             }
@@ -223,6 +223,7 @@ pub struct TrialRecord {
     pub confirmations_rejected: u32,
     /// Camera frames rendered and run through the detector (or model observations drawn).
     pub vision_frames: u32,
+    /// The navigator's last mode, or the reason of its last stop.
     pub final_mode: String,
     #[serde(skip)]
     pub trajectory: Vec<[f64; 2]>,
@@ -613,9 +614,12 @@ impl<'a> Run<'a> {
             match stages.pilot.on_sectors(t_ns, sectors) {
                 OnSectors::Command(command) => {
                     stages.nav_deadline.met(t_ns);
-                    if let Ok(mode) = command.decision.outcome {
-                        record.final_mode = mode.as_str().to_owned();
-                        *reached |= mode == navigation::Mode::Reached;
+                    match command.decision.outcome {
+                        Ok(mode) => {
+                            *reached |= mode == navigation::Mode::Reached;
+                            mode.as_str().clone_into(&mut record.final_mode);
+                        }
+                        Err(stop) => stop.as_str().clone_into(&mut record.final_mode),
                     }
                     let sample = ports.command.publish(t_ns, |m| command.fill(m));
 
