@@ -5,8 +5,10 @@
 //! - `robotctl list` shows the namespace's topics with their publisher and subscriber counts.
 //! - `robotctl mission [--json FILE]` watches a simulated run until the robot has passed the
 //!   door, and prints the run's summary (see [`mission`]).
-//! - `robotctl experiment --world FILE [--seeds N] [--no-relocation] [--json FILE] [--plot F.svg]`
-//!   runs the paper's experiment in this process on simulated time (see [`experiment`]).
+//! - `robotctl experiment --world FILE [--seeds N] [--no-relocation] [--json FILE] [--plot F.svg]
+//!   [--config-dir DIR] [--cameras FILE] [--vision detector|model] [--threads N]` runs the paper's
+//!   experiment in this process on simulated time, with the stages' step types (see
+//!   [`experiment`]).
 //! - `robotctl latency [--duration S] [--json FILE] [--perfetto FILE]` profiles the live control
 //!   loop from the trace stamps, stage by stage and hop by hop (see [`latency`]).
 //! - `robotctl vision-eval --world FILE --poses N [--seed S] [--json FILE]` measures the door

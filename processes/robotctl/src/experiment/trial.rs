@@ -61,9 +61,8 @@ const SIP_PERIOD_NS: u64 = 100_000_000;
 const GRABBER_STREAM: u64 = 1;
 /// Room for one frame's draws in the grabber's stream (a frame takes about 2 million words).
 const WORDS_PER_FRAME: u128 = 1 << 32;
-/// A fix farther than this from the target door's centre is of another door
-/// ([`crate::vision_eval::MATCH_RADIUS_M`]: the same rule as the detector's evaluation).
-const SAME_DOOR_M: f64 = crate::vision_eval::MATCH_RADIUS_M;
+/// A fix is of the door of the world nearest to it, if one is this near (else of no door).
+const SAME_DOOR_M: f64 = 1.0;
 
 /// Where the first door estimate and every re-acquisition come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
@@ -216,7 +215,8 @@ pub struct TrialRecord {
     pub time_to_first_fix_s: f64,
     /// Tracker starts from vision: the first fix and every re-acquisition.
     pub vision_fixes: u32,
-    /// Of them, fixes on a door that is not the target (farther than 0.2 m from its centre).
+    /// Of them, fixes on a door that is not the target: nearer to another door of the world,
+    /// or farther than 1 m from every door.
     pub false_door_fixes: u32,
     /// Observations that disagreed with the candidate before them (door-relocation's
     /// confirmation rule rejected the pair).
@@ -356,8 +356,9 @@ struct Run<'a> {
     ports: Ports,
     record: TrialRecord,
     nees_sum: f64,
+    /// Camera ticks so far (the next frame's place in the grabber's stream).
     frame_tick: u64,
-    /// The last mode the navigator drove in.
+    /// The navigator reported the goal reached.
     reached: bool,
 }
 
@@ -653,9 +654,14 @@ impl<'a> Run<'a> {
                     self.record.time_to_first_fix_s = seconds(t_ns);
                 }
                 let at = self.sim.pose_at(seconds(o.header.stamp_ns));
-                let door = at.compose(&pose2(&o.door_in_robot));
-                let target = self.sim.door_truth().pose;
-                if (door.position() - target.position()).norm() > SAME_DOOR_M {
+                let fix = at.compose(&pose2(&o.door_in_robot)).position();
+                let nearest = self.sim.world().doors().iter().min_by(|a, b| {
+                    let d = |door: &sim::Door| (door.pose.position() - fix).norm();
+                    d(a).total_cmp(&d(b))
+                });
+                let of_target = nearest
+                    .is_some_and(|d| d.target && (d.pose.position() - fix).norm() <= SAME_DOOR_M);
+                if !of_target {
                     self.record.false_door_fixes += 1;
                 }
             }
