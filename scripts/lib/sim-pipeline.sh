@@ -1,8 +1,11 @@
 # The simulated pipeline for the scripts that run it (run-sim.sh, latency-*.sh); sourced, from
 # the repository root, after `cargo build --release`.
 #
-#   sim_start NS LOG   starts `supervisor --manifest deploy/sim.toml` (release build) in
-#                      namespace NS with a fresh run folder and state folder, output to LOG
+#   sim_start NS LOG [WORLD]
+#                      starts `supervisor --manifest deploy/sim.toml` (release build) in
+#                      namespace NS with a fresh run folder and state folder, output to LOG;
+#                      with WORLD, robot-sim runs that world file instead of paper-room (a copy
+#                      of the manifest beside links to deploy/config and deploy/worlds)
 #   sim_wait_loop NS   waits until the base applies commands: the control loop runs
 #   sim_stop           stops it (SIGTERM, the supervisor stops the motors first) and removes the
 #                      folders; call it from the script's EXIT trap
@@ -17,7 +20,18 @@ sim_start() {
   # A fresh state folder, in memory like the default (libs/runtime/src/state.rs says why).
   ROBOT_STATE_DIR=$(mktemp -d -p /dev/shm robot-state.XXXXXX)
   export ROBOT_STATE_DIR
-  "$SIM_BIN/supervisor" --manifest deploy/sim.toml --namespace "$1" --run-dir "$SIM_RUN" \
+  local manifest=deploy/sim.toml
+  if [ -n "${3:-}" ]; then
+    local world
+    world=$(cd "$(dirname "$3")" && pwd)/$(basename "$3")
+    mkdir -p "$SIM_RUN/manifest"
+    ln -s "$PWD/deploy/config" "$SIM_RUN/manifest/config"
+    ln -s "$PWD/deploy/worlds" "$SIM_RUN/manifest/worlds"
+    sed "s|{manifest_dir}/worlds/paper-room.toml|$world|" deploy/sim.toml > "$SIM_RUN/manifest/sim.toml"
+    grep -q "$world" "$SIM_RUN/manifest/sim.toml" || { echo "sim.toml names no paper-room world to replace" >&2; return 1; }
+    manifest=$SIM_RUN/manifest/sim.toml
+  fi
+  "$SIM_BIN/supervisor" --manifest "$manifest" --namespace "$1" --run-dir "$SIM_RUN" \
     > "$2" 2>&1 &
   SIM_SUPERVISOR=$!
 }

@@ -14,7 +14,7 @@
 //! | motor-command | `motor/command`, the base's bytes (event `serial`), connections, velocity decisions | `odometry`, `motor/applied` |
 //! | scan-correction | `odometry`, `lidar/scan` | `scan/sectors`, `scan/planar` |
 //! | door-relocation | a restored state, `door/vision`, `scan/planar`, `odometry` | `door/estimate` |
-//! | navigator | `door/estimate`, `odometry`, `scan/sectors`, missed deadlines, the last stop | `motor/command` |
+//! | navigator | `door/estimate`, `odometry`, `door/vision`, `scan/sectors`, missed deadlines, the last stop | `motor/command` |
 //!
 //! Excluded from the comparison, because the process's ports or devices fill them, not its
 //! step: `header.seq` (the publisher's sequence, which continues across restarts); the
@@ -297,6 +297,9 @@ fn replay_navigator(records: &[Record]) -> Vec<Out> {
             }
             (Kind::Input, n) if n == Odometry::SERVICE => {
                 pilot.on_odometry(&sample::<Odometry>(r));
+            }
+            (Kind::Input, n) if n == DoorObservation::SERVICE => {
+                pilot.on_observation(&sample::<DoorObservation>(r));
             }
             (Kind::Input, _) => {
                 let s = sample::<SectorScan>(r);

@@ -104,10 +104,6 @@ pub struct NavConfig {
     /// door target (door-relocation's `goal_distance_m`), and a goal less than this beyond the
     /// door line is refused as an invalid target.
     pub goal_tolerance_m: f64,
-    /// Turn rate (counter-clockwise) while the door estimate is lost, so the cameras sweep the
-    /// room until vision finds the door again (0.3 rad/s; 0 just stops). Used by the callers
-    /// that see the door status: the navigator process and the experiment harness.
-    pub search_w_radps: f64,
 
     // --- stuck detector ----------------------------------------------------------------------
     /// Stuck when the best distance to the current target has not improved by
@@ -188,7 +184,6 @@ impl Default for NavConfig {
             pass_max_push: 0.5,
             pass_abort_lateral_m: 0.3,
             goal_tolerance_m: 0.15,
-            search_w_radps: 0.3,
 
             stuck_window_s: 5.0,
             stuck_progress_m: 0.15,
@@ -310,9 +305,6 @@ impl NavConfig {
         }
         if self.approach_tolerance_m >= self.approach_distance_m {
             return inconsistent("approach_tolerance_m must be smaller than approach_distance_m");
-        }
-        if !(self.search_w_radps.is_finite() && self.search_w_radps.abs() <= self.w_max_radps) {
-            return inconsistent("search_w_radps must be finite and within w_max_radps");
         }
         if self.max_dt_s < self.period_s {
             return inconsistent("max_dt_s must be >= period_s");

@@ -38,6 +38,7 @@
 //! | `[[cylinder]]` | `center = [x, y]`, `radius`, `height` |
 //! | `[[box]]` | axis-aligned, `min = [x, y]`, `max = [x, y]`, `height` |
 //! | `[lidar]`, `[odometry]`, `[camera]` | optional overrides: see [`LidarConfig`], [`OdometryConfig`], [`CameraConfig`] (the vision error model) |
+//! | `[mission]` | optional, for the experiment harness (not read here): `expect` and the robot's mission settings, see `robotctl experiment` |
 //! | `[render]` | optional image renderer overrides, see [`RenderConfig`]: `noise_sigma` (2.0 gray levels), `blur_sigma_px` (0.7), `exposure_sigma` (0.08), `camera_exposure_sigma` (0.02), `gain_spread` (0.03), `ceiling_height` (the tallest wall), `trim_width` (0.07), `trim_contrast` ([15, 50]), `leaf_contrast` ([30, 60]), `baseboard_height` (0.08), `texture_amplitude` (0.04), `shading` (0.15), `falloff_per_m` (0.02), `scene_seed` (0) |
 //!
 //! A door lies on a wall (both jambs within 1 cm of it); the wall between the jambs is removed,

@@ -39,6 +39,8 @@ struct WorldFile {
     camera: CameraConfig,
     #[serde(default)]
     render: RenderConfig,
+    #[serde(default)]
+    mission: toml::Table,
 }
 
 #[derive(Debug, Deserialize)]
@@ -243,6 +245,7 @@ pub struct World {
     pub(crate) odometry: OdometryConfig,
     pub(crate) camera: CameraConfig,
     pub(crate) render: RenderConfig,
+    pub(crate) mission: toml::Table,
     obstacles: Obstacles,
 }
 
@@ -346,6 +349,13 @@ impl World {
     /// The image renderer's parameters (the optional `[render]` table).
     pub fn render_config(&self) -> &RenderConfig {
         &self.render
+    }
+
+    /// The world file's `[mission]` table (empty without one): what a harness runs in this
+    /// world (its expected outcome, the robot's mission settings). The simulator reads none of
+    /// it; `robotctl experiment` checks it.
+    pub fn mission(&self) -> &toml::Table {
+        &self.mission
     }
 
     /// The same world with the robot starting at `start` (e.g. a randomised start for a
@@ -587,6 +597,7 @@ fn validate(file: WorldFile, origin: &str) -> Result<World, WorldError> {
         odometry: file.odometry,
         camera: file.camera,
         render: file.render,
+        mission: file.mission,
         obstacles,
     })
 }

@@ -480,7 +480,9 @@ fn passable(world: &World) -> bool {
     false
 }
 
-/// Every deployed world can be passed, and its door is in the camera's view from the start.
+/// Every deployed world whose target door is open can be passed (from the start through the
+/// door), and none whose target is closed. (Whether the door is in view from the start is the
+/// harness's business: the robot searches for it.)
 #[test]
 fn deployed_worlds_are_passable() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/worlds");
@@ -492,14 +494,10 @@ fn deployed_worlds_are_passable() {
         }
         let world = World::load(&path).unwrap();
         let name = path.display();
-        assert!(
+        assert_eq!(
             passable(&world),
-            "{name}: no way from the start through the door"
-        );
-        let door_in_robot = world.robot().start.relative(&world.target().pose);
-        assert!(
-            vision::door_visible(&door_in_robot, world.camera()),
-            "{name}: door not in view from the start"
+            world.target().open,
+            "{name}: a way from the start through the door exists if and only if it is open"
         );
         n += 1;
     }

@@ -150,7 +150,12 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
                         "door observation disagrees with the one before: it replaces it until the next one confirms it");
                 }
                 Ok(outcome) => {
-                    tracing::info!(?outcome, door = ?o.door_in_robot, "door observation used");
+                    let in_odom = relocator
+                        .newest_odometry()
+                        .zip(relocator.tracker())
+                        .map(|((_, robot), t)| robot.compose(&t.door()));
+                    tracing::info!(?outcome, door = ?o.door_in_robot, door_in_odom = ?in_odom,
+                        "door observation used: tracking this door");
                     if let Some(s) = relocator.saved() {
                         persistence.save(&s, clock::now_ns());
                     }
@@ -173,7 +178,13 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
                 tracing::debug!(reason = why, "planar scan skipped");
                 continue;
             }
-            tracing::debug!(holes = out.holes, relocated = out.relocated, d2 = ?out.d2_min, "planar scan");
+            tracing::debug!(holes = out.holes, relocated = out.relocated, d2 = ?out.d2_min, view = ?out.view, "planar scan");
+            if out.forgot_closed_door {
+                health.count("doors_found_closed", 1);
+                tracing::warn!(
+                    "the laser shows the tracked door closed: forgotten, looking for another door"
+                );
+            }
             if let Some(s) = relocator.saved() {
                 persistence.save(&s, clock::now_ns());
             }

@@ -4,9 +4,10 @@
 //!
 //! Triggered by `scan/sectors` ([`SectorScan`], 10 Hz) with a deadline (`deadline_ms`, default
 //! 150 ms). On every wake it hands the newest `door/estimate` ([`DoorEstimate`], 10 Hz) and
-//! `odometry` ([`Odometry`], 10 Hz) to the pilot, then the newest scan, and publishes the
-//! cycle's `motor/command` ([`MotorCommand`]) with the scan's trace plus this stage's
-//! `received` and `published` stamps.
+//! `odometry` ([`Odometry`], 10 Hz) and every `door/vision` verdict ([`DoorObservation`], per
+//! camera frame: the search waits for still frames) to the pilot, then the newest scan, and
+//! publishes the cycle's `motor/command` ([`MotorCommand`]) with the scan's trace plus this
+//! stage's `received` and `published` stamps.
 //!
 //! A scan the pilot finds older than the deadline when it arrives is counted (`stale_scans`,
 //! logged at powers of two) and not driven on: the deadline runs on. A missed deadline
@@ -16,10 +17,12 @@
 //! expires, so a dead navigator never leaves the robot driving.
 #![forbid(unsafe_code)]
 
-pub use stages::navigator::{Config, Decision, OnSectors, Pilot, StopReason};
+pub use stages::navigator::{Config, Decision, OnSectors, Outcome, Pilot, StopReason};
 
 use anyhow::anyhow;
-use ipc_types::{DoorEstimate, MotorCommand, Odometry, ProcessState, SectorScan, Stage, Topic};
+use ipc_types::{
+    DoorEstimate, DoorObservation, MotorCommand, Odometry, ProcessState, SectorScan, Stage, Topic,
+};
 use runtime::{
     Context, Deadline, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once,
 };
@@ -36,6 +39,8 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
     let sectors = Subscriber::<SectorScan>::new(&ctx)?;
     let estimates = Subscriber::<DoorEstimate>::new(&ctx)?;
     let odometry = Subscriber::<Odometry>::new(&ctx)?;
+    // Not attached to the WaitSet: the verdicts matter at the next scan only.
+    let verdicts = Subscriber::<DoorObservation>::new(&ctx)?;
     let mut commands = Publisher::<MotorCommand>::new(&ctx)?;
     let mut health = Health::new(&ctx)?;
     let waitset = ctx.waitset()?;
@@ -50,7 +55,7 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
         .attach_notification(odometry.listener())
         .map_err(|e| attach_err(odometry.service(), e))?;
     let mut pilot = Pilot::new(&cfg);
-    let mut last_reason: Option<StopReason> = None;
+    let mut last_reason: Option<Outcome> = None;
     health.ready()?;
     tracing::info!(namespace = %ctx.namespace(), deadline_ms = cfg.deadline_ms, "navigator running");
 
@@ -65,6 +70,10 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
         if let Some(o) = odometry.latest()? {
             ctx.tap_input(clock::now_ns(), o.payload());
             pilot.on_odometry(o.payload());
+        }
+        while let Some(v) = verdicts.receive()? {
+            ctx.tap_input(clock::now_ns(), v.payload());
+            pilot.on_observation(v.payload());
         }
         if let Some(scan) = sectors.latest()? {
             let received = clock::now_ns();
@@ -97,13 +106,13 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
             health.missed_deadline(SectorScan::SERVICE);
             report(
                 &mut health,
-                Err(StopReason::MissedDeadline),
+                Outcome::Stopped(StopReason::MissedDeadline),
                 &mut last_reason,
             );
         }
         health.set_counter(
             "bad_input",
-            sectors.invalid() + estimates.invalid() + odometry.invalid(),
+            sectors.invalid() + estimates.invalid() + odometry.invalid() + verdicts.invalid(),
         );
         health.tick()?;
     }
@@ -116,27 +125,27 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
     Ok(())
 }
 
-/// Heartbeat state and reason of a cycle; a stop reason is logged when it first appears.
-fn report(
-    health: &mut Health,
-    outcome: Result<navigation::Mode, StopReason>,
-    last: &mut Option<StopReason>,
-) {
+/// Heartbeat state and reason of a cycle (counted: `commands` driving or searching, a stop by
+/// its reason); a stop or a search step is logged when it first appears.
+fn report(health: &mut Health, outcome: Outcome, last: &mut Option<Outcome>) {
     match outcome {
-        Ok(mode) => {
+        Outcome::Driving(_) | Outcome::Searching(_) => {
             health.count("commands", 1);
-            health.set_state(ProcessState::Running, mode.as_str());
-            *last = None;
+            health.set_state(ProcessState::Running, &outcome.to_string());
+            let was_searching = matches!(last, Some(Outcome::Searching(_)));
+            if matches!(outcome, Outcome::Searching(_)) && !was_searching {
+                tracing::info!("no door to drive to: searching");
+            }
         }
-        Err(reason) => {
+        Outcome::Stopped(reason) => {
             if reason != StopReason::MissedDeadline {
                 health.count(reason.counter(), 1);
             }
-            if *last != Some(reason) {
-                tracing::warn!(reason = reason.as_str(), "commanding a stop");
+            if *last != Some(outcome) {
+                tracing::warn!(reason = %reason, "commanding a stop");
             }
-            health.set_state(ProcessState::Degraded, reason.as_str());
-            *last = Some(reason);
+            health.set_state(ProcessState::Degraded, &reason.to_string());
         }
     }
+    *last = Some(outcome);
 }

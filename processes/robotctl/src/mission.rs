@@ -1,5 +1,7 @@
 //! `robotctl mission`: watches a running pipeline until the robot has passed the door (or
-//! failed), streaming a readable progress log, then prints and writes the summary of the run:
+//! failed: a collision, the navigator giving up its search for a door, standing before a
+//! closed door for [`CLOSED_DOOR_S`], the timeout), streaming a readable progress log, then
+//! prints and writes the summary of the run:
 //! passed or not, time, planar scans and relocations, the door estimate's error against the
 //! simulator's ground truth, and the control loop's latency and period jitter from the trace
 //! stamps. Exit 0 only on success.
@@ -19,6 +21,15 @@ use std::time::{Duration, Instant};
 /// estimate places the goal: the navigator stops within `goal_tolerance_m` (0.15) of it. A robot
 /// stopped for another reason just past the door line (a deadman stop) is 1 m short.
 pub const GOAL_REACHED_M: f64 = 0.4;
+
+/// A navigator stopped this long before a door it reports closed ends the mission.
+pub const CLOSED_DOOR_S: f64 = 5.0;
+
+/// The navigator's heartbeat reason when its search gave up (`stopped: no door found after N
+/// s`) ...
+const NO_DOOR_FOUND: &str = "stopped: no door found";
+/// ... and when it stands before a closed door.
+const DOOR_CLOSED: &str = "stopped: door closed";
 
 #[derive(Debug, clap::Args)]
 pub struct MissionArgs {
@@ -72,6 +83,8 @@ pub fn run(ctx: &Context, args: &MissionArgs) -> Result<()> {
     let mut last_command_ns: Option<u64> = None;
     let mut states: BTreeMap<String, String> = BTreeMap::new();
     let mut still_since: Option<Instant> = None;
+    let mut closed_since: Option<Instant> = None;
+    let mut navigator_reason = String::new();
     let start = Instant::now();
     let mut next_progress = Duration::ZERO;
     println!(
@@ -97,6 +110,9 @@ pub fn run(ctx: &Context, args: &MissionArgs) -> Result<()> {
                 format!("{state} ({})", b.reason_text())
             };
             let name = b.process_name();
+            if name == "navigator" {
+                navigator_reason = b.reason_text();
+            }
             if states.get(&name) != Some(&line) {
                 println!("[{:6.1} s] {name}: {line}", start.elapsed().as_secs_f64());
                 states.insert(name, line);
@@ -146,6 +162,17 @@ pub fn run(ctx: &Context, args: &MissionArgs) -> Result<()> {
         }
         if summary.collision {
             break "collision".to_owned();
+        }
+        if navigator_reason.starts_with(NO_DOOR_FOUND) {
+            break navigator_reason.trim_start_matches("stopped: ").to_owned();
+        }
+        if navigator_reason == DOOR_CLOSED {
+            let since = *closed_since.get_or_insert_with(Instant::now);
+            if since.elapsed().as_secs_f64() >= CLOSED_DOOR_S {
+                break "door closed".to_owned();
+            }
+        } else {
+            closed_since = None;
         }
         let Some(g) = &last_truth else { continue };
         summary.time_s = g.sim_time_ns as f64 * 1e-9;

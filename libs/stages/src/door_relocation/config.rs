@@ -52,6 +52,79 @@ pub struct Config {
     pub holes: HoleConfig,
     /// The door EKF: odometry and laser noise, chi-square gate, goal distance, status rules.
     pub relocation: RelocationConfig,
+    /// What the robot does when the laser shows the tracked door closed (default `stop`).
+    pub closed_door: ClosedDoor,
+    /// What the mission knows of where the exit is (default: nothing; see [`ExitPrior`]).
+    pub exit: ExitPrior,
+}
+
+/// `closed_door`: what a door the laser shows closed (the tracker's status `Closed`) becomes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ClosedDoor {
+    /// It is published as closed: the navigator stops before it ("door closed").
+    #[default]
+    Stop,
+    /// It is forgotten and never taken again (observations of it are ignored), and no door is
+    /// published: the navigator searches for another.
+    Search,
+}
+
+/// `[exit]`: the exit as the mission knows it, in the odom frame (its origin is the pose the
+/// base started counting from: the start pose of a mission). An observed door that does not
+/// fit is not the exit and is ignored. Unset keys rule nothing out.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExitPrior {
+    /// The bearing of the exit's centre from the start, counter-clockwise from the start
+    /// heading, deg.
+    pub bearing_deg: Option<f64>,
+    /// ... within this of `bearing_deg` (default 30 deg).
+    pub bearing_tolerance_deg: f64,
+    /// The exit's centre is at most this far from the start, m.
+    pub max_distance_m: Option<f64>,
+}
+
+impl Default for ExitPrior {
+    fn default() -> Self {
+        ExitPrior {
+            bearing_deg: None,
+            bearing_tolerance_deg: 30.0,
+            max_distance_m: None,
+        }
+    }
+}
+
+impl ExitPrior {
+    /// Whether a door centred at `door_in_odom` may be the exit.
+    pub fn admits(&self, door_in_odom: &geometry::Vector2<f64>) -> bool {
+        let bearing_ok = self.bearing_deg.is_none_or(|b| {
+            let off = geometry::wrap_angle(door_in_odom.y.atan2(door_in_odom.x) - b.to_radians());
+            off.abs() <= self.bearing_tolerance_deg.to_radians()
+        });
+        let distance_ok = self.max_distance_m.is_none_or(|d| door_in_odom.norm() <= d);
+        bearing_ok && distance_ok
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        require(
+            self.bearing_deg
+                .is_none_or(|b| b.is_finite() && b.abs() <= 360.0),
+            "exit.bearing_deg",
+            "must be -360 to 360",
+        )?;
+        require(
+            self.bearing_tolerance_deg.is_finite()
+                && (0.0..=180.0).contains(&self.bearing_tolerance_deg),
+            "exit.bearing_tolerance_deg",
+            "must be 0 to 180",
+        )?;
+        require(
+            self.max_distance_m.is_none_or(|d| d.is_finite() && d > 0.0),
+            "exit.max_distance_m",
+            "must be > 0",
+        )
+    }
 }
 
 impl Default for Config {
@@ -68,6 +141,8 @@ impl Default for Config {
             odometry_history: 64,
             holes: HoleConfig::default(),
             relocation: RelocationConfig::default(),
+            closed_door: ClosedDoor::default(),
+            exit: ExitPrior::default(),
         }
     }
 }
@@ -76,6 +151,7 @@ impl Config {
     pub fn validate(self) -> Result<Self, ConfigError> {
         self.laser().validate()?;
         self.relocation.validate()?;
+        self.exit.validate()?;
         require(
             (10..=10_000).contains(&self.odometry_deadline_ms),
             "odometry_deadline_ms",

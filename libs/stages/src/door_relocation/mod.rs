@@ -3,12 +3,16 @@
 //!
 //! Inputs:
 //! - `door/vision` ([`Relocator::on_observation`]): while there is no tracker, or it is lost, an
-//!   open door seen by vision (or the simulator's model) is a candidate; once
-//!   `confirm_observations` consecutive ones agree (see [`Relocator::on_observation`]) the
-//!   tracker starts from the last, `x0 = door_in_robot`, `P0 = covariance`, placed at the
-//!   odometry pose of its stamp and predicted to the newest odometry at once. While tracking,
+//!   open door seen by vision (or the simulator's model) is a candidate, unless the mission's
+//!   exit prior (`[exit]`) rules it out or it is a door the laser showed closed; once
+//!   `confirm_observations` consecutive ones agree (see [`Relocator::observe`]) the tracker
+//!   starts from the last, `x0 = door_in_robot`, `P0 = covariance`, placed at the odometry
+//!   pose of its stamp and predicted to the newest odometry at once. While tracking,
 //!   observations change nothing ([`Relocator::wants_observations`] says so, so a harness need
-//!   not run vision then);
+//!   not run vision then). Which door is taken among several: door-vision reports per frame the
+//!   one with the lowest selection cost (its bearing plus half its view angle: the most
+//!   frontal, squarest door), and the tracker starts from the first door that two consecutive
+//!   observations agree on;
 //! - `odometry` ([`Relocator::on_odometry`]): every sample predicts the tracker from the pose its
 //!   state refers to, and gives a `door/estimate`;
 //! - `scan/planar` ([`Relocator::on_planar`]): the hole detector runs on it with the predicted
@@ -16,8 +20,10 @@
 //!   measured through the laser mount the scan names at the scan's robot pose and re-expressed
 //!   in the robot frame of the latest odometry (the frame the EKF state is in); the chi-square
 //!   gated update follows, with what the scan shows in the predicted opening (a surface across
-//!   it, or beams through it: the tracker's open/closed evidence). With `no_relocation` the
-//!   scans are counted (and their holes) but never update the tracker.
+//!   it, or beams through it: the tracker's open/closed evidence). A door found closed is
+//!   published as closed (`closed_door = "stop"`: the navigator stops before it), or forgotten
+//!   for good (`"search"`: no door is published, so the navigator looks for another). With
+//!   `no_relocation` the scans are counted (and their holes) but never update the tracker.
 //!
 //! Output, one per odometry sample ([`Estimated::fill`]): the door in the robot frame,
 //! covariance, goal beyond the door, status (tracker unknown -> `Predicted`, open, closed,
@@ -32,12 +38,12 @@
 
 pub mod config;
 
-pub use config::Config;
+pub use config::{ClosedDoor, Config, ExitPrior};
 
 use crate::config::ConfigError;
 use crate::odometry::{OdomHistory, OdomSample};
 use crate::poses::{odometry_jumped, pose, pose2};
-use geometry::{Matrix3, Pose2};
+use geometry::{Matrix3, Pose2, Vector2};
 use ipc_types::{
     DoorEstimate, DoorObservation, DoorSource, DoorState, Header, Odometry, PlanarScan, Stage,
     TraceEvent,
@@ -107,6 +113,8 @@ pub struct PlanarOutcome {
     pub d2_min: Option<f64>,
     /// What the scan showed in the predicted opening (the open/closed evidence).
     pub view: Option<DoorView>,
+    /// The door was found closed and, under `closed_door = "search"`, forgotten.
+    pub forgot_closed_door: bool,
 }
 
 /// A door seen by vision: `door_in_robot` at `stamp_ns`, with its covariance `P0`.
@@ -149,12 +157,19 @@ pub struct Relocator {
     tracker_stamp_ns: u64,
     pending: Option<Observation>,
     candidate: Option<Candidate>,
+    /// Doors the laser showed closed, forgotten under `closed_door = "search"` (centres, odom
+    /// frame).
+    closed: Vec<Vector2<f64>>,
     width_m: f64,
     last_d2: Option<f64>,
     planar_scans: u32,
     holes_seen: u32,
     relocations: u32,
 }
+
+/// An observed door centred within this of a door found closed is that door: less than half
+/// the spacing of two doorways side by side.
+const SAME_CLOSED_DOOR_M: f64 = 0.6;
 
 /// A vision observation waiting for confirmation: its door in the odom frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -216,6 +231,7 @@ impl Relocator {
             tracker_stamp_ns: 0,
             pending: None,
             candidate: None,
+            closed: Vec::new(),
             width_m: 0.0,
             last_d2: None,
             planar_scans: 0,
@@ -438,6 +454,21 @@ impl Relocator {
             .odometry
             .at(o.stamp_ns, max_age_ns)
             .map_or(newest, |(p, _)| p);
+        let centre = at.compose(&o.door_in_robot).position();
+        if !self.cfg.exit.admits(&centre) {
+            return Ok(ObservationOutcome::Ignored(
+                "not where the exit prior says the exit is",
+            ));
+        }
+        if self
+            .closed
+            .iter()
+            .any(|c| (c - centre).norm() <= SAME_CLOSED_DOOR_M)
+        {
+            return Ok(ObservationOutcome::Ignored(
+                "a door the laser showed closed",
+            ));
+        }
         if let Err(outcome) = self.confirmed(o, at) {
             return Ok(outcome);
         }
@@ -540,6 +571,15 @@ impl Relocator {
             if let Some(w) = self.widths.get(i) {
                 self.width_m = *w;
             }
+        }
+        if outcome.status == relocation::DoorStatus::Closed
+            && self.cfg.closed_door == ClosedDoor::Search
+        {
+            self.closed
+                .push(self.tracker_pose.compose(&tracker.door()).position());
+            self.tracker = None;
+            self.candidate = None;
+            out.forgot_closed_door = true;
         }
         out
     }
@@ -880,6 +920,155 @@ mod tests {
         let (off, _) = scan(laser_x + 0.5);
         assert_eq!(off.holes, 0, "{off:?}");
         assert!(!off.relocated, "{off:?}");
+    }
+
+    /// A planar scan (first angle, step, ranges) of a wall `ahead` m in front of a robot whose
+    /// laser is 0.15 m forward, across y = -3 to 3 m, with an opening of `opening` m at its
+    /// middle (0: a closed door).
+    fn wall(ahead: f64, opening: f64) -> (f64, f64, Vec<f32>) {
+        let (first, step) = (-1.4, 0.005);
+        let ranges = (0..560)
+            .map(|i| {
+                let a: f64 = first + i as f64 * step;
+                let d = (ahead - 0.15) / a.cos();
+                let y = d * a.sin();
+                if y.abs() <= opening / 2.0 || y.abs() > 3.0 {
+                    0.0
+                } else {
+                    d as f32
+                }
+            })
+            .collect();
+        (first, step, ranges)
+    }
+
+    /// The robot stands at x = 1 (odometry), a door tracked 2 m ahead (x = 3 in the odom
+    /// frame), and `scans` planar scans of `ranges` are taken.
+    fn closed_door_run(cfg: Config, scans: usize) -> (Relocator, Vec<PlanarOutcome>) {
+        let mut r = Relocator::new(&Config {
+            confirm_observations: 1,
+            ..cfg
+        })
+        .unwrap();
+        drive(&mut r, 0, 1000);
+        r.observe(&observation(1000, Pose2::new(2.0, 0.0, 0.0)))
+            .unwrap();
+        let (first, step, ranges) = wall(2.0, 0.0);
+        let outs = (0..scans)
+            .map(|k| {
+                let t = 1000 + 10 * k as u64;
+                r.on_odometry(t * MS, &odometry(t * MS, Pose::new(1.0, 0.0, 0.0)))
+                    .unwrap();
+                r.on_scan(
+                    t * MS,
+                    Pose2::new(1.0, 0.0, 0.0),
+                    Pose2::new(0.15, 0.0, 0.0),
+                    first,
+                    step,
+                    &ranges,
+                )
+            })
+            .collect();
+        (r, outs)
+    }
+
+    /// A wall where the tracked door should be: each scan sees the opening blocked, and the
+    /// third in a row closes it; `closed_door = "stop"` publishes it closed.
+    #[test]
+    fn a_door_the_laser_shows_blocked_is_closed() {
+        let (r, outs) = closed_door_run(Config::default(), 3);
+        assert!(
+            outs.iter()
+                .all(|o| o.view == Some(DoorView::Blocked) && o.holes == 0)
+        );
+        assert!(outs.iter().all(|o| !o.forgot_closed_door));
+        let mut e = <DoorEstimate as ipc_types::Topic>::boxed_zeroed();
+        r.fill(&mut e);
+        assert_eq!(e.status(), Some(ipc_types::DoorStatus::Closed));
+        assert!(!r.wants_observations());
+        // An open doorway of door width instead: clear, and relocated.
+        let mut r = relocator();
+        drive(&mut r, 0, 1000);
+        r.observe(&observation(1000, Pose2::new(2.0, 0.0, 0.0)))
+            .unwrap();
+        let (first, step, ranges) = wall(2.0, 0.9);
+        let out = r.on_scan(
+            1000 * MS,
+            Pose2::new(1.0, 0.0, 0.0),
+            Pose2::new(0.15, 0.0, 0.0),
+            first,
+            step,
+            &ranges,
+        );
+        assert!(
+            out.relocated && out.view == Some(DoorView::Clear),
+            "{out:?}"
+        );
+    }
+
+    /// `closed_door = "search"`: the closed door is forgotten (no door published, so the
+    /// navigator searches), vision's later sightings of it are ignored, and another door is
+    /// taken.
+    #[test]
+    fn a_closed_door_is_forgotten_and_another_taken_under_search() {
+        let (mut r, outs) = closed_door_run(
+            Config {
+                closed_door: ClosedDoor::Search,
+                ..Config::default()
+            },
+            3,
+        );
+        assert!(outs[2].forgot_closed_door, "{outs:?}");
+        assert!(r.tracker().is_none() && r.wants_observations());
+        let mut e = <DoorEstimate as ipc_types::Topic>::boxed_zeroed();
+        r.fill(&mut e);
+        assert_eq!(e.status(), Some(ipc_types::DoorStatus::Unknown));
+        // the same door again (odom x = 3, seen from x = 1): ignored
+        let again = r
+            .observe(&observation(1020, Pose2::new(2.1, 0.05, 0.0)))
+            .unwrap();
+        assert!(matches!(again, ObservationOutcome::Ignored(_)), "{again:?}");
+        // another door, to the left
+        let other = r
+            .observe(&observation(1020, Pose2::new(1.0, 2.5, 1.5)))
+            .unwrap();
+        assert_eq!(other, ObservationOutcome::Initialised);
+    }
+
+    /// With an exit prior, doors it rules out are ignored: a bearing of 90 deg (to the left of
+    /// the start heading) within 30 deg, at most 4 m.
+    #[test]
+    fn doors_outside_the_exit_prior_are_ignored() {
+        let cfg = Config {
+            confirm_observations: 1,
+            exit: ExitPrior {
+                bearing_deg: Some(90.0),
+                bearing_tolerance_deg: 30.0,
+                max_distance_m: Some(4.0),
+            },
+            ..Config::default()
+        };
+        let mut r = Relocator::new(&cfg).unwrap();
+        drive(&mut r, 0, 100);
+        // ahead (bearing 0 from the start)
+        let ahead = r
+            .observe(&observation(100, Pose2::new(3.0, 0.0, 0.0)))
+            .unwrap();
+        assert!(matches!(ahead, ObservationOutcome::Ignored(_)), "{ahead:?}");
+        // left, but 5 m away
+        let far = r
+            .observe(&observation(100, Pose2::new(0.5, 5.0, 1.57)))
+            .unwrap();
+        assert!(matches!(far, ObservationOutcome::Ignored(_)), "{far:?}");
+        // left, 3 m away, 20 deg off the prior's bearing: the exit
+        let (x, y) = (
+            3.0 * 70f64.to_radians().cos(),
+            3.0 * 70f64.to_radians().sin(),
+        );
+        let exit = r
+            .observe(&observation(100, Pose2::new(x - 0.1, y, 1.2)))
+            .unwrap();
+        assert_eq!(exit, ObservationOutcome::Initialised);
     }
 
     /// A hole measured from an older robot pose lands, re-expressed, where the door is in the

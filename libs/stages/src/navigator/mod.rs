@@ -15,55 +15,99 @@
 //! one place its distance is configured) are re-expressed at the scan's pose through the two
 //! odometry poses, so the command is computed in one consistent frame.
 //!
+//! No door yet (door-relocation's status `Unknown`), or the door lost (too uncertain to drive
+//! to) for `search.lost_after_ms`: the robot searches ([`search`]: sweeps in steps with still
+//! frames, explores, gives up after `search.give_up_s`), counting as still frames the
+//! `door/vision` verdicts ([`Pilot::on_observation`]) on frames exposed at rest, until
+//! door-relocation has a door again.
+//!
 //! Stop (zero velocities, [`StopReason`]) when there is no door estimate, it is stale, the door
-//! is unknown or closed, or its goal is not past the door; and on a missed deadline
-//! ([`Pilot::on_missed_deadline`]). Such a stop is immediate; the navigation crate's rate
-//! limiters then ramp up from it, and its stuck detector does not count the held cycles. A lost
-//! estimate (too uncertain to drive to) makes the robot turn in place at `nav.search_w_radps`
-//! so the cameras sweep the room until vision finds the door again.
+//! is closed (door-relocation says so only when it is to be stopped at), its goal is not past
+//! the door, the search gave up; while a lost door is held before the search; and on a missed
+//! deadline ([`Pilot::on_missed_deadline`]). Such a stop is immediate; the navigation crate's
+//! rate limiters then ramp up from it, and its stuck detector does not count the held cycles.
 
 pub mod config;
+pub mod search;
 
-pub use config::Config;
+pub use config::{Config, SearchConfig};
+pub use search::SearchStep;
 
 use crate::poses::pose2;
 use ipc_types::{
-    DoorEstimate, DoorStatus, Header, MAX_SECTOR_POINTS, MotorCommand, Odometry, SectorScan, Stage,
-    TraceEvent,
+    DoorEstimate, DoorObservation, DoorStatus, Header, MAX_SECTOR_POINTS, MotorCommand, Odometry,
+    SectorScan, Stage, TraceEvent,
 };
 use nalgebra::Vector2;
 use navigation::{NavInputs, Navigator, Target};
+use search::{Search, SearchCommand};
 
 /// Why the navigator commands a stop this cycle.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum StopReason {
     MissedDeadline,
     NoEstimate,
     StaleEstimate,
+    /// No door yet, and the search is off.
     DoorUnknown,
     DoorClosed,
+    /// The door is lost; the search starts after `search.lost_after_ms`.
     DoorLost,
     /// The estimate is usable but its goal is not past the door (navigation's `InvalidTarget`).
     InvalidGoal,
+    /// The search found no door in this many seconds.
+    NoDoorFound {
+        after_s: f64,
+    },
+}
+
+impl std::fmt::Display for StopReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StopReason::MissedDeadline => {
+                f.write_str("stopped: no scan/sectors within the deadline")
+            }
+            StopReason::NoEstimate => f.write_str("stopped: no door estimate"),
+            StopReason::StaleEstimate => f.write_str("stopped: door estimate stale"),
+            StopReason::DoorUnknown => f.write_str("stopped: no door found yet"),
+            StopReason::DoorClosed => f.write_str("stopped: door closed"),
+            StopReason::DoorLost => f.write_str("stopped: door estimate lost"),
+            StopReason::InvalidGoal => {
+                f.write_str("stopped: the estimate's goal is not past the door")
+            }
+            StopReason::NoDoorFound { after_s } => {
+                write!(f, "stopped: no door found after {after_s:.0} s")
+            }
+        }
+    }
 }
 
 impl StopReason {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            StopReason::MissedDeadline => "stopped: no scan/sectors within the deadline",
-            StopReason::NoEstimate => "stopped: no door estimate",
-            StopReason::StaleEstimate => "stopped: door estimate stale",
-            StopReason::DoorUnknown => "stopped: no door found yet",
-            StopReason::DoorClosed => "stopped: the door is closed",
-            StopReason::DoorLost => "searching: door estimate lost, turning to find it",
-            StopReason::InvalidGoal => "stopped: the estimate's goal is not past the door",
-        }
-    }
-
     pub fn counter(self) -> &'static str {
         match self {
             StopReason::MissedDeadline => "missed_deadlines",
             _ => "stops_no_goal",
+        }
+    }
+}
+
+/// What a cycle did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Outcome {
+    /// Driving to the door, in this mode.
+    Driving(navigation::Mode),
+    /// Looking for a door.
+    Searching(SearchStep),
+    /// Stopped, for this reason.
+    Stopped(StopReason),
+}
+
+impl std::fmt::Display for Outcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Outcome::Driving(mode) => f.write_str(mode.as_str()),
+            Outcome::Searching(step) => f.write_str(step.as_str()),
+            Outcome::Stopped(reason) => reason.fmt(f),
         }
     }
 }
@@ -78,8 +122,7 @@ fn seconds(ns: u64) -> f64 {
 pub struct Decision {
     pub v: f64,
     pub w: f64,
-    /// `Ok(mode)` when driving, the stop reason otherwise.
-    pub outcome: Result<navigation::Mode, StopReason>,
+    pub outcome: Outcome,
 }
 
 impl Decision {
@@ -87,7 +130,7 @@ impl Decision {
         Decision {
             v: 0.0,
             w: 0.0,
-            outcome: Err(reason),
+            outcome: Outcome::Stopped(reason),
         }
     }
 }
@@ -135,6 +178,9 @@ pub struct Pilot {
     points: Vec<Vector2<f64>>,
     estimate: Option<DoorEstimate>,
     odometry: Option<Odometry>,
+    search: Search,
+    /// The door lost since (scan stamps).
+    lost_since_ns: Option<u64>,
 }
 
 impl Pilot {
@@ -145,6 +191,8 @@ impl Pilot {
             points: Vec::with_capacity(MAX_SECTOR_POINTS),
             estimate: None,
             odometry: None,
+            search: Search::new(&cfg.search, cfg.nav.robot_radius_m),
+            lost_since_ns: None,
         }
     }
 
@@ -162,6 +210,14 @@ impl Pilot {
         self.odometry = Some(*o);
     }
 
+    /// A `door/vision` sample: door-vision's verdict on the frame exposed at its stamp (an
+    /// open door seen or not), which the search counts when the robot stood still for it.
+    pub fn on_observation(&mut self, o: &DoorObservation) {
+        let saw_door = o.source().is_some_and(|s| s != ipc_types::DoorSource::None)
+            && o.state() == Some(ipc_types::DoorState::Open);
+        self.search.on_verdict(o.header.stamp_ns, saw_door);
+    }
+
     /// One cycle on a `scan/sectors` sample received at `received_ns`. A stop of the
     /// navigator's own (no usable estimate) is immediate; the navigator's rate limiters then
     /// continue from it.
@@ -171,10 +227,6 @@ impl Pilot {
             return OnSectors::Stale { age_ns };
         }
         let decision = self.decide(sectors);
-        if decision.outcome.is_err() {
-            self.nav
-                .commanded(seconds(sectors.header.stamp_ns), decision.v, decision.w);
-        }
         OnSectors::Command(Command {
             decision,
             trigger: Some((&sectors.header, received_ns)),
@@ -205,35 +257,86 @@ impl Pilot {
         from_ns.saturating_add(self.cfg.command_validity_ms * 1_000_000)
     }
 
+    /// The cycle's decision. A command that is not the navigation crate's own output (a stop,
+    /// a turn of the sweep) is told to it, so its rate limiters continue from it.
     fn decide(&mut self, sectors: &SectorScan) -> Decision {
-        let Some(est) = &self.estimate else {
-            return Decision::stop(StopReason::NoEstimate);
+        let now_ns = sectors.header.stamp_ns;
+        let decision = match self.plan(sectors) {
+            Plan::Stop(reason) => Decision::stop(reason),
+            Plan::Door { door, goal } => self.drive(sectors, Target::Door { door, goal }),
+            Plan::Search => self.search(sectors),
         };
-        let age_ns = sectors.header.stamp_ns.abs_diff(est.header.stamp_ns);
+        if !matches!(
+            decision.outcome,
+            Outcome::Driving(_) | Outcome::Searching(SearchStep::Exploring)
+        ) {
+            self.nav.commanded(seconds(now_ns), decision.v, decision.w);
+        }
+        decision
+    }
+
+    /// What to do with the estimate in hand.
+    fn plan(&mut self, sectors: &SectorScan) -> Plan {
+        let now_ns = sectors.header.stamp_ns;
+        let Some(est) = self.estimate else {
+            return Plan::Stop(StopReason::NoEstimate);
+        };
+        let age_ns = now_ns.abs_diff(est.header.stamp_ns);
         if age_ns > self.cfg.max_estimate_age_ms * 1_000_000 {
-            return Decision::stop(StopReason::StaleEstimate);
+            return Plan::Stop(StopReason::StaleEstimate);
         }
-        match est.status() {
+        let status = est.status();
+        if status != Some(DoorStatus::Lost) {
+            self.lost_since_ns = None;
+        }
+        match status {
             Some(DoorStatus::Predicted | DoorStatus::Open) => {}
-            Some(DoorStatus::Closed) => return Decision::stop(StopReason::DoorClosed),
-            Some(DoorStatus::Lost) => {
-                // Turning in place is always safe for a round robot and lets vision look around.
-                return Decision {
-                    w: self.cfg.nav.search_w_radps,
-                    ..Decision::stop(StopReason::DoorLost)
-                };
+            Some(DoorStatus::Closed) => {
+                self.end_search();
+                return Plan::Stop(StopReason::DoorClosed);
             }
-            Some(DoorStatus::Unknown) | None => return Decision::stop(StopReason::DoorUnknown),
+            Some(DoorStatus::Lost) => {
+                let since = *self.lost_since_ns.get_or_insert(now_ns);
+                if now_ns.saturating_sub(since) < self.cfg.search.lost_after_ms * 1_000_000 {
+                    return Plan::Stop(StopReason::DoorLost);
+                }
+                return self.search_plan();
+            }
+            Some(DoorStatus::Unknown) | None => return self.search_plan(),
         }
+        self.end_search();
         // The door and its goal, re-expressed from the estimate's robot pose to the scan's.
         let robot_at_scan = pose2(&sectors.robot_in_odom);
         let estimate_in_scan = robot_at_scan.relative(&pose2(&est.robot_in_odom));
-        let door = estimate_in_scan.compose(&pose2(&est.door_in_robot));
-        let goal = estimate_in_scan
-            .compose(&pose2(&est.goal_in_robot))
-            .position();
-        // The sample names the laser frame its points are in: the mount is configured in
-        // scan-correction only.
+        Plan::Door {
+            door: estimate_in_scan.compose(&pose2(&est.door_in_robot)),
+            goal: estimate_in_scan
+                .compose(&pose2(&est.goal_in_robot))
+                .position(),
+        }
+    }
+
+    fn search_plan(&self) -> Plan {
+        if self.cfg.search.enabled {
+            Plan::Search
+        } else {
+            Plan::Stop(StopReason::DoorUnknown)
+        }
+    }
+
+    /// A door is known: the search (if any) ends, and the navigation crate forgets the
+    /// exploring legs' goals.
+    fn end_search(&mut self) {
+        if self.search.active() {
+            self.search.end();
+            self.nav.reset();
+        }
+    }
+
+    /// The obstacle points of `sectors` in the robot frame, into `self.points`. The sample
+    /// names the laser frame its points are in: the mount is configured in scan-correction
+    /// only.
+    fn load_points(&mut self, sectors: &SectorScan) {
         let mount = pose2(&sectors.laser_in_robot);
         self.points.clear();
         self.points.extend(
@@ -242,15 +345,23 @@ impl Pilot {
                 .iter()
                 .map(|p| mount.transform_point(Vector2::new(f64::from(p.x_m), f64::from(p.y_m)))),
         );
-        let (measured_v, measured_w) = self
-            .odometry
+    }
+
+    fn measured(&self) -> (f64, f64) {
+        self.odometry
             .as_ref()
-            .map_or((0.0, 0.0), |o| (o.v_mps, o.w_radps));
+            .map_or((0.0, 0.0), |o| (o.v_mps, o.w_radps))
+    }
+
+    /// One cycle of the navigation crate toward `target`.
+    fn drive(&mut self, sectors: &SectorScan, target: Target) -> Decision {
+        self.load_points(sectors);
+        let (measured_v, measured_w) = self.measured();
         let out = self.nav.step(
             seconds(sectors.header.stamp_ns),
             &NavInputs {
                 obstacles: &self.points,
-                target: Target::Door { door, goal },
+                target,
                 measured_v,
                 measured_w,
             },
@@ -259,11 +370,57 @@ impl Pilot {
             v: out.v,
             w: out.w,
             outcome: match out.reason {
-                navigation::Reason::InvalidTarget => Err(StopReason::InvalidGoal),
-                _ => Ok(out.mode),
+                navigation::Reason::InvalidTarget => Outcome::Stopped(StopReason::InvalidGoal),
+                _ => Outcome::Driving(out.mode),
             },
         }
     }
+
+    /// One cycle of the search.
+    fn search(&mut self, sectors: &SectorScan) -> Decision {
+        let now_ns = sectors.header.stamp_ns;
+        self.load_points(sectors);
+        let (measured_v, measured_w) = self.measured();
+        let robot = pose2(&sectors.robot_in_odom);
+        let searching = |v, w, step| Decision {
+            v,
+            w,
+            outcome: Outcome::Searching(step),
+        };
+        match self
+            .search
+            .step(now_ns, &robot, measured_v, measured_w, &self.points)
+        {
+            SearchCommand::Look => searching(0.0, 0.0, SearchStep::Looking),
+            SearchCommand::Turn(w) => searching(0.0, w, SearchStep::Turning),
+            SearchCommand::Explore(goal) => {
+                let d = self.drive(sectors, Target::Goal(goal));
+                if matches!(
+                    d.outcome,
+                    Outcome::Driving(navigation::Mode::Reached | navigation::Mode::Stopped)
+                ) {
+                    // At the leg's goal (or it cannot be driven to): sweep here, from scratch.
+                    self.search.leg_done(now_ns);
+                    self.nav.reset();
+                }
+                searching(d.v, d.w, SearchStep::Exploring)
+            }
+            SearchCommand::GaveUp { after_s } => {
+                Decision::stop(StopReason::NoDoorFound { after_s })
+            }
+        }
+    }
+}
+
+/// What a cycle is for.
+#[derive(Debug, Clone, Copy)]
+enum Plan {
+    Stop(StopReason),
+    Door {
+        door: geometry::Pose2,
+        goal: Vector2<f64>,
+    },
+    Search,
 }
 
 #[cfg(test)]
@@ -316,10 +473,16 @@ mod tests {
         }
     }
 
+    /// The navigator's config with the search off: no door means a stop.
+    fn no_search() -> Config {
+        let mut cfg = Config::default();
+        cfg.search.enabled = false;
+        cfg.validate().unwrap()
+    }
+
     #[test]
     fn stops_without_a_usable_door() {
-        let cfg = Config::default().validate().unwrap();
-        let mut p = Pilot::new(&cfg);
+        let mut p = Pilot::new(&no_search());
         let s = zeroed_sectors();
         assert_eq!(
             cycle(&mut p, &s, None),
@@ -333,10 +496,12 @@ mod tests {
             let e = estimate(status, s.header.stamp_ns, door, Pose::default());
             assert_eq!(cycle(&mut p, &s, Some(&e)), Decision::stop(reason));
         }
-        // Lost: no forward motion, a slow turn in place to let vision find the door again.
+        // Lost: held (the search starts after search.lost_after_ms).
         let e = estimate(DoorStatus::Lost, s.header.stamp_ns, door, Pose::default());
-        let d = cycle(&mut p, &s, Some(&e));
-        assert_eq!((d.v, d.w, d.outcome), (0.0, 0.3, Err(StopReason::DoorLost)));
+        assert_eq!(
+            cycle(&mut p, &s, Some(&e)),
+            Decision::stop(StopReason::DoorLost)
+        );
         let old = estimate(DoorStatus::Open, 0, door, Pose::default());
         assert_eq!(
             cycle(&mut p, &s, Some(&old)),
@@ -396,7 +561,7 @@ mod tests {
             Pose::new(0.0, 0.0, 0.0),
         );
         let d = cycle(&mut p, &s, Some(&e));
-        assert!(d.outcome.is_ok(), "{d:?}");
+        assert!(matches!(d.outcome, Outcome::Driving(_)), "{d:?}");
         assert!(d.w > 0.0, "turns left toward the door: {d:?}");
     }
 
@@ -416,11 +581,19 @@ mod tests {
         );
         e.goal_in_robot = Pose::new(0.3, 0.0, 0.0);
         let d = cycle(&mut p, &s, Some(&e));
-        assert_eq!(d.outcome, Ok(navigation::Mode::Reached), "{d:?}");
+        assert_eq!(
+            d.outcome,
+            Outcome::Driving(navigation::Mode::Reached),
+            "{d:?}"
+        );
         // A goal on the door line is refused, with its own reason.
         e.goal_in_robot = Pose::new(-0.2, 0.0, 0.0);
         let d = cycle(&mut p, &s, Some(&e));
-        assert_eq!(d.outcome, Err(StopReason::InvalidGoal), "{d:?}");
+        assert_eq!(
+            d.outcome,
+            Outcome::Stopped(StopReason::InvalidGoal),
+            "{d:?}"
+        );
     }
 
     /// After a stop of its own (a stale estimate for one scan) the navigator ramps up again from
@@ -456,7 +629,10 @@ mod tests {
         cruise(0..10, &mut p, &mut at);
         // One stale scan...
         let d = at(10, &mut p, Some(0));
-        assert_eq!((d.v, d.outcome), (0.0, Err(StopReason::StaleEstimate)));
+        assert_eq!(
+            (d.v, d.outcome),
+            (0.0, Outcome::Stopped(StopReason::StaleEstimate))
+        );
         one_cycle_from_zero(at(11, &mut p, None));
         cruise(12..20, &mut p, &mut at);
         // ...four (still within max_dt_s of the last step)...
@@ -475,7 +651,7 @@ mod tests {
     /// starts wall following, once it has driven for the stuck window.
     #[test]
     fn short_holds_do_not_switch_the_stuck_detector_off() {
-        let cfg = Config::default().validate().unwrap();
+        let cfg = no_search();
         let mut p = Pilot::new(&cfg);
         let mut s = zeroed_sectors();
         let door = Pose::new(6.0, 0.0, 0.0);
@@ -488,7 +664,8 @@ mod tests {
                 DoorStatus::Unknown
             };
             let e = estimate(status, s.header.stamp_ns, door, Pose::default());
-            if cycle(&mut p, &s, Some(&e)).outcome == Ok(navigation::Mode::WallFollow) {
+            if cycle(&mut p, &s, Some(&e)).outcome == Outcome::Driving(navigation::Mode::WallFollow)
+            {
                 first = first.or(Some(k));
             }
         }
@@ -505,7 +682,7 @@ mod tests {
     /// starting to follow a wall in free space.
     #[test]
     fn a_long_hold_is_not_taken_for_being_stuck() {
-        let cfg = Config::default().validate().unwrap();
+        let cfg = no_search();
         assert!(cfg.nav.stuck_window_s < 6.0);
         let mut p = Pilot::new(&cfg);
         let mut s = zeroed_sectors();
@@ -518,14 +695,219 @@ mod tests {
         for k in 0..20 {
             assert_eq!(
                 at(k, &mut p, DoorStatus::Open).outcome,
-                Ok(navigation::Mode::GoToApproach)
+                Outcome::Driving(navigation::Mode::GoToApproach)
             );
         }
         for k in 20..80 {
             let d = at(k, &mut p, DoorStatus::Unknown);
-            assert_eq!(d.outcome, Err(StopReason::DoorUnknown));
+            assert_eq!(d.outcome, Outcome::Stopped(StopReason::DoorUnknown));
         }
         let d = at(80, &mut p, DoorStatus::Open);
-        assert_eq!(d.outcome, Ok(navigation::Mode::GoToApproach), "{d:?}");
+        assert_eq!(
+            d.outcome,
+            Outcome::Driving(navigation::Mode::GoToApproach),
+            "{d:?}"
+        );
+    }
+
+    /// A robot on a plane, driven by the pilot's commands (a perfect base and odometry) in an
+    /// empty room, with door-vision judging a frame every second: what it knows of the door is
+    /// scripted per cycle.
+    struct Drill {
+        p: Pilot,
+        robot: geometry::Pose2,
+        v: f64,
+        w: f64,
+        k: u64,
+    }
+
+    impl Drill {
+        fn new(cfg: &Config) -> Self {
+            Drill {
+                p: Pilot::new(cfg),
+                robot: geometry::Pose2::IDENTITY,
+                v: 0.0,
+                w: 0.0,
+                k: 0,
+            }
+        }
+
+        fn t_ns(&self) -> u64 {
+            1_000_000_000 + self.k * 100_000_000
+        }
+
+        /// One 100 ms cycle; `door` is the estimate's status and the door in the odom frame.
+        fn cycle(&mut self, door: Option<(DoorStatus, geometry::Pose2)>) -> Decision {
+            let t = self.t_ns();
+            let robot = pose(&self.robot);
+            let mut o = Odometry::boxed_zeroed();
+            o.header.stamp_ns = t;
+            o.pose_odom = robot;
+            (o.v_mps, o.w_radps) = (self.v, self.w);
+            self.p.on_odometry(&o);
+            let e = match door {
+                Some((status, d)) => estimate(status, t, pose(&self.robot.relative(&d)), robot),
+                None => estimate(DoorStatus::Unknown, t, Pose::default(), robot),
+            };
+            self.p.on_estimate(&e);
+            if self.k.is_multiple_of(10) {
+                let mut v = DoorObservation::boxed_zeroed();
+                v.header.stamp_ns = t;
+                self.p.on_observation(&v);
+            }
+            let mut s = zeroed_sectors();
+            s.header.stamp_ns = t;
+            s.robot_in_odom = robot;
+            let d = cycle(&mut self.p, &s, None);
+            (self.v, self.w) = (d.v, d.w);
+            let (c, sn) = (self.robot.theta.cos(), self.robot.theta.sin());
+            self.robot = geometry::Pose2::new(
+                self.robot.x + d.v * 0.1 * c,
+                self.robot.y + d.v * 0.1 * sn,
+                geometry::wrap_angle(self.robot.theta + d.w * 0.1),
+            );
+            self.k += 1;
+            d
+        }
+    }
+
+    /// No door at all: the robot first looks (standing still for a still frame), then turns
+    /// in steps with a stop at each, through a full turn; it then explores (drives), sweeps
+    /// again, and after `give_up_s` stops for good, saying so.
+    #[test]
+    fn no_door_sweep_explore_then_give_up() {
+        let cfg = Config::default().validate().unwrap();
+        let mut d = Drill::new(&cfg);
+        let first = d.cycle(None);
+        assert_eq!(
+            first,
+            Decision {
+                v: 0.0,
+                w: 0.0,
+                outcome: Outcome::Searching(SearchStep::Looking)
+            }
+        );
+        let (mut turned, mut explored_at, mut stops, mut last) = (0.0, None, 0, first.outcome);
+        let mut heading = d.robot.theta;
+        while d.k < 1300 {
+            let dec = d.cycle(None);
+            match dec.outcome {
+                Outcome::Searching(SearchStep::Turning) => {
+                    assert_eq!((dec.v, dec.w), (0.0, cfg.search.turn_w_radps));
+                }
+                Outcome::Searching(SearchStep::Looking) => {
+                    assert_eq!((dec.v, dec.w), (0.0, 0.0));
+                    if last != dec.outcome {
+                        stops += 1;
+                    }
+                }
+                Outcome::Searching(SearchStep::Exploring) => {
+                    explored_at.get_or_insert(d.k);
+                }
+                Outcome::Stopped(StopReason::NoDoorFound { after_s }) => {
+                    assert_eq!(after_s, 120.0);
+                    assert_eq!((dec.v, dec.w), (0.0, 0.0));
+                    break;
+                }
+                other => panic!("{other:?} at cycle {}", d.k),
+            }
+            if explored_at.is_none() {
+                turned += geometry::wrap_angle(d.robot.theta - heading).abs();
+            }
+            heading = d.robot.theta;
+            last = dec.outcome;
+        }
+        let explored_at = explored_at.expect("explores after a sweep");
+        assert!(turned >= std::f64::consts::TAU - 1e-6, "turned {turned}");
+        assert!(stops >= 9, "{stops} stops in the first sweep");
+        assert!(d.robot.position().norm() > 1.0, "explored: {:?}", d.robot);
+        // gave up 120 s after the search started, at the first cycle
+        assert_eq!(d.k, 1201, "explored at {explored_at}");
+        assert_eq!(
+            Outcome::Stopped(StopReason::NoDoorFound { after_s: 120.0 }).to_string(),
+            "stopped: no door found after 120 s"
+        );
+    }
+
+    /// A door that door-relocation finds in the middle of a sweep ends the search: the robot
+    /// drives to it at once.
+    #[test]
+    fn a_door_found_mid_sweep_ends_the_search() {
+        let cfg = Config::default().validate().unwrap();
+        let mut d = Drill::new(&cfg);
+        while d.robot.theta < 1.5 {
+            assert!(matches!(d.cycle(None).outcome, Outcome::Searching(_)));
+            assert!(d.k < 200, "the sweep turns");
+        }
+        let door = Some((DoorStatus::Predicted, geometry::Pose2::new(0.0, 3.0, 1.57)));
+        let dec = d.cycle(door);
+        assert!(matches!(dec.outcome, Outcome::Driving(_)), "{dec:?}");
+        assert!(!d.p.search.active());
+    }
+
+    /// A door seen only after the robot moved (found while exploring) ends the search too.
+    #[test]
+    fn a_door_found_while_exploring() {
+        let cfg = Config::default().validate().unwrap();
+        let mut d = Drill::new(&cfg);
+        while d.robot.position().norm() < 1.0 {
+            assert!(matches!(d.cycle(None).outcome, Outcome::Searching(_)));
+            assert!(d.k < 600, "explores");
+        }
+        let ahead = d.robot.compose(&geometry::Pose2::new(3.0, 0.0, 0.0));
+        let dec = d.cycle(Some((DoorStatus::Predicted, ahead)));
+        assert_eq!(
+            dec.outcome,
+            Outcome::Driving(navigation::Mode::GoToApproach)
+        );
+    }
+
+    /// A door lost is held for `lost_after_ms`, then searched for; when door-relocation has it
+    /// again, the robot drives to it.
+    #[test]
+    fn a_lost_door_is_searched_for_and_found() {
+        let cfg = Config::default().validate().unwrap();
+        let mut d = Drill::new(&cfg);
+        let door = geometry::Pose2::new(4.0, 0.0, 0.0);
+        for _ in 0..5 {
+            assert!(matches!(
+                d.cycle(Some((DoorStatus::Open, door))).outcome,
+                Outcome::Driving(_)
+            ));
+        }
+        for _ in 0..10 {
+            assert_eq!(
+                d.cycle(Some((DoorStatus::Lost, door))).outcome,
+                Outcome::Stopped(StopReason::DoorLost)
+            );
+        }
+        let dec = d.cycle(Some((DoorStatus::Lost, door)));
+        assert_eq!(dec.outcome, Outcome::Searching(SearchStep::Looking));
+        for _ in 0..30 {
+            assert!(matches!(
+                d.cycle(Some((DoorStatus::Lost, door))).outcome,
+                Outcome::Searching(_)
+            ));
+        }
+        let dec = d.cycle(Some((DoorStatus::Predicted, door)));
+        assert!(matches!(dec.outcome, Outcome::Driving(_)), "{dec:?}");
+    }
+
+    /// A door door-relocation says is closed is stopped at, with the reason; no search.
+    #[test]
+    fn a_closed_door_is_stopped_at() {
+        let cfg = Config::default().validate().unwrap();
+        let mut d = Drill::new(&cfg);
+        let door = geometry::Pose2::new(2.0, 0.0, 0.0);
+        for _ in 0..20 {
+            assert_eq!(
+                d.cycle(Some((DoorStatus::Closed, door))),
+                Decision::stop(StopReason::DoorClosed)
+            );
+        }
+        assert_eq!(
+            Outcome::Stopped(StopReason::DoorClosed).to_string(),
+            "stopped: door closed"
+        );
     }
 }

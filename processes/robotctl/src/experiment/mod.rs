@@ -49,8 +49,9 @@ pub struct ExperimentArgs {
     /// Threads the trials run on (default: every core).
     #[arg(long, value_name = "N")]
     pub threads: Option<usize>,
-    /// Give up on a trial after this many simulated seconds.
-    #[arg(long, default_value_t = 120.0, value_name = "SECONDS", value_parser = crate::seconds)]
+    /// Give up on a trial after this many simulated seconds (the navigator's own search gives
+    /// up after 120 s).
+    #[arg(long, default_value_t = 300.0, value_name = "SECONDS", value_parser = crate::seconds)]
     pub time_limit: f64,
     /// Write one JSON record per trial, one per line.
     #[arg(long, value_name = "FILE")]
@@ -76,6 +77,7 @@ pub struct Summary {
     /// Over the trials with a fix.
     pub mean_time_to_first_fix_s: f64,
     pub vision_fixes_per_run: f64,
+    pub mean_search_time_s: f64,
     pub false_door_fixes: u32,
     pub confirmations_rejected: u32,
 }
@@ -120,6 +122,7 @@ pub fn summarize(records: &[TrialRecord]) -> Summary {
                 .collect::<Vec<_>>(),
         ),
         vision_fixes_per_run: mean(&|r| f64::from(r.vision_fixes)),
+        mean_search_time_s: mean(&|r| r.search_time_s),
         false_door_fixes: records.iter().map(|r| r.false_door_fixes).sum(),
         confirmations_rejected: records.iter().map(|r| r.confirmations_rejected).sum(),
     }
@@ -230,7 +233,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         by_world[w].push(record);
     }
     println!(
-        "{:<24} {:>6} {:>8} {:>6} {:>6} {:>8} {:>7} {:>7} {:>9} {:>6} {:>6} {:>6}",
+        "{:<24} {:>6} {:>8} {:>6} {:>6} {:>8} {:>7} {:>7} {:>9} {:>6} {:>6} {:>8} {:>6}",
         "world",
         "trials",
         "success",
@@ -242,6 +245,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         "door_err",
         "NEES",
         "fix_s",
+        "search_s",
         "false"
     );
     let mut rows: Vec<(String, Summary)> = worlds
@@ -255,7 +259,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     }
     for (name, s) in &rows {
         println!(
-            "{:<24} {:>6} {:>7.1}% {:>6} {:>6} {:>8.1} {:>7.1} {:>7.1} {:>8.3}m {:>6.2} {:>6.1} {:>6}",
+            "{:<24} {:>6} {:>7.1}% {:>6} {:>6} {:>8.1} {:>7.1} {:>7.1} {:>8.3}m {:>6.2} {:>6.1} {:>8.1} {:>6}",
             name,
             s.trials,
             100.0 * s.success as f64 / s.trials.max(1) as f64,
@@ -267,13 +271,15 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
             s.median_door_error_m,
             s.mean_nees,
             s.mean_time_to_first_fix_s,
+            s.mean_search_time_s,
             s.false_door_fixes
         );
     }
     println!(
         "relocation {}, vision {}; door_err is the median estimated-vs-true door position as the robot \
-         crosses the door line, fix_s the mean time to the first door fix, false the fixes on a door \
-         that is not the exit",
+         crosses the door line, fix_s the mean time to the first door fix, search_s the mean time spent \
+         searching for a door, false the fixes on a door that is not the exit; success is what each \
+         world's [mission] expects (default: passing its door)",
         if cfg.relocation_enabled {
             "on"
         } else {

@@ -48,7 +48,7 @@ use stages::door_vision::DoorVision;
 use stages::lidar_stream::clock::DeviceClock;
 use stages::lidar_stream::{Frame, ScanGeometry, ScanStream};
 use stages::motor_command::{BaseControl, velocity_commands};
-use stages::navigator::{OnSectors, Pilot};
+use stages::navigator::{OnSectors, Outcome, Pilot, StopReason};
 use stages::poses::pose2;
 use stages::scan_correction::Correction;
 use std::path::Path;
@@ -156,7 +156,7 @@ pub struct TrialConfig {
     /// Give up after this much simulated time.
     pub time_limit_s: f64,
     /// Update the door estimate from laser holes; `false` is the paper's baseline (it sets
-    /// door-relocation's `no_relocation`).
+    /// door-relocation's `no_relocation`). A world's `[mission]` settings apply over the rest.
     pub relocation_enabled: bool,
     pub vision: VisionSource,
     /// Run vision on every camera tick, also while door-relocation ignores it (to check that
@@ -168,13 +168,77 @@ impl TrialConfig {
     pub fn new(robot: Robot) -> TrialConfig {
         TrialConfig {
             robot,
-            time_limit_s: 120.0,
+            time_limit_s: 300.0,
             relocation_enabled: true,
             vision: VisionSource::Detector,
             every_frame: false,
         }
     }
 }
+
+/// What a trial counts as success in a world (its `[mission]` table's `expect`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Expect {
+    /// Pass the target door and reach the goal beyond it.
+    #[default]
+    Pass,
+    /// There is no open door: search, and stop with "no door found" within the time limit.
+    NoDoor,
+    /// The door found is closed: stop before it, "door closed", for good.
+    DoorClosed,
+}
+
+/// A world file's `[mission]` table: what success is there, and the robot's mission settings
+/// (door-relocation's `closed_door` and `[exit]`, or any key of its config file, over the
+/// config folder's).
+#[derive(Debug, Clone, Default, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Mission {
+    #[serde(default)]
+    pub expect: Expect,
+    #[serde(default, rename = "door-relocation")]
+    pub door_relocation: toml::Table,
+}
+
+impl Mission {
+    /// The `[mission]` of `world`.
+    pub fn of(world: &World) -> Result<Mission, TrialError> {
+        toml::Value::Table(world.mission().clone())
+            .try_into()
+            .map_err(|e| TrialError::Mission(format!("{}: [mission]: {e}", world.name())))
+    }
+
+    /// `cfg` with this mission's door-relocation keys over it, validated.
+    pub fn door_relocation(
+        &self,
+        cfg: &stages::door_relocation::Config,
+    ) -> Result<stages::door_relocation::Config, TrialError> {
+        let bad = |e: String| TrialError::Mission(format!("[mission.door-relocation]: {e}"));
+        let mut table = toml::Table::try_from(cfg).map_err(|e| bad(e.to_string()))?;
+        merge(&mut table, &self.door_relocation);
+        let merged: stages::door_relocation::Config = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e| bad(format!("{e}")))?;
+        merged.validate().map_err(|e| bad(e.to_string()))
+    }
+}
+
+/// `over`'s keys into `base`, tables merged key by key.
+fn merge(base: &mut toml::Table, over: &toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            _ => {
+                base.insert(k.clone(), v.clone());
+            }
+        }
+    }
+}
+
+/// A stop of the navigator's that ends a trial once it has lasted this long: the robot stays
+/// where it is (a door it stops at as closed).
+const FINAL_STOP_NS: u64 = 5_000_000_000;
 
 /// The door estimate at one planar scan, in the world frame (through the true robot pose), for
 /// the figure.
@@ -192,6 +256,8 @@ pub struct EstimateSample {
 pub struct TrialRecord {
     pub seed: u64,
     pub relocation: bool,
+    /// What success was in this world.
+    pub expect: Expect,
     /// Where the door fixes came from.
     pub vision: VisionSource,
     pub success: bool,
@@ -223,6 +289,8 @@ pub struct TrialRecord {
     pub confirmations_rejected: u32,
     /// Camera frames rendered and run through the detector (or model observations drawn).
     pub vision_frames: u32,
+    /// Time the navigator spent searching for a door (sweeping, exploring).
+    pub search_time_s: f64,
     /// The navigator's last mode, or the reason of its last stop.
     pub final_mode: String,
     #[serde(skip)]
@@ -247,6 +315,8 @@ pub enum TrialError {
     Render(#[from] sim::RenderError),
     #[error("laser: {0}")]
     Laser(String),
+    #[error("mission: {0}")]
+    Mission(String),
 }
 
 fn pose_array(p: &Pose2) -> [f64; 3] {
@@ -358,8 +428,9 @@ struct Run<'a> {
     nees_sum: f64,
     /// Camera ticks so far (the next frame's place in the grabber's stream).
     frame_tick: u64,
-    /// The navigator reported the goal reached.
-    reached: bool,
+    expect: Expect,
+    /// The navigator's last outcome, and since when (scan stamps).
+    last_outcome: Option<(Outcome, u64)>,
 }
 
 pub fn run_trial(world: &World, seed: u64, cfg: &TrialConfig) -> Result<TrialRecord, TrialError> {
@@ -402,7 +473,8 @@ impl<'a> Run<'a> {
         let mut base_control = BaseControl::new(&robot.motor, None);
         base_control.connected();
 
-        let mut relocation = robot.relocation.clone();
+        let mission = Mission::of(world)?;
+        let mut relocation = mission.door_relocation(&robot.relocation)?;
         relocation.no_relocation = !cfg.relocation_enabled;
         let (renderer, vision) = match cfg.vision {
             VisionSource::Detector => (
@@ -435,9 +507,12 @@ impl<'a> Run<'a> {
             images: vec![0; 3 * IMAGE_PIXELS],
             stages,
             ports: Ports::new(),
+            expect: mission.expect,
+            last_outcome: None,
             record: TrialRecord {
                 seed,
                 relocation: cfg.relocation_enabled,
+                expect: mission.expect,
                 vision: cfg.vision,
                 success: false,
                 collision: false,
@@ -456,6 +531,7 @@ impl<'a> Run<'a> {
                 false_door_fixes: 0,
                 confirmations_rejected: 0,
                 vision_frames: 0,
+                search_time_s: 0.0,
                 final_mode: String::new(),
                 trajectory: Vec::new(),
                 estimates: Vec::new(),
@@ -463,7 +539,6 @@ impl<'a> Run<'a> {
             },
             nees_sum: 0.0,
             frame_tick: 0,
-            reached: false,
         })
     }
 
@@ -518,14 +593,30 @@ impl<'a> Run<'a> {
                 self.camera_tick(t_ns);
             }
             self.send_velocity(t_ns);
-            if self.reached {
-                self.record.success = self.record.passed_door;
+            if let Some(success) = self.ended(t_ns) {
+                self.record.success = success && !self.record.collision;
                 return;
             }
             if t_ns >= limit_ns {
                 self.record.stuck = true;
                 return;
             }
+        }
+    }
+
+    /// Whether the trial is over at `t_ns`, and then whether it succeeded: the navigator
+    /// reached the goal, gave up its search, or has stood before a closed door for 5 s.
+    fn ended(&self, t_ns: u64) -> Option<bool> {
+        let (outcome, since) = self.last_outcome?;
+        match outcome {
+            Outcome::Driving(navigation::Mode::Reached) => {
+                Some(self.expect == Expect::Pass && self.record.passed_door)
+            }
+            Outcome::Stopped(StopReason::NoDoorFound { .. }) => Some(self.expect == Expect::NoDoor),
+            Outcome::Stopped(StopReason::DoorClosed) if t_ns - since >= FINAL_STOP_NS => {
+                Some(self.expect == Expect::DoorClosed && !self.record.passed_door)
+            }
+            _ => None,
         }
     }
 
@@ -562,14 +653,24 @@ impl<'a> Run<'a> {
         }
     }
 
-    /// NEES of the door estimate against the truth, in the robot frame of the odometry sample
-    /// just taken (the true pose now).
+    /// NEES of the door estimate against the truth of the door it tracks (the world's door
+    /// nearest to it: a false fix is judged against the door it took), in the robot frame of
+    /// the odometry sample just taken (the true pose now).
     fn nees_now(&mut self) {
         let Some(tracker) = self.stages.relocator.tracker() else {
             return;
         };
         let est = tracker.door();
-        let e = relocation::align_normal(&self.sim.door_in_robot(), &est).difference(&est);
+        let robot = self.sim.true_pose();
+        let at = robot.compose(&est).position();
+        let Some(door) = self.sim.world().doors().iter().min_by(|a, b| {
+            let d = |door: &sim::Door| (door.pose.position() - at).norm();
+            d(a).total_cmp(&d(b))
+        }) else {
+            return;
+        };
+        let truth = robot.relative(&door.pose);
+        let e = relocation::align_normal(&truth, &est).difference(&est);
         let nees = match tracker.covariance().try_inverse() {
             Some(inv) => {
                 let d2 = (e.transpose() * inv * e)[(0, 0)];
@@ -588,7 +689,7 @@ impl<'a> Run<'a> {
             stages,
             ports,
             record,
-            reached,
+            last_outcome,
             ..
         } = self;
         stages.scans.push(bytes, t_ns);
@@ -615,12 +716,13 @@ impl<'a> Run<'a> {
             match stages.pilot.on_sectors(t_ns, sectors) {
                 OnSectors::Command(command) => {
                     stages.nav_deadline.met(t_ns);
-                    match command.decision.outcome {
-                        Ok(mode) => {
-                            *reached |= mode == navigation::Mode::Reached;
-                            mode.as_str().clone_into(&mut record.final_mode);
-                        }
-                        Err(stop) => stop.as_str().clone_into(&mut record.final_mode),
+                    let outcome = command.decision.outcome;
+                    if matches!(outcome, Outcome::Searching(_)) {
+                        record.search_time_s += seconds(ipc_types::CONTROL_PERIOD_NS);
+                    }
+                    if last_outcome.is_none_or(|(o, _)| o != outcome) {
+                        *last_outcome = Some((outcome, t_ns));
+                        record.final_mode = outcome.to_string();
                     }
                     let sample = ports.command.publish(t_ns, |m| command.fill(m));
 
@@ -647,6 +749,7 @@ impl<'a> Run<'a> {
             return;
         };
         self.record.vision_frames += 1;
+        self.stages.pilot.on_observation(&o);
         match self.stages.relocator.on_observation(&o) {
             Ok(ObservationOutcome::Initialised | ObservationOutcome::Reinitialised) => {
                 self.record.vision_fixes += 1;
@@ -696,8 +799,12 @@ impl<'a> Run<'a> {
         Some(*door)
     }
 
-    /// The simulator's vision error model at `t_ns`, as robot-sim's `--door-hint` publishes it.
+    /// The simulator's vision error model at `t_ns`, as robot-sim's `--door-hint` publishes it:
+    /// the target door when it is in view and open (a detector reports only open doors).
     fn model_observation(&mut self, t_ns: u64) -> Option<DoorObservation> {
+        if !self.sim.door_truth().open {
+            return None;
+        }
         let obs = self.sim.observe_door()?;
         let width = self.sim.door_truth().width;
         let door = self.ports.door.publish(t_ns, |d| {
