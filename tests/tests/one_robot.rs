@@ -26,8 +26,10 @@
 //!
 //! Vision only has to run when it can change what the robot does: door-relocation is replayed a
 //! second time without every `door/vision` sample it received while
-//! `Relocator::wants_observations` was false, and must give the same estimates. This is what
-//! lets `robotctl experiment` skip rendering and detection then.
+//! `Relocator::wants_observations` was false, and must give the same estimates; the navigator
+//! (whose search counts door-vision's verdicts) likewise without those same samples, and must
+//! give the same commands. This is what lets `robotctl experiment` skip rendering and
+//! detection then.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod common;
@@ -244,12 +246,12 @@ fn replay_scan_correction(records: &[Record]) -> Vec<Out> {
 
 /// door-relocation's replay; with `skip_unwanted`, the `door/vision` samples that arrived
 /// while the relocator did not want observations are left out. Returns the outputs and the
-/// observations left out.
-fn replay_door_relocation(records: &[Record], skip_unwanted: bool) -> (Vec<Out>, usize) {
+/// exposure stamps of the observations it did not want.
+fn replay_door_relocation(records: &[Record], skip_unwanted: bool) -> (Vec<Out>, Vec<u64>) {
     use stages::door_relocation::{Config, Relocator, Saved};
     let mut r = Relocator::new(&config("door-relocation.toml", Config::validate)).unwrap();
     let mut out = Vec::new();
-    let mut skipped = 0;
+    let mut unwanted = Vec::new();
     for rec in records {
         match (rec.kind, rec.name.as_str()) {
             (Kind::Event, "restore") => {
@@ -257,11 +259,14 @@ fn replay_door_relocation(records: &[Record], skip_unwanted: bool) -> (Vec<Out>,
                 let _ = r.restore(&saved, rec.t_ns);
             }
             (Kind::Input, n) if n == DoorObservation::SERVICE => {
-                if skip_unwanted && !r.wants_observations() {
-                    skipped += 1;
-                    continue;
+                let o = sample::<DoorObservation>(rec);
+                if !r.wants_observations() {
+                    unwanted.push(o.header.stamp_ns);
+                    if skip_unwanted {
+                        continue;
+                    }
                 }
-                let _ = r.on_observation(&sample::<DoorObservation>(rec));
+                let _ = r.on_observation(&o);
             }
             (Kind::Input, n) if n == PlanarScan::SERVICE => {
                 r.on_planar(&sample::<PlanarScan>(rec));
@@ -275,10 +280,11 @@ fn replay_door_relocation(records: &[Record], skip_unwanted: bool) -> (Vec<Out>,
             _ => {}
         }
     }
-    (out, skipped)
+    (out, unwanted)
 }
 
-fn replay_navigator(records: &[Record]) -> Vec<Out> {
+/// The navigator's replay, without the `door/vision` samples exposed at `skipped` stamps.
+fn replay_navigator(records: &[Record], skipped: &[u64]) -> Vec<Out> {
     use stages::navigator::{Config, OnSectors, Pilot};
     let mut pilot = Pilot::new(&config("navigator.toml", Config::validate));
     let mut out = Vec::new();
@@ -299,7 +305,10 @@ fn replay_navigator(records: &[Record]) -> Vec<Out> {
                 pilot.on_odometry(&sample::<Odometry>(r));
             }
             (Kind::Input, n) if n == DoorObservation::SERVICE => {
-                pilot.on_observation(&sample::<DoorObservation>(r));
+                let o = sample::<DoorObservation>(r);
+                if !skipped.contains(&o.header.stamp_ns) {
+                    pilot.on_observation(&o);
+                }
             }
             (Kind::Input, _) => {
                 let s = sample::<SectorScan>(r);
@@ -366,32 +375,38 @@ fn every_stage_replayed_offline_gives_what_its_process_published() {
     figures.push(("scan-correction", n));
     let records = tap(&dir, "door-relocation");
     let live = recorded(&records, Stage::DoorRelocation);
-    let (all, _) = replay_door_relocation(&records, false);
+    let (all, unwanted) = replay_door_relocation(&records, false);
     let n = same("door-relocation", &live, &all);
     figures.push(("door-relocation", n));
-    let (wanted_only, skipped) = replay_door_relocation(&records, true);
+    let (wanted_only, _) = replay_door_relocation(&records, true);
     same(
         "door-relocation without the observations it did not want",
         &live,
         &wanted_only,
     );
     let records = tap(&dir, "navigator");
-    let n = same(
-        "navigator",
-        &recorded(&records, Stage::Navigator),
-        &replay_navigator(&records),
-    );
+    let live = recorded(&records, Stage::Navigator);
+    let n = same("navigator", &live, &replay_navigator(&records, &[]));
     figures.push(("navigator", n));
+    same(
+        "navigator without the observations door-relocation did not want",
+        &live,
+        &replay_navigator(&records, &unwanted),
+    );
 
     println!("\n== one robot ({})", p.ns);
     for (stage, n) in &figures {
         println!("{stage:<16} {n:>6} outputs replayed, byte-identical");
     }
     println!(
-        "door-relocation: the same estimates without the {skipped} door/vision samples it did not want"
+        "door-relocation and navigator: the same outputs without the {} door/vision samples door-relocation did not want",
+        unwanted.len()
     );
     for (stage, n) in &figures {
         assert!(*n > 0, "{stage} published nothing");
     }
-    assert!(skipped > 0, "no observation arrived while tracking");
+    assert!(
+        !unwanted.is_empty(),
+        "no observation arrived while tracking"
+    );
 }

@@ -140,3 +140,44 @@ fn a_missing_config_file_is_named() {
     let e = Robot::load(dir.path(), None).unwrap_err().to_string();
     assert!(e.contains("lidar-stream.toml"), "{e}");
 }
+
+/// A world's `[mission]` sets door-relocation's keys over the config folder's; an unknown key
+/// or a bad value there is refused, named.
+#[test]
+fn a_world_mission_sets_door_relocation_keys() {
+    use robotctl::experiment::{Expect, Mission};
+    let base = shipped().robot.relocation;
+    let w = world("two-doors-prior-0.9.toml");
+    let m = Mission::of(&w).unwrap();
+    assert_eq!(m.expect, Expect::Pass);
+    let cfg = m.door_relocation(&base).unwrap();
+    assert_eq!(cfg.exit.bearing_deg, Some(25.0));
+    assert_eq!(cfg.exit.bearing_tolerance_deg, 15.0);
+    assert_eq!(cfg.confirm_observations, base.confirm_observations);
+    assert_eq!(
+        Mission::of(&world("no-open-door.toml")).unwrap().expect,
+        Expect::NoOpenDoor
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/worlds/two-doors-prior-0.9.toml"),
+    )
+    .unwrap();
+    for (bad, named) in [
+        ("bearing_deg = 25.0", "bearing_degs = 25.0"),
+        (
+            "bearing_tolerance_deg = 15.0",
+            "bearing_tolerance_deg = 500.0",
+        ),
+    ] {
+        let path = dir.path().join("bad.toml");
+        std::fs::write(&path, text.replace(bad, named)).unwrap();
+        let w = sim::World::load(&path).unwrap();
+        let e = Mission::of(&w)
+            .and_then(|m| m.door_relocation(&base))
+            .unwrap_err()
+            .to_string();
+        let key = named.split(' ').next().unwrap();
+        assert!(e.contains(key), "{e}");
+    }
+}

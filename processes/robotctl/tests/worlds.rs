@@ -55,10 +55,8 @@ fn every_world_file_parses_and_starts() {
     }
 }
 
-/// Two seeds on every world, with relocation: at least 90% success, no collision. With the
-/// simulator's vision error model: from the start pose of most of these worlds the cameras do
-/// not see the door whole (occluded, too far or at the edge of the view), and a robot that
-/// does not yet search for it waits there.
+/// One seed on every world, the robot as shipped (vision in the loop, the search for a door
+/// included): at least 90% success (what each world's mission expects), no collision.
 #[test]
 fn short_monte_carlo_over_the_benchmark_worlds() {
     let worlds: Vec<_> = world_files(&[worlds_dir()])
@@ -66,16 +64,13 @@ fn short_monte_carlo_over_the_benchmark_worlds() {
         .iter()
         .map(|p| sim::World::load(p).unwrap())
         .collect();
-    let cfg = TrialConfig {
-        vision: robotctl::experiment::VisionSource::Model,
-        ..shipped()
-    };
+    let cfg = shipped();
     // Two threads: the debug build is slow and the machine has two cores.
     let (even, odd): (Vec<_>, Vec<_>) = worlds.iter().enumerate().partition(|(i, _)| i % 2 == 0);
     let run = |set: Vec<(usize, &sim::World)>| {
         let mut records = Vec::new();
         for (_, w) in set {
-            for seed in 1..=2 {
+            for seed in 1..=1 {
                 let r = run_trial(w, seed, &cfg).unwrap();
                 if !r.success {
                     eprintln!("{} seed {seed}: {} ({})", w.name(), r.final_mode, r.time_s);

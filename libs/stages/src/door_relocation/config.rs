@@ -72,7 +72,10 @@ pub enum ClosedDoor {
 
 /// `[exit]`: the exit as the mission knows it, in the odom frame (its origin is the pose the
 /// base started counting from: the start pose of a mission). An observed door that does not
-/// fit is not the exit and is ignored. Unset keys rule nothing out.
+/// fit is not the exit and is ignored. Unset keys rule nothing out. The odom frame drifts, its
+/// heading most when the robot turns in place: a search's full sweep can add several degrees
+/// (about 7 with a 2 % wheelbase error), so the tolerance must cover the turning the robot
+/// does before it sees the exit.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ExitPrior {

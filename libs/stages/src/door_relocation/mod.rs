@@ -1035,6 +1035,48 @@ mod tests {
         assert_eq!(other, ObservationOutcome::Initialised);
     }
 
+    /// Two doors in view, each frame reporting one of them (door-vision's rule picks one per
+    /// frame): without a prior the tracker starts from the first door seen twice in a row;
+    /// with a prior naming the other, that one is taken and the first ignored.
+    #[test]
+    fn two_doors_with_and_without_the_prior() {
+        let ahead = Pose2::new(4.0, 0.0, 0.0);
+        let left = Pose2::new(3.0, 2.5, 0.5);
+        let run = |cfg: Config, seen: &[Pose2]| {
+            let mut r = Relocator::new(&cfg).unwrap();
+            drive(&mut r, 0, 100);
+            let outcomes: Vec<ObservationOutcome> = seen
+                .iter()
+                .map(|d| r.observe(&observation(100, *d)).unwrap())
+                .collect();
+            (outcomes, r.tracker().map(|t| t.door()))
+        };
+        let (outcomes, door) = run(Config::default(), &[ahead, left, ahead, ahead]);
+        assert_eq!(
+            outcomes,
+            [
+                ObservationOutcome::Unconfirmed,
+                ObservationOutcome::Replaced,
+                ObservationOutcome::Replaced,
+                ObservationOutcome::Initialised
+            ]
+        );
+        assert!((door.unwrap().x - 4.0).abs() < 1e-9, "{door:?}");
+        let prior = Config {
+            exit: ExitPrior {
+                bearing_deg: Some(40.0),
+                ..ExitPrior::default()
+            },
+            ..Config::default()
+        };
+        let (outcomes, door) = run(prior, &[ahead, left, ahead, left]);
+        assert!(matches!(outcomes[0], ObservationOutcome::Ignored(_)));
+        assert_eq!(outcomes[1], ObservationOutcome::Unconfirmed);
+        assert!(matches!(outcomes[2], ObservationOutcome::Ignored(_)));
+        assert_eq!(outcomes[3], ObservationOutcome::Initialised);
+        assert!((door.unwrap().y - 2.5).abs() < 1e-9, "{door:?}");
+    }
+
     /// With an exit prior, doors it rules out are ignored: a bearing of 90 deg (to the left of
     /// the start heading) within 30 deg, at most 4 m.
     #[test]

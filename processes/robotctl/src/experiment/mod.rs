@@ -5,6 +5,13 @@
 //! `--cameras`), vision in the loop. It is deterministic per seed, whatever the number of
 //! threads the trials run on (`--threads`; results are kept in world and seed order). It prints
 //! a summary table, and optionally one JSON record per trial and the paper's Fig. 6 as SVG.
+//!
+//! A world file may carry a `[mission]` table ([`trial::Mission`]): `expect` (`pass`, the
+//! default: pass the target door and reach the goal beyond it; `no_open_door`: stop within
+//! the time limit, "no door found" or "door closed"; `door_closed`: stand before the closed
+//! door), and
+//! `[mission.door-relocation]`, keys of door-relocation's config file (`closed_door`, `[exit]`)
+//! that this mission sets over the config folder's.
 
 mod plot;
 pub mod trial;
@@ -14,7 +21,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use std::io::Write;
 use std::path::PathBuf;
-pub use trial::{Robot, TrialConfig, TrialRecord, VisionSource, run_trial};
+pub use trial::{Expect, Mission, Robot, TrialConfig, TrialRecord, VisionSource, run_trial};
 
 #[derive(Debug, clap::Args)]
 pub struct ExperimentArgs {

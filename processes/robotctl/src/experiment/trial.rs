@@ -183,8 +183,9 @@ pub enum Expect {
     /// Pass the target door and reach the goal beyond it.
     #[default]
     Pass,
-    /// There is no open door: search, and stop with "no door found" within the time limit.
-    NoDoor,
+    /// There is no open door: search, and stop within the time limit with "no door found",
+    /// or with "door closed" before a closed door that vision took for open.
+    NoOpenDoor,
     /// The door found is closed: stop before it, "door closed", for good.
     DoorClosed,
 }
@@ -612,10 +613,13 @@ impl<'a> Run<'a> {
             Outcome::Driving(navigation::Mode::Reached) => {
                 Some(self.expect == Expect::Pass && self.record.passed_door)
             }
-            Outcome::Stopped(StopReason::NoDoorFound { .. }) => Some(self.expect == Expect::NoDoor),
-            Outcome::Stopped(StopReason::DoorClosed) if t_ns - since >= FINAL_STOP_NS => {
-                Some(self.expect == Expect::DoorClosed && !self.record.passed_door)
+            Outcome::Stopped(StopReason::NoDoorFound { .. }) => {
+                Some(self.expect == Expect::NoOpenDoor)
             }
+            Outcome::Stopped(StopReason::DoorClosed) if t_ns - since >= FINAL_STOP_NS => Some(
+                matches!(self.expect, Expect::DoorClosed | Expect::NoOpenDoor)
+                    && !self.record.passed_door,
+            ),
             _ => None,
         }
     }
