@@ -196,7 +196,8 @@ impl IntegrationConfig {
 pub struct HoleConfig {
     /// Returns farther than this beyond the predicted door line (the line through the predicted
     /// door edges) are dropped (default 0.3 m: a few sigma of the door's predicted position
-    /// plus wall thickness).
+    /// plus wall thickness); and an opening whose beams mostly return within this of the line
+    /// is blocked ([`crate::Opening::Blocked`]).
     pub edge_margin_m: f64,
     /// Median window on `rho`, odd, 1 (off) to 7 (default 3: removes isolated returns).
     pub median_window: usize,

@@ -8,7 +8,8 @@
 //! ([`DoorEstimate`], one per odometry sample, 10 Hz) with the odometry sample's trace plus this
 //! stage's `received` and `published` stamps.
 //!
-//! Restart: the tracker state with the odometry pose it refers to is saved atomically
+//! Restart: the tracker state with the odometry pose it refers to, and the doors found closed
+//! and forgotten (`closed_door = "search"`), is saved atomically
 //! (`runtime::state::JsonState`, [`STATE_KEY`]) after every change from vision or a planar
 //! scan and every `save_period_ms` of predictions, and at shutdown. On start a saved state of
 //! this namespace, younger than `max_restore_age_ms`, is resumed: the first odometry sample
@@ -40,9 +41,8 @@ pub const PROCESS: &str = "door-relocation";
 /// The key of the saved tracker state in the process's [`StateStore`] ...
 pub const STATE_KEY: &str = "tracker.json";
 /// ... and its format: raise it when [`Saved`]'s fields or their meaning change.
-pub const STATE_FORMAT: u32 = 1;
-/// The tap event of a resumed state (its JSON): the replay restores it as the process did.
-pub const RESTORE_EVENT: &str = "restore";
+pub const STATE_FORMAT: u32 = 2;
+use runtime::tap::events::RESTORE as RESTORE_EVENT;
 
 /// Saves the tracker state, at most every `period_ns` plus after each planar scan.
 #[derive(Debug)]

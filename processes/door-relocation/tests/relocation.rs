@@ -571,6 +571,9 @@ fn state_save_cost() {
             store.load(door_relocation::STATE_KEY).unwrap().len()
         );
         assert_eq!(state.errors, 0);
-        assert_eq!(state.load::<door_relocation::Saved>(), Some(Ok(saved)));
+        assert_eq!(
+            state.load::<door_relocation::Saved>(),
+            Some(Ok(saved.clone()))
+        );
     }
 }

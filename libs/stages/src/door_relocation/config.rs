@@ -70,9 +70,11 @@ pub enum ClosedDoor {
     Search,
 }
 
-/// `[exit]`: the exit as the mission knows it, in the odom frame (its origin is the pose the
-/// base started counting from: the start pose of a mission). An observed door that does not
-/// fit is not the exit and is ignored. Unset keys rule nothing out. The odom frame drifts, its
+/// `[exit]`: the exit as the mission knows it, in the odom frame. Its origin is where
+/// motor-command began the frame: the robot's pose at the first connection to the base since
+/// boot, since the frame survives restarts of the processes (motor-command's saved state), so a
+/// prior holds for the first mission after a boot, or after that state is cleared. An observed
+/// door that does not fit is not the exit and is ignored. Unset keys rule nothing out. The odom frame drifts, its
 /// heading most when the robot turns in place: a search's full sweep can add several degrees
 /// (about 7 with a 2 % wheelbase error), so the tolerance must cover the turning the robot
 /// does before it sees the exit.

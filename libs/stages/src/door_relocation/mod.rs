@@ -53,11 +53,15 @@ use relocation::{DoorMeasurement, DoorTracker, DoorView, EkfError, Flank, Tracke
 use serde::{Deserialize, Serialize};
 
 /// What is saved to resume after a restart (JSON through `runtime::state::JsonState`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Saved {
-    /// The tracker: door in the robot frame at `robot_in_odom`, its covariance, status.
-    pub tracker: TrackerState,
+    /// The tracker: door in the robot frame at `robot_in_odom`, its covariance, status; `None`
+    /// when there is none, the last door tracked having been found closed and forgotten.
+    pub tracker: Option<TrackerState>,
+    /// Centres (odom frame) of the doors the laser showed closed, forgotten under
+    /// `closed_door = "search"`: vision's observations of them stay ignored after a restart.
+    pub closed_doors: Vec<[f64; 2]>,
     /// The odometry pose (x, y, theta) the tracker state refers to.
     pub robot_in_odom: [f64; 3],
     /// The stamp of that odometry sample (CLOCK_MONOTONIC ns).
@@ -152,7 +156,8 @@ pub struct Relocator {
     /// The last odometry samples, to place an observation at its own time.
     odometry: OdomHistory,
     tracker: Option<DoorTracker>,
-    /// The odometry pose the tracker state refers to, and its stamp.
+    /// The odometry pose the tracker state refers to (without a tracker, the newest), and its
+    /// stamp.
     tracker_pose: Pose2,
     tracker_stamp_ns: u64,
     pending: Option<Observation>,
@@ -262,10 +267,19 @@ impl Relocator {
         self.odometry.newest().map(|s| (s.stamp_ns, s.pose))
     }
 
-    /// The state to save, once there is a tracker.
+    /// Planar scans used, and those that relocated the door, since the first door.
+    pub fn planar_counts(&self) -> (u32, u32) {
+        (self.planar_scans, self.relocations.min(self.planar_scans))
+    }
+
+    /// The state to save, once there is one: a tracker, or a door found closed.
     pub fn saved(&self) -> Option<Saved> {
-        self.tracker.as_ref().map(|t| Saved {
-            tracker: t.state(),
+        if self.tracker.is_none() && self.closed.is_empty() {
+            return None;
+        }
+        Some(Saved {
+            tracker: self.tracker.as_ref().map(DoorTracker::state),
+            closed_doors: self.closed.iter().map(|c| [c.x, c.y]).collect(),
             robot_in_odom: [
                 self.tracker_pose.x,
                 self.tracker_pose.y,
@@ -298,7 +312,22 @@ impl Relocator {
                 "saved odometry pose",
             )));
         }
-        self.tracker = Some(DoorTracker::restore(&s.tracker, &self.cfg.relocation)?);
+        let closed: Vec<Vector2<f64>> = s
+            .closed_doors
+            .iter()
+            .map(|&[x, y]| Vector2::new(x, y))
+            .collect();
+        if closed.iter().any(|c| !c.iter().all(|v| v.is_finite())) {
+            return Err(RestoreError::Invalid(EkfError::NotFinite(
+                "saved closed door",
+            )));
+        }
+        self.tracker = s
+            .tracker
+            .as_ref()
+            .map(|t| DoorTracker::restore(t, &self.cfg.relocation))
+            .transpose()?;
+        self.closed = closed;
         self.tracker_pose = p;
         self.tracker_stamp_ns = s.odom_stamp_ns;
         self.width_m = s.width_m;
@@ -345,6 +374,7 @@ impl Relocator {
             // Observed before any odometry: taken as seen from this first pose.
             if stamp_ns.saturating_sub(pending.stamp_ns)
                 <= self.cfg.max_observation_age_ms * 1_000_000
+                && self.ruled_out(&pending, &new).is_none()
                 && self.confirmed(&pending, new).is_ok()
             {
                 self.start(&pending, new, stamp_ns)?;
@@ -358,9 +388,9 @@ impl Relocator {
             } else {
                 t.predict_odometry(&self.tracker_pose, &new)?;
             }
-            self.tracker_pose = new;
-            self.tracker_stamp_ns = stamp_ns;
         }
+        self.tracker_pose = new;
+        self.tracker_stamp_ns = stamp_ns;
         Ok(anomaly)
     }
 
@@ -403,6 +433,23 @@ impl Relocator {
         } else {
             ObservationOutcome::Unconfirmed
         })
+    }
+
+    /// Why `o`, seen from the odometry pose `at`, is not a door to track, if it is not: the
+    /// exit prior rules it out, or it is a door the laser showed closed.
+    fn ruled_out(&self, o: &Observation, at: &Pose2) -> Option<&'static str> {
+        let centre = at.compose(&o.door_in_robot).position();
+        if !self.cfg.exit.admits(&centre) {
+            Some("not where the exit prior says the exit is")
+        } else if self
+            .closed
+            .iter()
+            .any(|c| (c - centre).norm() <= SAME_CLOSED_DOOR_M)
+        {
+            Some("a door the laser showed closed")
+        } else {
+            None
+        }
     }
 
     fn start(&mut self, o: &Observation, at: Pose2, stamp_ns: u64) -> Result<(), EkfError> {
@@ -454,20 +501,8 @@ impl Relocator {
             .odometry
             .at(o.stamp_ns, max_age_ns)
             .map_or(newest, |(p, _)| p);
-        let centre = at.compose(&o.door_in_robot).position();
-        if !self.cfg.exit.admits(&centre) {
-            return Ok(ObservationOutcome::Ignored(
-                "not where the exit prior says the exit is",
-            ));
-        }
-        if self
-            .closed
-            .iter()
-            .any(|c| (c - centre).norm() <= SAME_CLOSED_DOOR_M)
-        {
-            return Ok(ObservationOutcome::Ignored(
-                "a door the laser showed closed",
-            ));
+        if let Some(why) = self.ruled_out(o, &at) {
+            return Ok(ObservationOutcome::Ignored(why));
         }
         if let Err(outcome) = self.confirmed(o, at) {
             return Ok(outcome);
@@ -779,8 +814,10 @@ mod tests {
             Err(RestoreError::TooOld { .. })
         ));
         assert_eq!(c.restore(&saved, MS), Err(RestoreError::FromTheFuture));
-        let mut bad = saved;
-        bad.tracker.covariance[0][1] = 3.0;
+        let mut bad = saved.clone();
+        if let Some(t) = &mut bad.tracker {
+            t.covariance[0][1] = 3.0;
+        }
         assert!(matches!(
             c.restore(&bad, 2000 * MS),
             Err(RestoreError::Invalid(_))
@@ -1023,11 +1060,20 @@ mod tests {
         let mut e = <DoorEstimate as ipc_types::Topic>::boxed_zeroed();
         r.fill(&mut e);
         assert_eq!(e.status(), Some(ipc_types::DoorStatus::Unknown));
-        // the same door again (odom x = 3, seen from x = 1): ignored
-        let again = r
-            .observe(&observation(1020, Pose2::new(2.1, 0.05, 0.0)))
+        // the same door again (odom x = 3, seen from x = 1): ignored, after a restart too
+        let saved = r.saved().expect("a closed door is state to save");
+        assert!(saved.tracker.is_none() && saved.closed_doors.len() == 1);
+        let mut restarted = Relocator::new(r.config()).unwrap();
+        restarted.restore(&saved, 1030 * MS).unwrap();
+        restarted
+            .on_odometry(1030 * MS, &odometry(1030 * MS, Pose::new(1.0, 0.0, 0.0)))
             .unwrap();
-        assert!(matches!(again, ObservationOutcome::Ignored(_)), "{again:?}");
+        for r in [&mut r, &mut restarted] {
+            let again = r
+                .observe(&observation(1020, Pose2::new(2.1, 0.05, 0.0)))
+                .unwrap();
+            assert!(matches!(again, ObservationOutcome::Ignored(_)), "{again:?}");
+        }
         // another door, to the left
         let other = r
             .observe(&observation(1020, Pose2::new(1.0, 2.5, 1.5)))
@@ -1111,6 +1157,17 @@ mod tests {
             .observe(&observation(100, Pose2::new(x - 0.1, y, 1.2)))
             .unwrap();
         assert_eq!(exit, ObservationOutcome::Initialised);
+        // seen before any odometry, kept until the first sample: the prior applies then
+        for (door, tracking) in [
+            (Pose2::new(3.0, 0.0, 0.0), false),
+            (Pose2::new(x, y, 1.2), true),
+        ] {
+            let mut r = Relocator::new(&cfg).unwrap();
+            let pending = r.observe(&observation(0, door)).unwrap();
+            assert_eq!(pending, ObservationOutcome::Pending);
+            drive(&mut r, 0, 0);
+            assert_eq!(r.tracker().is_some(), tracking, "{door:?}");
+        }
     }
 
     /// A hole measured from an older robot pose lands, re-expressed, where the door is in the

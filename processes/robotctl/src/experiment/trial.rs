@@ -25,8 +25,8 @@
 //! rendering and detection by the simulator's vision error model (as robot-sim's
 //! `--door-hint`), for comparison; the record says which was used.
 //!
-//! What is idealised: every stage reacts at the instant its input is complete (the pipeline
-//! takes well under a millisecond per stage, door-vision about 10 ms), and a frame is exposed at
+//! What is idealised: every stage reacts at the instant its input is complete (the live
+//! pipeline's stage latencies are what `robotctl latency` measures), and a frame is exposed at
 //! the camera tick itself (robot-sim's grabber exposes at 2 Hz and camera-capture takes the
 //! newest at its tick).
 
@@ -41,7 +41,7 @@ use ipc_types::{
 use protocols::p2os::{self, HostDecoder, ServerPacket};
 use rand_chacha::ChaCha8Rng;
 use runtime::Deadline;
-use sim::{BaseDevice, LaserDevice, Renderer, Sim, SimConfig, World};
+use sim::{BaseDevice, LaserDevice, PHYSICS_DT_NS, Renderer, SIP_PERIOD_NS, Sim, SimConfig, World};
 use stages::camera_capture::{Capture, Ticker};
 use stages::door_relocation::{ObservationOutcome, Relocator};
 use stages::door_vision::DoorVision;
@@ -53,12 +53,6 @@ use stages::poses::pose2;
 use stages::scan_correction::Correction;
 use std::path::Path;
 
-/// robot-sim's physics step.
-const PHYSICS_DT_NS: u64 = 10_000_000;
-/// The base's status packet period.
-const SIP_PERIOD_NS: u64 = 100_000_000;
-/// The grabber's random stream among the run's auxiliary streams (robot-sim's too).
-const GRABBER_STREAM: u64 = 1;
 /// Room for one frame's draws in the grabber's stream (a frame takes about 2 million words).
 const WORDS_PER_FRAME: u128 = 1 << 32;
 /// A fix is of the door of the world nearest to it, if one is this near (else of no door).
@@ -237,9 +231,9 @@ fn merge(base: &mut toml::Table, over: &toml::Table) {
     }
 }
 
-/// A stop of the navigator's that ends a trial once it has lasted this long: the robot stays
-/// where it is (a door it stops at as closed).
-const FINAL_STOP_NS: u64 = 5_000_000_000;
+/// A stop before a closed door that ends a trial once it has lasted this long, as it ends a
+/// mission.
+const FINAL_STOP_NS: u64 = (crate::mission::CLOSED_DOOR_S * 1e9) as u64;
 
 /// The door estimate at one planar scan, in the world frame (through the true robot pose), for
 /// the figure.
@@ -332,7 +326,7 @@ fn seconds(ns: u64) -> f64 {
 /// draws its exposure and noise from its own part of the stream, whatever other frames were
 /// rendered.
 pub fn frame_rng(seed: u64, tick: u64) -> ChaCha8Rng {
-    let mut rng = Sim::auxiliary_rng(seed, GRABBER_STREAM);
+    let mut rng = Sim::auxiliary_rng(seed, sim::GRABBER_STREAM);
     rng.set_word_pos(u128::from(tick) * WORDS_PER_FRAME);
     rng
 }
@@ -409,8 +403,6 @@ struct Stages {
     capture: Capture,
     vision: Option<DoorVision>,
     nav_deadline: Deadline,
-    cycle_ns: u64,
-    last_send_ns: Option<u64>,
 }
 
 /// The simulated devices and what the harness keeps of the run.
@@ -495,8 +487,6 @@ impl<'a> Run<'a> {
             capture: Capture::new(&robot.camera),
             vision,
             nav_deadline: Deadline::new(robot.navigator.deadline(), 0),
-            cycle_ns: robot.motor.cycle_ms * 1_000_000,
-            last_send_ns: None,
         };
         Ok(Run {
             cfg,
@@ -803,12 +793,9 @@ impl<'a> Run<'a> {
         Some(*door)
     }
 
-    /// The simulator's vision error model at `t_ns`, as robot-sim's `--door-hint` publishes it:
-    /// the target door when it is in view and open (a detector reports only open doors).
+    /// The simulator's vision error model at `t_ns` (`Sim::observe_door`, which robot-sim's
+    /// `--door-hint` publishes once a second), here at every camera frame.
     fn model_observation(&mut self, t_ns: u64) -> Option<DoorObservation> {
-        if !self.sim.door_truth().open {
-            return None;
-        }
         let obs = self.sim.observe_door()?;
         let width = self.sim.door_truth().width;
         let door = self.ports.door.publish(t_ns, |d| {
@@ -827,11 +814,7 @@ impl<'a> Run<'a> {
     /// every cycle, in the wire's units, to the simulated base.
     fn send_velocity(&mut self, t_ns: u64) {
         let drive = self.stages.base.drive(t_ns);
-        let cycle_due = self
-            .stages
-            .last_send_ns
-            .is_none_or(|t| t_ns - t >= self.stages.cycle_ns);
-        if !(drive.fresh || drive.stopped_now || cycle_due) {
+        if !drive.send {
             return;
         }
         for c in velocity_commands(drive.v_mps, drive.w_radps) {
@@ -839,15 +822,11 @@ impl<'a> Run<'a> {
                 self.base.receive(&bytes, self.sim.now());
             }
         }
-        self.stages.last_send_ns = Some(t_ns);
     }
 
     fn finish(mut self) -> TrialRecord {
         self.record.time_s = self.sim.now();
-        if let Some(s) = self.stages.relocator.saved() {
-            self.record.planar_scans = s.planar_scans;
-            self.record.relocations = s.relocations;
-        }
+        (self.record.planar_scans, self.record.relocations) = self.stages.relocator.planar_counts();
         let n = self.record.nees.iter().filter(|e| e.is_finite()).count();
         if n > 0 {
             self.record.nees_mean = self.nees_sum / n as f64;
@@ -871,7 +850,7 @@ fn planar_record(record: &mut TrialRecord, relocator: &Relocator, sim: &Sim, t_n
     let door_world = at.compose(&tracker.door());
     let j = at.j2_compose();
     let c = j * tracker.covariance() * j.transpose();
-    let relocations = relocator.saved().map_or(0, |s| s.relocations);
+    let (_, relocations) = relocator.planar_counts();
     record.estimates.push(EstimateSample {
         t_s: seconds(t_ns),
         door_world: pose_array(&door_world),
