@@ -5,7 +5,8 @@
 #                      starts `supervisor --manifest deploy/sim.toml` (release build) in
 #                      namespace NS with a fresh run folder and state folder, output to LOG;
 #                      with WORLD, robot-sim runs that world file instead of paper-room (a copy
-#                      of the manifest beside links to deploy/config and deploy/worlds)
+#                      of the manifest beside deploy/config as the world's [mission] sets it,
+#                      `robotctl mission-config`, and a link to deploy/worlds)
 #   sim_wait_loop NS   waits until the base applies commands: the control loop runs
 #   sim_stop           stops it (SIGTERM, the supervisor stops the motors first) and removes the
 #                      folders; call it from the script's EXIT trap
@@ -25,7 +26,7 @@ sim_start() {
     local world
     world=$(cd "$(dirname "$3")" && pwd)/$(basename "$3")
     mkdir -p "$SIM_RUN/manifest"
-    ln -s "$PWD/deploy/config" "$SIM_RUN/manifest/config"
+    "$SIM_BIN/robotctl" mission-config --world "$world" --out "$SIM_RUN/manifest/config" >&2 || return 1
     ln -s "$PWD/deploy/worlds" "$SIM_RUN/manifest/worlds"
     sed "s|{manifest_dir}/worlds/paper-room.toml|$world|" deploy/sim.toml > "$SIM_RUN/manifest/sim.toml"
     grep -q "$world" "$SIM_RUN/manifest/sim.toml" || { echo "sim.toml names no paper-room world to replace" >&2; return 1; }

@@ -40,7 +40,7 @@ use ipc_types::{
     PlanarScan, SectorScan, Stage, Topic, TraceEvent, TrinocularFrame,
 };
 use protocols::p2os::{HostDecoder, ServerPacket};
-use runtime::tap::{Kind, Record};
+use runtime::tap::{Kind, Record, events};
 use std::path::Path;
 use std::time::Duration;
 
@@ -141,7 +141,7 @@ fn tap(dir: &Path, process: &str) -> Vec<Record> {
     let records = runtime::tap::read(&dir.join(format!("{process}.tap"))).unwrap();
     let starts = records
         .iter()
-        .filter(|r| r.kind == Kind::Event && r.name == "start")
+        .filter(|r| r.kind == Kind::Event && r.name == events::START)
         .count();
     assert_eq!(
         starts, 1,
@@ -183,18 +183,18 @@ fn replay_motor_command(records: &[Record]) -> Vec<Out> {
     let cfg = config("motor-command.toml", Config::validate);
     let restored = records
         .iter()
-        .find(|r| r.kind == Kind::Event && r.name == "restore")
+        .find(|r| r.kind == Kind::Event && r.name == events::RESTORE)
         .map(|r| serde_json::from_slice(&r.bytes).unwrap());
     let mut base = BaseControl::new(&cfg, restored);
     let mut decoder = HostDecoder::new();
     let mut out = Vec::new();
     for r in records {
         match (r.kind, r.name.as_str()) {
-            (Kind::Event, "connected") => {
+            (Kind::Event, events::CONNECTED) => {
                 base.connected();
                 decoder = HostDecoder::new();
             }
-            (Kind::Event, "serial") => {
+            (Kind::Event, events::SERIAL) => {
                 decoder.push(&r.bytes);
                 while let Some(packet) = decoder.next_packet() {
                     if let Ok(ServerPacket::Sip(sip)) = packet {
@@ -203,7 +203,7 @@ fn replay_motor_command(records: &[Record]) -> Vec<Out> {
                     }
                 }
             }
-            (Kind::Event, "drive") => {
+            (Kind::Event, events::DRIVE) => {
                 let drive = base.drive(r.t_ns);
                 if drive.completes_a_chain() {
                     // The written stamp is the process's own clock: removed from both.
@@ -254,7 +254,7 @@ fn replay_door_relocation(records: &[Record], skip_unwanted: bool) -> (Vec<Out>,
     let mut unwanted = Vec::new();
     for rec in records {
         match (rec.kind, rec.name.as_str()) {
-            (Kind::Event, "restore") => {
+            (Kind::Event, events::RESTORE) => {
                 let saved: Saved = serde_json::from_slice(&rec.bytes).unwrap();
                 let _ = r.restore(&saved, rec.t_ns);
             }
@@ -290,11 +290,11 @@ fn replay_navigator(records: &[Record], skipped: &[u64]) -> Vec<Out> {
     let mut out = Vec::new();
     for r in records {
         match (r.kind, r.name.as_str()) {
-            (Kind::Event, "deadline") => {
+            (Kind::Event, events::DEADLINE) => {
                 let stop = pilot.on_missed_deadline(r.t_ns);
                 out.push(produced(Stage::Navigator, |m| stop.fill(m)));
             }
-            (Kind::Event, "stop") => {
+            (Kind::Event, events::STOP) => {
                 let stop = pilot.stop(r.t_ns);
                 out.push(produced(Stage::Navigator, |m| stop.fill(m)));
             }

@@ -28,6 +28,25 @@ use std::time::Duration;
 /// The environment variable naming the folder of the taps.
 pub const TAP_DIR_ENV: &str = "ROBOT_TAP_DIR";
 
+/// The names of the events the processes tap, which the replay steps on.
+pub mod events {
+    /// A process started (every tap's first record, and again after each restart).
+    pub const START: &str = "start";
+    /// A saved state resumed at start (its JSON): door-relocation's tracker, motor-command's
+    /// `odom` frame.
+    pub const RESTORE: &str = "restore";
+    /// motor-command: a new connection to the base ...
+    pub const CONNECTED: &str = "connected";
+    /// ... the bytes of one read of the port, at the read's time ...
+    pub const SERIAL: &str = "serial";
+    /// ... a velocity decision (`BaseControl::drive`).
+    pub const DRIVE: &str = "drive";
+    /// navigator: a missed deadline, stepped as the pilot's stop ...
+    pub const DEADLINE: &str = "deadline";
+    /// ... and the last stop, sent on the way out.
+    pub const STOP: &str = "stop";
+}
+
 /// What a record is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kind {
@@ -118,7 +137,7 @@ impl Tap {
             .name("tap".into())
             .spawn(move || write_loop(&path, BufWriter::new(file), &rx))?;
         let tap = Tap { tx };
-        tap.event(crate::clock::now_ns(), "start", &[]);
+        tap.event(crate::clock::now_ns(), events::START, &[]);
         Ok(tap)
     }
 

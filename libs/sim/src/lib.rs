@@ -73,6 +73,15 @@ pub use laser::Laser;
 pub use render::{RenderError, Renderer, door_fully_visible, door_in_robot};
 pub use sim::{Collision, OdometryReading, Sim, SimConfig, StepOutcome, Systematic};
 pub use vision::VisionObservation;
+/// The physics step (ns) of the simulated robot: what robot-sim and the Monte-Carlo harness
+/// step [`Sim`] by.
+pub const PHYSICS_DT_NS: u64 = 10_000_000;
+/// The simulated base's status packet (SIP) period (ns).
+pub const SIP_PERIOD_NS: u64 = 100_000_000;
+/// The frame grabber's random stream (exposure, sensor noise) among a run's auxiliary streams
+/// ([`Sim::auxiliary_rng`]).
+pub const GRABBER_STREAM: u64 = 1;
+
 pub use world::{
     BoxObstacle, Circle, Cylinder, DOOR_ON_WALL_TOLERANCE, Door, MIN_DOOR_WIDTH, MIN_WALL_LENGTH,
     ObstacleId, Obstacles, RobotSpec, Segment, Wall, World, point_segment_distance_sq,

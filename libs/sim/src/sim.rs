@@ -427,11 +427,11 @@ impl Sim {
         self.pose.relative(&self.world.target().pose)
     }
 
-    /// A vision observation of the target door, if it is in the camera's field of view and
-    /// range now.
+    /// A vision observation of the target door, if it is open (a detector reports only open
+    /// doors) and in the camera's field of view and range now.
     pub fn observe_door(&mut self) -> Option<VisionObservation> {
         let door = self.door_in_robot();
-        door_visible(&door, &self.cfg.camera)
+        (self.world.target().open && door_visible(&door, &self.cfg.camera))
             .then(|| observe_door(&door, &self.cfg.camera, &mut self.rng_vision))
     }
 

@@ -17,7 +17,7 @@
 //! | [`door_vision`] | door-vision | `camera/trinocular` | `door/vision` (per frame) |
 //! | [`scan_correction`] | scan-correction | `lidar/scan`, `odometry` | `scan/sectors` (10 Hz), `scan/planar` (1 Hz) |
 //! | [`door_relocation`] | door-relocation | `odometry`, `scan/planar`, `door/vision` | `door/estimate` (10 Hz) |
-//! | [`navigator`] | navigator | `scan/sectors`, `door/estimate`, `odometry` | `motor/command` (10 Hz) |
+//! | [`navigator`] | navigator | `scan/sectors`, `door/estimate`, `odometry`, `door/vision` | `motor/command` (10 Hz) |
 //!
 //! Each module's config (`deploy/config/<process>.toml`) lives with its step type, so the
 //! processes and the harness read the same files; [`ConfigError`] is their one error shape.

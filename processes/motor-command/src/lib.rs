@@ -96,14 +96,10 @@ struct Driver<'a> {
     continuity: JsonWriter<Continuity>,
 }
 
-/// The tap events of motor-command: a new connection ...
-pub const CONNECTED_EVENT: &str = "connected";
-/// ... the bytes of one read of the port, at the read's time ...
-pub const SERIAL_EVENT: &str = "serial";
-/// ... a velocity decision ([`BaseControl::drive`]) ...
-pub const DRIVE_EVENT: &str = "drive";
-/// ... and, at start, the saved `odom` frame continued (its JSON).
-pub const RESTORE_EVENT: &str = "restore";
+use runtime::tap::events::{
+    CONNECTED as CONNECTED_EVENT, DRIVE as DRIVE_EVENT, RESTORE as RESTORE_EVENT,
+    SERIAL as SERIAL_EVENT,
+};
 
 /// The key of the saved [`Continuity`] in the process's [`StateStore`] ...
 pub const STATE_KEY: &str = "odometry.json";
@@ -292,7 +288,6 @@ impl Driver<'_> {
         self.base.connected();
         let mut buf = vec![0u8; 4096];
         let mut last_sip = Instant::now();
-        let mut last_send: Option<Instant> = None;
         let mut last_pulse = Instant::now();
         let mut bad_in_row = 0u32;
         let shutdown = self.ctx.shutdown().clone();
@@ -381,8 +376,7 @@ impl Driver<'_> {
                     "command expired: deadman stop"
                 );
             }
-            let cycle_due = last_send.is_none_or(|t| t.elapsed() >= cfg.cycle());
-            if drive.fresh || drive.stopped_now || cycle_due {
+            if drive.send {
                 if let Err(e) = velocity_commands(drive.v_mps, drive.w_radps)
                     .iter()
                     .try_for_each(|c| port.send(c))
@@ -390,7 +384,6 @@ impl Driver<'_> {
                     return e;
                 }
                 let written_ns = clock::now_ns();
-                last_send = Some(Instant::now());
                 if drive.completes_a_chain()
                     && let Err(e) = self.applied.send(|a| {
                         drive.fill_applied(a, written_ns);

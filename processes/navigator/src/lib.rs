@@ -15,6 +15,9 @@
 //! first appears and shown in the heartbeat; invalid inputs are dropped by the subscribers and
 //! counted as `bad_input`. motor-command's deadman stops the base anyway once a command
 //! expires, so a dead navigator never leaves the robot driving.
+//!
+//! The navigator keeps no state file: a restart while searching begins the search anew (its
+//! `give_up_s` included); a door known to door-relocation is driven to at once.
 #![forbid(unsafe_code)]
 
 pub use stages::navigator::{Config, Decision, OnSectors, Outcome, Pilot, StopReason};
@@ -29,10 +32,7 @@ use runtime::{
 
 pub const PROCESS: &str = "navigator";
 
-/// The tap event of a missed deadline: the replay steps the pilot's stop at the same time ...
-pub const DEADLINE_EVENT: &str = "deadline";
-/// ... and of the last stop, sent on the way out.
-pub const STOP_EVENT: &str = "stop";
+use runtime::tap::events::{DEADLINE as DEADLINE_EVENT, STOP as STOP_EVENT};
 
 pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Result<()> {
     let ctx = Context::new(namespace, PROCESS, Some(Stage::Navigator), shutdown)?;

@@ -93,12 +93,10 @@ pub enum Outcome {
     Collision { t_s: f64, pose: Pose2 },
 }
 
-const PHYSICS_DT_S: f64 = 0.01;
-const SIP_PERIOD_S: f64 = 0.1;
+const PHYSICS_DT_S: f64 = sim::PHYSICS_DT_NS as f64 * 1e-9;
+const SIP_PERIOD_S: f64 = sim::SIP_PERIOD_NS as f64 * 1e-9;
 const TRUTH_PERIOD_S: f64 = 0.1;
 const HINT_PERIOD_S: f64 = 1.0;
-/// The grabber's random stream (exposure, sensor noise) among the run's auxiliary streams.
-const GRABBER_STREAM: u64 = 1;
 
 /// One serial device: its port (absent while unplugged) and the bytes it sends.
 struct Line {
@@ -150,7 +148,7 @@ pub fn run(args: &Args, shutdown: Shutdown) -> Result<Outcome> {
     };
     let mut grabber = if args.frame_rate > 0.0 {
         let rig = runtime::config::load_rig(args.cameras.as_deref())?;
-        let rng = Sim::auxiliary_rng(args.seed, GRABBER_STREAM);
+        let rng = Sim::auxiliary_rng(args.seed, sim::GRABBER_STREAM);
         let g = Grabber::start(&args.world, rig, sim.world().render_config().clone(), rng)?;
         Some((g, Publisher::<GrabbedFrame>::new(&ctx)?))
     } else {

@@ -9,6 +9,8 @@
 //!   [--config-dir DIR] [--cameras FILE] [--vision detector|model] [--threads N]` runs the paper's
 //!   experiment in this process on simulated time, with the stages' step types (see
 //!   [`experiment`]).
+//! - `robotctl mission-config --world FILE --out DIR [--config-dir DIR]` writes the config
+//!   folder a world's `[mission]` runs with (see [`mission_config`]).
 //! - `robotctl latency [--duration S] [--json FILE] [--perfetto FILE]` profiles the live control
 //!   loop from the trace stamps, stage by stage and hop by hop (see [`latency`]).
 //! - `robotctl vision-eval --world FILE --poses N [--seed S] [--json FILE]` measures the door
@@ -24,6 +26,7 @@ pub mod json;
 pub mod latency;
 mod list;
 pub mod mission;
+pub mod mission_config;
 pub mod status;
 pub mod vision_eval;
 
@@ -75,6 +78,8 @@ pub enum Command {
     Mission(mission::MissionArgs),
     /// Run the closed loop in this process on simulated time, over many seeds (Monte Carlo).
     Experiment(experiment::ExperimentArgs),
+    /// Write the config folder a world's `[mission]` runs with (for `run-sim.sh --world`).
+    MissionConfig(mission_config::MissionConfigArgs),
     /// Measure the trinocular door detector on rendered views of worlds against their truth.
     VisionEval(vision_eval::VisionEvalArgs),
 }
@@ -88,6 +93,9 @@ pub fn run(cli: Cli) -> Result<()> {
         // In-process too: renders and detects, no IPC.
         return vision_eval::run(args);
     }
+    if let Command::MissionConfig(args) = &cli.command {
+        return mission_config::run(args);
+    }
     let shutdown = runtime::Shutdown::install()?;
     let process = format!("robotctl-{}", std::process::id());
     let ctx = runtime::Context::new(cli.common.namespace, &process, None, shutdown)?;
@@ -98,7 +106,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Latency(args) => latency::run(&ctx, &args),
         Command::Status(args) => status::status(&ctx, &args),
         Command::Restart(args) => status::restart(&ctx, &args),
-        Command::Experiment(_) | Command::VisionEval(_) => Ok(()),
+        Command::Experiment(_) | Command::VisionEval(_) | Command::MissionConfig(_) => Ok(()),
     }
 }
 

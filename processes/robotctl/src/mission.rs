@@ -12,6 +12,7 @@ use ipc_types::{
     DoorEstimate, DoorStatus, GroundTruth, Heartbeat, MotorCommand, Stage, TraceEvent,
 };
 use runtime::{Context, Subscriber, wait_once};
+use stages::navigator::StopReason;
 use stages::poses::pose2;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -24,12 +25,6 @@ pub const GOAL_REACHED_M: f64 = 0.4;
 
 /// A navigator stopped this long before a door it reports closed ends the mission.
 pub const CLOSED_DOOR_S: f64 = 5.0;
-
-/// The navigator's heartbeat reason when its search gave up (`stopped: no door found after N
-/// s`) ...
-const NO_DOOR_FOUND: &str = "stopped: no door found";
-/// ... and when it stands before a closed door.
-const DOOR_CLOSED: &str = "stopped: door closed";
 
 #[derive(Debug, clap::Args)]
 pub struct MissionArgs {
@@ -163,10 +158,10 @@ pub fn run(ctx: &Context, args: &MissionArgs) -> Result<()> {
         if summary.collision {
             break "collision".to_owned();
         }
-        if navigator_reason.starts_with(NO_DOOR_FOUND) {
+        if navigator_reason.starts_with(StopReason::NO_DOOR_FOUND) {
             break navigator_reason.trim_start_matches("stopped: ").to_owned();
         }
-        if navigator_reason == DOOR_CLOSED {
+        if navigator_reason == StopReason::DoorClosed.to_string() {
             let since = *closed_since.get_or_insert_with(Instant::now);
             if since.elapsed().as_secs_f64() >= CLOSED_DOOR_S {
                 break "door closed".to_owned();

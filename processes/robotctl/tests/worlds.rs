@@ -1,6 +1,7 @@
 //! The benchmark worlds in the test suite: every world file in deploy/worlds parses and has a
-//! valid vision start, and a short Monte-Carlo run over the whole set (two seeds per world)
-//! passes the door in at least 90% of the trials without a collision. The full figure (50 seeds
+//! valid vision start, a short Monte-Carlo run over the whole set (one seed per world) does
+//! what each world's mission expects in at least 90% of the trials without a collision, and
+//! `robotctl mission-config` gives the supervised pipeline a world's mission keys. The full figure (50 seeds
 //! per world, at least 95%) is `robotctl experiment --world deploy/worlds --seeds 50`.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
@@ -94,4 +95,35 @@ fn short_monte_carlo_over_the_benchmark_worlds() {
         sum.success,
         sum.trials
     );
+}
+
+/// `robotctl mission-config`: the config folder with the world's `[mission.door-relocation]`
+/// keys over door-relocation's, every other file as it was.
+#[test]
+fn mission_config_writes_the_worlds_mission_keys() {
+    use robotctl::mission_config::{MissionConfigArgs, run};
+    use stages::door_relocation::{ClosedDoor, Config};
+    let config_dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/config");
+    let out = tempfile::tempdir().unwrap();
+    run(&MissionConfigArgs {
+        world: worlds_dir().join("closed-door-search-0.9.toml"),
+        config_dir: config_dir.clone(),
+        out: out.path().to_path_buf(),
+    })
+    .unwrap();
+    let read = |dir: &Path, name: &str| std::fs::read_to_string(dir.join(name)).unwrap();
+    let cfg: Config = toml::from_str(&read(out.path(), "door-relocation.toml")).unwrap();
+    let cfg = cfg.validate().unwrap();
+    assert_eq!(cfg.closed_door, ClosedDoor::Search);
+    let shipped: Config = toml::from_str(&read(&config_dir, "door-relocation.toml")).unwrap();
+    assert_eq!(
+        Config {
+            closed_door: shipped.closed_door,
+            ..cfg
+        },
+        shipped.validate().unwrap()
+    );
+    for name in ["navigator.toml", "cameras.toml", "motor-command.toml"] {
+        assert_eq!(read(out.path(), name), read(&config_dir, name), "{name}");
+    }
 }

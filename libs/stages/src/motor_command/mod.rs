@@ -48,6 +48,9 @@ pub struct Drive {
     pub fresh: bool,
     /// The command in force expired now: the deadman stop, send at once.
     pub stopped_now: bool,
+    /// Write it now: it is fresh, a deadman stop, or a cycle (`cycle_ms`) has passed since the
+    /// last write of this connection (the base's watchdog wants to hear from us).
+    pub send: bool,
     /// The chain this write completes: the fresh command's trace, or the expired one's.
     applied: Option<Header>,
 }
@@ -111,6 +114,9 @@ pub struct BaseControl {
     obeyed: Option<Header>,
     /// The trace of a command obeyed since the last [`Self::drive`].
     fresh: Option<Header>,
+    cycle_ns: u64,
+    /// When [`Self::drive`] last said to write, on this connection.
+    last_send_ns: Option<u64>,
 }
 
 impl BaseControl {
@@ -127,6 +133,8 @@ impl BaseControl {
             last: continue_from,
             obeyed: None,
             fresh: None,
+            cycle_ns: cfg.cycle_ms * 1_000_000,
+            last_send_ns: None,
         }
     }
 
@@ -137,6 +145,7 @@ impl BaseControl {
         self.deadman.clear();
         self.obeyed = None;
         self.fresh = None;
+        self.last_send_ns = None;
     }
 
     /// A `motor/command` (validated by the subscriber) received at `received_ns`: the newest
@@ -154,7 +163,8 @@ impl BaseControl {
         accepted
     }
 
-    /// The velocity to write at `now_ns`.
+    /// The velocity at `now_ns`, and whether to write it now ([`Drive::send`]; the caller
+    /// does, or the link is down and a new connection starts over).
     pub fn drive(&mut self, now_ns: u64) -> Drive {
         let out = self.deadman.output(now_ns);
         let fresh = self.fresh.take();
@@ -163,11 +173,19 @@ impl BaseControl {
         } else {
             fresh
         };
+        let cycle_due = self
+            .last_send_ns
+            .is_none_or(|t| now_ns.saturating_sub(t) >= self.cycle_ns);
+        let send = fresh.is_some() || out.stopped_now || cycle_due;
+        if send {
+            self.last_send_ns = Some(now_ns);
+        }
         Drive {
             v_mps: out.v_mps,
             w_radps: out.w_radps,
             fresh: fresh.is_some(),
             stopped_now: out.stopped_now,
+            send,
             applied,
         }
     }

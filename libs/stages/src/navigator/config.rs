@@ -113,14 +113,19 @@ impl SearchConfig {
             "must be 0.05 to nav.w_max_radps",
         )?;
         require(
-            within(self.rest_v_mps, 0.0, 0.2) && within(self.rest_w_radps, 0.0, 0.5),
+            within(self.rest_v_mps, 0.0, 0.2),
             "search.rest_v_mps",
-            "must be 0 to 0.2 m/s (rest_w_radps 0 to 0.5 rad/s)",
+            "must be 0 to 0.2 m/s",
         )?;
         require(
-            self.settle_ms <= 5000,
+            within(self.rest_w_radps, 0.0, 0.5),
+            "search.rest_w_radps",
+            "must be 0 to 0.5 rad/s",
+        )?;
+        require(
+            self.settle_ms < self.max_stop_ms,
             "search.settle_ms",
-            "must be at most 5000",
+            "must be less than search.max_stop_ms (no frame of a stop would be still)",
         )?;
         require(
             (1..=20).contains(&self.frames_per_stop),
@@ -133,9 +138,9 @@ impl SearchConfig {
             "must be 100 to 60000",
         )?;
         require(
-            within(self.explore_distance_m, 0.3, 20.0),
+            within(self.explore_distance_m, super::search::EXPLORE_MIN_M, 20.0),
             "search.explore_distance_m",
-            "must be 0.3 to 20 m",
+            "must be 0.5 (the shortest leg worth driving) to 20 m",
         )?;
         require(
             (1000..=600_000).contains(&self.explore_timeout_ms),
@@ -200,6 +205,31 @@ mod tests {
                 .to_string()
                 .contains("command_validity_ms")
         );
+        let bad = |search: SearchConfig| {
+            Config {
+                search,
+                ..Config::default()
+            }
+            .validate()
+            .unwrap_err()
+            .to_string()
+        };
+        let d = SearchConfig::default();
+        let e = bad(SearchConfig {
+            rest_w_radps: -1.0,
+            ..d.clone()
+        });
+        assert!(e.contains("search.rest_w_radps"), "{e}");
+        let e = bad(SearchConfig {
+            settle_ms: d.max_stop_ms,
+            ..d.clone()
+        });
+        assert!(e.contains("search.settle_ms"), "{e}");
+        let e = bad(SearchConfig {
+            explore_distance_m: 0.4,
+            ..d
+        });
+        assert!(e.contains("search.explore_distance_m"), "{e}");
         let e = toml::from_str::<Config>("deadline = 3")
             .unwrap_err()
             .to_string();

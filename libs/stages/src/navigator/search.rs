@@ -24,7 +24,7 @@ const EXPLORE_MAX_BEARING_RAD: f64 = 2.0;
 /// A leg stops this short of the first obstacle on its way (m) ...
 const EXPLORE_CLEARANCE_M: f64 = 0.6;
 /// ... and is not worth driving when shorter than this (m).
-const EXPLORE_MIN_M: f64 = 0.5;
+pub(super) const EXPLORE_MIN_M: f64 = 0.5;
 /// An exploring leg is done within this of its goal (m).
 const EXPLORE_REACHED_M: f64 = 0.3;
 /// Free travel counts toward a direction's score up to this (m): a long view down a hall is
