@@ -419,6 +419,8 @@ struct Run<'a> {
     ports: Ports,
     record: TrialRecord,
     nees_sum: f64,
+    /// The world's door (index) the tracker took at its last fix.
+    tracked_door: Option<usize>,
     /// Camera ticks so far (the next frame's place in the grabber's stream).
     frame_tick: u64,
     expect: Expect,
@@ -529,6 +531,7 @@ impl<'a> Run<'a> {
                 nees: Vec::new(),
             },
             nees_sum: 0.0,
+            tracked_door: None,
             frame_tick: 0,
         })
     }
@@ -648,21 +651,18 @@ impl<'a> Run<'a> {
     }
 
     /// NEES of the door estimate against the truth of the door it tracks (the world's door
-    /// nearest to it: a false fix is judged against the door it took), in the robot frame of
-    /// the odometry sample just taken (the true pose now).
+    /// nearest to the fix it started from: a false fix is judged against the door it took), in
+    /// the robot frame of the odometry sample just taken (the true pose now).
     fn nees_now(&mut self) {
-        let Some(tracker) = self.stages.relocator.tracker() else {
+        let (Some(tracker), Some(door)) = (
+            self.stages.relocator.tracker(),
+            self.tracked_door
+                .and_then(|i| self.sim.world().doors().get(i)),
+        ) else {
             return;
         };
         let est = tracker.door();
         let robot = self.sim.true_pose();
-        let at = robot.compose(&est).position();
-        let Some(door) = self.sim.world().doors().iter().min_by(|a, b| {
-            let d = |door: &sim::Door| (door.pose.position() - at).norm();
-            d(a).total_cmp(&d(b))
-        }) else {
-            return;
-        };
         let truth = robot.relative(&door.pose);
         let e = relocation::align_normal(&truth, &est).difference(&est);
         let nees = match tracker.covariance().try_inverse() {
@@ -752,12 +752,14 @@ impl<'a> Run<'a> {
                 }
                 let at = self.sim.pose_at(seconds(o.header.stamp_ns));
                 let fix = at.compose(&pose2(&o.door_in_robot)).position();
-                let nearest = self.sim.world().doors().iter().min_by(|a, b| {
-                    let d = |door: &sim::Door| (door.pose.position() - fix).norm();
+                let doors = self.sim.world().doors();
+                self.tracked_door = (0..doors.len()).min_by(|&a, &b| {
+                    let d = |i: usize| (doors[i].pose.position() - fix).norm();
                     d(a).total_cmp(&d(b))
                 });
-                let of_target = nearest
-                    .is_some_and(|d| d.target && (d.pose.position() - fix).norm() <= SAME_DOOR_M);
+                let of_target = self.tracked_door.is_some_and(|i| {
+                    doors[i].target && (doors[i].pose.position() - fix).norm() <= SAME_DOOR_M
+                });
                 if !of_target {
                     self.record.false_door_fixes += 1;
                 }
