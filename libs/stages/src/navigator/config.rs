@@ -42,6 +42,10 @@ impl Default for Config {
     }
 }
 
+/// An exploring leg shorter than this is not worth driving (m): the least
+/// `search.explore_distance_m`.
+pub const EXPLORE_MIN_M: f64 = 0.5;
+
 /// `[search]`: what the robot does while it knows no door (DESIGN.md section 1, "Finding the
 /// door"): sweeps, turning in place in steps with a stop at each for the cameras' still frames,
 /// then explores, and gives up after `give_up_s`. Every key is optional.
@@ -138,7 +142,7 @@ impl SearchConfig {
             "must be 100 to 60000",
         )?;
         require(
-            within(self.explore_distance_m, super::search::EXPLORE_MIN_M, 20.0),
+            within(self.explore_distance_m, EXPLORE_MIN_M, 20.0),
             "search.explore_distance_m",
             "must be 0.5 (the shortest leg worth driving) to 20 m",
         )?;

@@ -11,7 +11,7 @@
 //! good. The search ends as soon as door-relocation has a door (the navigator calls
 //! [`Search::end`]); it runs on the navigator's cycles, on odometry headings, in the odom frame.
 
-use super::config::SearchConfig;
+use super::config::{EXPLORE_MIN_M, SearchConfig};
 use geometry::{Pose2, wrap_angle};
 use nalgebra::Vector2;
 use std::f64::consts::TAU;
@@ -21,10 +21,9 @@ const EXPLORE_BEARINGS: usize = 36;
 /// ... within the laser's field of view (the 10-scan sector points cover 270 degrees, 2.0 rad
 /// either side leaves a margin): what is behind was not seen.
 const EXPLORE_MAX_BEARING_RAD: f64 = 2.0;
-/// A leg stops this short of the first obstacle on its way (m) ...
+/// A leg stops this short of the first obstacle on its way (m), and is not worth driving when
+/// shorter than [`EXPLORE_MIN_M`].
 const EXPLORE_CLEARANCE_M: f64 = 0.6;
-/// ... and is not worth driving when shorter than this (m).
-pub(super) const EXPLORE_MIN_M: f64 = 0.5;
 /// An exploring leg is done within this of its goal (m).
 const EXPLORE_REACHED_M: f64 = 0.3;
 /// Free travel counts toward a direction's score up to this (m): a long view down a hall is
