@@ -505,18 +505,6 @@ impl Navigator {
         self.held = Some(self.held.map_or((now, now), |(first, _)| (first, now)));
     }
 
-    /// `(v, w)` brought within the acceleration limits from the last command, as the
-    /// navigator's own commands are: for a command of the caller's that must not jump (a
-    /// search's turn in place from rest). Give the result to [`Navigator::commanded`].
-    pub fn ramped(&self, now: f64, v: f64, w: f64) -> (f64, f64) {
-        let dt = self
-            .last_now
-            .map(|last| now - last)
-            .filter(|dt| *dt > 0.0 && *dt <= self.cfg.max_dt_s)
-            .unwrap_or(self.cfg.period_s);
-        self.within_rates(dt, v, w)
-    }
-
     /// Moves the timers of the stuck detector and of wall following `gap` seconds later.
     fn pause_clocks(&mut self, gap: f64) {
         self.progress.t_best += gap;
@@ -1088,8 +1076,19 @@ impl Navigator {
         reason: Reason,
         mut diag: Diagnostics,
     ) -> NavOutput {
-        let v_target = finite_or_zero(desired.v).clamp(0.0, self.cfg.v_max_mps);
-        let (v, w) = self.within_rates(dt, desired.v, desired.w);
+        let cfg = &self.cfg;
+        let v_target = finite_or_zero(desired.v).clamp(0.0, cfg.v_max_mps);
+        let w_target = finite_or_zero(desired.w).clamp(-cfg.w_max_radps, cfg.w_max_radps);
+        let v = v_target.clamp(
+            self.last_v - cfg.decel_mps2 * dt,
+            self.last_v + cfg.accel_mps2 * dt,
+        );
+        let w = w_target.clamp(
+            self.last_w - cfg.alpha_radps2 * dt,
+            self.last_w + cfg.alpha_radps2 * dt,
+        );
+        let v = finite_or_zero(v).clamp(0.0, cfg.v_max_mps);
+        let w = finite_or_zero(w).clamp(-cfg.w_max_radps, cfg.w_max_radps);
         diag.speed_limit = if (v - v_target).abs() > 1e-12 {
             SpeedLimit::Acceleration
         } else {
@@ -1104,28 +1103,6 @@ impl Navigator {
             reason,
             diag,
         }
-    }
-}
-
-impl Navigator {
-    /// `(v, w)` within the hard limits and, `dt` after the last command, the acceleration
-    /// limits.
-    fn within_rates(&self, dt: f64, v: f64, w: f64) -> (f64, f64) {
-        let cfg = &self.cfg;
-        let v_target = finite_or_zero(v).clamp(0.0, cfg.v_max_mps);
-        let w_target = finite_or_zero(w).clamp(-cfg.w_max_radps, cfg.w_max_radps);
-        let v = v_target.clamp(
-            self.last_v - cfg.decel_mps2 * dt,
-            self.last_v + cfg.accel_mps2 * dt,
-        );
-        let w = w_target.clamp(
-            self.last_w - cfg.alpha_radps2 * dt,
-            self.last_w + cfg.alpha_radps2 * dt,
-        );
-        (
-            finite_or_zero(v).clamp(0.0, cfg.v_max_mps),
-            finite_or_zero(w).clamp(-cfg.w_max_radps, cfg.w_max_radps),
-        )
     }
 }
 

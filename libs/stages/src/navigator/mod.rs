@@ -25,8 +25,11 @@
 //! is closed (door-relocation says so only when it is to be stopped at), its goal is not past
 //! the door, the search gave up; while a lost door is held before the search; and on a missed
 //! deadline ([`Pilot::on_missed_deadline`]). Such a stop is immediate; the navigation crate's
-//! rate limiters then ramp up from it (a search's turn too), and its stuck detector does not
-//! count the held cycles.
+//! rate limiters then ramp up from it, and its stuck detector does not count the held cycles.
+//! A search's turn in place is commanded at `search.turn_w_radps` from rest, as a turn of the
+//! base is: the base ramps it within its own acceleration limit (the simulated one's
+//! `max_wheel_accel`, a Pioneer's `RotAccel`); ramped here as well, every step would take
+//! longer and fewer searches would find the door within `give_up_s`.
 
 pub mod config;
 pub mod search;
@@ -398,10 +401,7 @@ impl Pilot {
             .step(now_ns, &robot, measured_v, measured_w, &self.points)
         {
             SearchCommand::Look => searching(0.0, 0.0, SearchStep::Looking),
-            SearchCommand::Turn(w) => {
-                let (v, w) = self.nav.ramped(seconds(now_ns), 0.0, w);
-                searching(v, w, SearchStep::Turning)
-            }
+            SearchCommand::Turn(w) => searching(0.0, w, SearchStep::Turning),
             SearchCommand::Explore(goal) => {
                 let d = self.drive(sectors, Target::Goal(goal));
                 if matches!(
@@ -799,18 +799,10 @@ mod tests {
         let (mut turned, mut explored_at, mut stops, mut last) = (0.0, None, 0, first.outcome);
         let mut heading = d.robot.theta;
         while d.k < 1300 {
-            let w_before = d.w;
             let dec = d.cycle(None);
             match dec.outcome {
                 Outcome::Searching(SearchStep::Turning) => {
-                    // up to the sweep's rate, within the turn-rate limit from rest
-                    let ramp = cfg.nav.alpha_radps2 * cfg.nav.period_s;
-                    assert_eq!(dec.v, 0.0);
-                    assert!(dec.w > 0.0 && dec.w <= cfg.search.turn_w_radps, "{dec:?}");
-                    assert!(
-                        dec.w - w_before <= ramp + 1e-9,
-                        "{dec:?} after w = {w_before}"
-                    );
+                    assert_eq!((dec.v, dec.w), (0.0, cfg.search.turn_w_radps));
                 }
                 Outcome::Searching(SearchStep::Looking) => {
                     assert_eq!((dec.v, dec.w), (0.0, 0.0));
