@@ -1,7 +1,9 @@
 //! Logging through `tracing-subscriber`: `RUST_LOG` filters (default `info`), `--log-format
 //! json` for journald and log shippers, text otherwise. Logs go to stderr; stdout stays free for
-//! a tool's output (`robotctl echo`).
+//! a tool's output (`robotctl echo`). Text has colours only on a terminal: a file, a pipe or the
+//! journal gets plain lines.
 
+use std::io::IsTerminal as _;
 use tracing_subscriber::EnvFilter;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
@@ -16,6 +18,7 @@ pub fn init(format: LogFormat) {
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
+        .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr);
     let _ = match format {
         LogFormat::Text => builder.try_init(),

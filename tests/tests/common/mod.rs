@@ -218,9 +218,10 @@ impl Pipeline {
         }
     }
 
-    /// The supervisor's log (its children's included), without colour codes.
+    /// The supervisor's log (its children's included); written to a file, it has no colour
+    /// codes.
     pub fn log_text(&self) -> String {
-        strip_ansi(&std::fs::read_to_string(&self.log).unwrap_or_default())
+        plain(std::fs::read_to_string(&self.log).unwrap_or_default())
     }
 
     pub fn log_tail(&self, lines: usize) -> String {
@@ -409,19 +410,12 @@ impl Drop for Pipeline {
     }
 }
 
-pub fn strip_ansi(s: &str) -> String {
-    let mut out = String::with_capacity(s.len());
-    let mut chars = s.chars();
-    while let Some(c) = chars.next() {
-        if c == '\x1b' {
-            for d in chars.by_ref() {
-                if d.is_ascii_alphabetic() {
-                    break;
-                }
-            }
-        } else {
-            out.push(c);
-        }
-    }
-    out
+/// `log`, checked to carry no terminal escape code (logs to a non-terminal are plain text).
+pub fn plain(log: String) -> String {
+    assert!(
+        !log.contains('\x1b'),
+        "a log written to a file carries ANSI codes: {:?}",
+        log.lines().find(|l| l.contains('\x1b'))
+    );
+    log
 }

@@ -82,9 +82,9 @@ impl Sup {
         self.dir.path().join("run")
     }
 
-    /// The supervisor's log so far, without colour codes.
+    /// The supervisor's log so far; written to a file, it has no colour codes.
     pub fn log(&self) -> String {
-        strip_ansi(&std::fs::read_to_string(&self.log).unwrap_or_default())
+        plain(std::fs::read_to_string(&self.log).unwrap_or_default())
     }
 
     /// Heartbeats received since the last call, as (name, pid, when).
@@ -220,23 +220,6 @@ impl Drop for Sup {
     }
 }
 
-pub fn strip_ansi(s: &str) -> String {
-    let mut out = String::with_capacity(s.len());
-    let mut chars = s.chars();
-    while let Some(c) = chars.next() {
-        if c == '\x1b' {
-            for d in chars.by_ref() {
-                if d.is_ascii_alphabetic() {
-                    break;
-                }
-            }
-        } else {
-            out.push(c);
-        }
-    }
-    out
-}
-
 /// One request to the control service; `None` while no supervisor answers yet.
 pub fn try_request(ctx: &Context, req: SupervisorRequest) -> Option<SupervisorResponse> {
     let full = ctx.namespace().service(SupervisorRequest::SERVICE);
@@ -282,4 +265,14 @@ pub fn request(ctx: &Context, req: SupervisorRequest) -> SupervisorResponse {
 
 pub fn kill(pid: u32, sig: nix::sys::signal::Signal) {
     nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), sig).unwrap();
+}
+
+/// `log`, checked to carry no terminal escape code (logs to a non-terminal are plain text).
+pub fn plain(log: String) -> String {
+    assert!(
+        !log.contains('\x1b'),
+        "a log written to a file carries ANSI codes: {:?}",
+        log.lines().find(|l| l.contains('\x1b'))
+    );
+    log
 }
