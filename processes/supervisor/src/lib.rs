@@ -9,8 +9,9 @@
 //!   `"started"` or `{ path = "..." }`), `restart` (`"always"`, `"on-failure"`, `"never"`),
 //!   `backoff_ms`, `backoff_max_ms`, `restart_limit = { count, window_s }`,
 //!   `heartbeat_deadline_ms` (0: none), `start_timeout_ms`, `stop_timeout_ms`, `role`
-//!   (`"base"`, `"sim"`) and `stop_all_on_exit`; `--check` validates it, binaries included, and
-//!   prints the start order. A process starts once every process of its `after` is ready or
+//!   (`"base"`, `"sim"`) and `stop_all_on_exit`; `--check` validates it, binaries included,
+//!   runs each process given a `--config` with `--check-config` (every refusal reported, naming
+//!   the process and the key), and prints the start order. A process starts once every process of its `after` is ready or
 //!   has ended for good (as `Wants=` in the units: it then runs degraded without it).
 //! - Supervision ([`supervise`]): one loop woken every 50 ms and by SIGCHLD. A process that exits
 //!   or is killed is restarted by policy after its back-off (100 ms, doubling up to
@@ -65,7 +66,8 @@ pub struct Cli {
     /// `{run_dir}` of the manifest (robot-sim's device links); default: a fresh folder in /tmp.
     #[arg(long, value_name = "DIR")]
     pub run_dir: Option<PathBuf>,
-    /// Validate the manifest (binaries included), print the start order, and exit.
+    /// Validate the manifest (binaries included, and each process's config file through its
+    /// own `--check-config`), print the start order, and exit.
     #[arg(long)]
     pub check: bool,
     #[command(flatten)]
@@ -118,7 +120,12 @@ pub fn run(cli: Cli) -> Result<u8> {
         let mut order = String::new();
         for (k, p) in manifest.processes.iter().enumerate() {
             let bin = match manifest.resolve_binary(p, &exe_dir) {
-                Ok(b) => b.display().to_string(),
+                Ok(b) => {
+                    if let Err(reason) = check_config(&b, p) {
+                        errors.push(manifest.error(Some(&p.name), reason));
+                    }
+                    b.display().to_string()
+                }
                 Err(e) => {
                     errors.push(e);
                     format!("{} (missing)", p.binary)
@@ -160,6 +167,31 @@ pub fn run(cli: Cli) -> Result<u8> {
         let _ = std::fs::remove_dir_all(&run_dir);
     }
     code
+}
+
+/// Runs `p`'s binary with its arguments plus `--check-config`, when it is given a config file
+/// (`--config`): the process's own validation of the file it would start with. The error names
+/// what the process said (its config errors name the key).
+fn check_config(bin: &std::path::Path, p: &manifest::Process) -> Result<(), String> {
+    if !p.args.iter().any(|a| a == "--config") {
+        return Ok(());
+    }
+    let out = std::process::Command::new(bin)
+        .args(&p.args)
+        .arg("--check-config")
+        .envs(&p.env)
+        .stdin(std::process::Stdio::null())
+        .output()
+        .map_err(|e| format!("cannot run {} --check-config: {e}", bin.display()))?;
+    if out.status.success() {
+        return Ok(());
+    }
+    let said = String::from_utf8_lossy(&out.stderr);
+    Err(format!(
+        "--check-config refused its config ({}): {}",
+        out.status,
+        said.trim()
+    ))
 }
 
 /// Writes `text` to stdout. A reader that went away (`supervisor --check | head`) is not an
