@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Installs the robot pipeline on the robot (Debian 12 with systemd), from a release build:
-#   cargo build --release && sudo scripts/install-robot.sh [--dry-run]
+#   cargo build --release && sudo scripts/install-robot.sh [--dry-run] [--base-usb VID:PID]
 #
 # - binaries of deploy/robot.toml (and supervisor, robotctl) from target/release into /usr/local/bin
 # - the units of deploy/systemd/ into /etc/systemd/system, then daemon-reload and enable robot.target
@@ -8,7 +8,9 @@
 #   robot; the shipped version is written next to them as NAME.toml.dist)
 # - the system user `robot` (group robot, supplementary group dialout for the serial ports)
 # - deploy/udev/*.rules into /etc/udev/rules.d (the robot group may write /dev/cpu_dma_latency,
-#   the wake-up latency request of the manifest's realtime settings), then applied
+#   the wake-up latency request of the manifest's realtime settings; the laser and the base get
+#   their stable names /dev/robot/lidar and /dev/robot/base by USB id, the base's adapter
+#   0403:6001 unless --base-usb gives its VID:PID), then applied
 #
 # Kept configs that the new binaries refuse (`--check-config`) stop it before anything changes.
 # Idempotent: running it again changes only what differs. --dry-run prints every action instead.
@@ -16,11 +18,19 @@
 set -euo pipefail
 
 DRY_RUN=0
-for arg in "$@"; do
-    case "$arg" in
-        --dry-run) DRY_RUN=1 ;;
-        -h|--help) sed -n '2,15p' "$0"; exit 0 ;;
-        *) echo "install-robot.sh: unknown argument $arg (try --help)" >&2; exit 2 ;;
+BASE_USB=
+while [ $# -gt 0 ]; do
+    case "$1" in
+        --dry-run) DRY_RUN=1; shift ;;
+        --base-usb)
+            BASE_USB="${2:-}"
+            [[ "$BASE_USB" =~ ^[0-9a-f]{4}:[0-9a-f]{4}$ ]] || {
+                echo "install-robot.sh: --base-usb wants VID:PID in lowercase hex, e.g. 067b:2303" >&2
+                exit 2
+            }
+            shift 2 ;;
+        -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
+        *) echo "install-robot.sh: unknown argument $1 (try --help)" >&2; exit 2 ;;
     esac
 done
 
@@ -120,14 +130,27 @@ done
 
 # udev rules: applied now, so the units' first start finds the devices' access as it will be.
 rules=0
+udev_tmp=$(mktemp -d)
+trap 'rm -rf "$udev_tmp"' EXIT
 for r in "$ROOT"/deploy/udev/*.rules; do
-    if install_changed "$r" "/etc/udev/rules.d/$(basename "$r")"; then
+    src="$r"
+    if [ -n "$BASE_USB" ] && grep -q 'SYMLINK+="robot/base"' "$r"; then
+        # The base's rule with the adapter's ids instead of the shipped ones.
+        src="$udev_tmp/$(basename "$r")"
+        sed "/SYMLINK+=\"robot\/base\"/ s/ATTRS{idVendor}==\"[0-9a-f]*\", ATTRS{idProduct}==\"[0-9a-f]*\"/ATTRS{idVendor}==\"${BASE_USB%%:*}\", ATTRS{idProduct}==\"${BASE_USB##*:}\"/" "$r" > "$src"
+        grep -q "idVendor}==\"${BASE_USB%%:*}\", ATTRS{idProduct}==\"${BASE_USB##*:}\", SYMLINK+=\"robot/base\"" "$src" || {
+            echo "install-robot.sh: could not set the base's ids in $(basename "$r")" >&2
+            exit 1
+        }
+    fi
+    if install_changed "$src" "/etc/udev/rules.d/$(basename "$r")"; then
         rules=1
     fi
 done
 if [ "$rules" = 1 ]; then
     run udevadm control --reload
     run udevadm trigger --action=change --sysname-match=cpu_dma_latency
+    run udevadm trigger --action=add --subsystem-match=tty
 fi
 
 # Units.

@@ -103,20 +103,36 @@ fn manifests_are_valid_and_their_configs_exist() {
         }
         assert_eq!(p.realtime, expected, "{}: sim.toml vs robot.toml", p.name);
     }
-    assert!(
-        robot
-            .get("lidar-stream")
-            .unwrap()
-            .args
-            .contains(&"/dev/ttyACM0".to_owned())
-    );
-    assert!(
-        robot
-            .get("motor-command")
-            .unwrap()
-            .args
-            .contains(&"/dev/ttyUSB0".to_owned())
-    );
+    // The robot's serial devices are the stable names the udev rules give them by USB id.
+    let rules = std::fs::read_to_string(deploy().join("udev/61-robot-devices.rules")).unwrap();
+    for (process, device, ids) in [
+        (
+            "lidar-stream",
+            "lidar",
+            "ATTRS{idVendor}==\"15d1\", ATTRS{idProduct}==\"0000\"",
+        ),
+        (
+            "motor-command",
+            "base",
+            "ATTRS{idVendor}==\"0403\", ATTRS{idProduct}==\"6001\"",
+        ),
+    ] {
+        let args = &robot.get(process).unwrap().args;
+        let port = args.windows(2).find(|w| w[0] == "--port").map(|w| &w[1]);
+        assert_eq!(
+            port.map(String::as_str),
+            Some(format!("/dev/robot/{device}").as_str())
+        );
+        let rule = rules
+            .lines()
+            .find(|l| !l.starts_with('#') && l.contains(&format!("SYMLINK+=\"robot/{device}\"")))
+            .unwrap_or_else(|| panic!("no udev rule names /dev/robot/{device}"));
+        assert!(rule.contains(ids), "{rule}");
+        assert!(
+            rule.contains("SUBSYSTEM==\"tty\"") && rule.contains("GROUP=\"robot\""),
+            "{rule}"
+        );
+    }
 }
 
 #[test]
