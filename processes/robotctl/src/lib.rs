@@ -2,6 +2,8 @@
 //!
 //! - `robotctl echo SERVICE [--count N] [--json]` prints the samples of one topic, every field
 //!   included, one JSON object per line with `--json`.
+//! - `robotctl hz SERVICE` and `robotctl bw SERVICE [--window N] [--duration S]` show a topic's
+//!   rate (mean, min, max, std dev of the intervals) and bandwidth as it arrives (see [`rate`]).
 //! - `robotctl list` shows the namespace's topics with their publisher and subscriber counts.
 //! - `robotctl mission [--json FILE]` watches a simulated run until the robot has passed the
 //!   door, and prints the run's summary (see [`mission`]).
@@ -27,6 +29,7 @@ pub mod latency;
 mod list;
 pub mod mission;
 pub mod mission_config;
+pub mod rate;
 pub mod status;
 pub mod vision_eval;
 
@@ -66,6 +69,10 @@ pub struct Cli {
 pub enum Command {
     /// Print the samples of a topic as they arrive.
     Echo(echo::EchoArgs),
+    /// A topic's rate as it arrives: mean, min, max and std dev of the intervals.
+    Hz(rate::RateArgs),
+    /// A topic's bandwidth as it arrives (bytes per second).
+    Bw(rate::RateArgs),
     /// List the topics of the namespace with their publisher and subscriber counts.
     List,
     /// Show the processes of the namespace's supervisor: state, pid, uptime, restarts, health.
@@ -101,6 +108,8 @@ pub fn run(cli: Cli) -> Result<()> {
     let ctx = runtime::Context::new(cli.common.namespace, &process, None, shutdown)?;
     match cli.command {
         Command::Echo(args) => echo::run(&ctx, &args),
+        Command::Hz(args) => rate::run(&ctx, &args, false),
+        Command::Bw(args) => rate::run(&ctx, &args, true),
         Command::List => list::run(&ctx),
         Command::Mission(args) => mission::run(&ctx, &args),
         Command::Latency(args) => latency::run(&ctx, &args),
