@@ -1,13 +1,14 @@
 //! `robotctl hz TOPIC` and `robotctl bw TOPIC`: a topic's rate and bandwidth as they arrive
-//! here, as `ros2 topic hz` and `ros2 topic bw` show them. Once a second (and at the end, on
+//! here, as `ros2 topic hz` and `ros2 topic bw` show them (the intervals between the samples'
+//! send times, from their trace). Once a second (and at the end, on
 //! SIGINT, `--duration` or `--count`) one
 //! line over the last `--window` samples: the mean rate, the shortest, longest and standard
 //! deviation of the intervals between arrivals; `bw` adds bytes per second (samples are of a
 //! fixed layout: the rate times the sample's size).
 
 use anyhow::{Result, bail};
-use ipc_types::Topic;
-use runtime::{Context, Subscriber, topic_ports, wait_once};
+use ipc_types::{Topic, TraceEvent};
+use runtime::{Context, Subscriber, clock, topic_ports, wait_once};
 use std::collections::VecDeque;
 use std::io::Write as _;
 use std::time::{Duration, Instant};
@@ -115,9 +116,11 @@ fn watch<T: Topic>(ctx: &Context, args: &RateArgs, bandwidth: bool) -> Result<()
     let done = |received: u64| args.count.is_some_and(|n| received >= n);
     while !ctx.shutdown().requested() && end.is_none_or(|e| Instant::now() < e) && !done(received) {
         wait_once(&waitset, Duration::from_millis(100), |_| {})?;
-        while !done(received) && sub.receive()?.is_some() {
+        while !done(received)
+            && let Some(sample) = sub.receive()?
+        {
             received += 1;
-            intervals.arrived(start.elapsed().as_secs_f64());
+            intervals.arrived(sent_s(sample.payload().header()));
         }
         if Instant::now() >= next_line {
             next_line += Duration::from_secs(1);
@@ -134,6 +137,21 @@ fn watch<T: Topic>(ctx: &Context, args: &RateArgs, bandwidth: bool) -> Result<()
         line(&full, received, size, bandwidth, intervals.figures())
     )?;
     Ok(())
+}
+
+/// When a sample was sent (s, `CLOCK_MONOTONIC`): the publisher's `published` trace stamp, the
+/// last one of the trace, or, for a publisher that stamps none, now. A subscriber gets the
+/// publisher's last sample (its history) together with the next one, so receive times alone
+/// would start the figures with an interval of zero.
+fn sent_s(h: &ipc_types::Header) -> f64 {
+    let published = TraceEvent::Published as u8;
+    let t_ns = h
+        .stamps()
+        .iter()
+        .rev()
+        .find(|s| s.event == published)
+        .map_or_else(clock::now_ns, |s| s.t_ns);
+    t_ns as f64 * 1e-9
 }
 
 /// One line of `hz` or (`bandwidth`) `bw` for `service`, samples of `size` bytes.
