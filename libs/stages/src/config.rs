@@ -33,3 +33,33 @@ pub(crate) fn require(
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::ConfigError;
+    use serde::{Serialize, de::DeserializeOwned};
+    use std::fmt::Debug;
+
+    /// `C`'s defaults validate, and survive TOML both ways: what `--check-config` prints reads
+    /// back as the same config.
+    fn round_trips<C>(validate: fn(C) -> Result<C, ConfigError>)
+    where
+        C: Default + Serialize + DeserializeOwned + PartialEq + Debug,
+    {
+        let c = validate(C::default()).unwrap();
+        let back: C = toml::from_str(&toml::to_string(&c).unwrap()).unwrap();
+        assert_eq!(back, c);
+    }
+
+    #[test]
+    fn every_stage_default_validates_and_round_trips() {
+        round_trips(crate::lidar_stream::Config::validate);
+        round_trips(crate::motor_command::Config::validate);
+        round_trips(crate::camera_capture::Config::validate);
+        round_trips(crate::door_vision::Config::validate);
+        round_trips(crate::scan_correction::Config::validate);
+        round_trips(crate::door_relocation::Config::validate);
+        round_trips(crate::navigator::Config::validate);
+    }
+}

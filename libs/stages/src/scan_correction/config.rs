@@ -132,13 +132,6 @@ mod tests {
     use super::*;
 
     #[test]
-    fn defaults_are_valid_and_round_trip() {
-        let c = Config::default().validate().unwrap();
-        let back: Config = toml::from_str(&toml::to_string(&c).unwrap()).unwrap();
-        assert_eq!(back, c);
-    }
-
-    #[test]
     fn bad_values_are_named() {
         let e = |c: Config| c.validate().unwrap_err().to_string();
         let mut c = Config {
