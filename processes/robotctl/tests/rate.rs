@@ -7,7 +7,7 @@
 use ipc_types::{Odometry, Topic};
 use runtime::{Publisher, topic_ports};
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 use testkit::unique_namespace;
 
 const SAMPLES: u64 = 12;
@@ -29,17 +29,11 @@ fn last_line(verb: &str) -> String {
         .stderr(Stdio::inherit())
         .spawn()
         .unwrap();
-    let watchdog = Instant::now();
-    while topic_ports::<Odometry>(&ctx)
-        .unwrap()
-        .is_none_or(|(_, subs)| subs == 0)
-    {
-        assert!(
-            watchdog.elapsed() < Duration::from_secs(30),
-            "robotctl never subscribed"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    testkit::wait_for("robotctl subscribing", Duration::from_secs(30), || {
+        topic_ports::<Odometry>(&ctx)
+            .unwrap()
+            .is_some_and(|(_, subs)| subs > 0)
+    });
     for k in 0..SAMPLES {
         publisher
             .send(|o| {
