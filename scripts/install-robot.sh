@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs the robot pipeline on the robot (Debian 12 with systemd), from a release build:
 #   cargo build --release && sudo scripts/install-robot.sh [--dry-run] [--base-usb VID:PID]
+#                                                          [--camera-usb VID:PID]
 #
 # - binaries of deploy/robot.toml (and supervisor, robotctl) from target/release into /usr/local/bin
 # - the units of deploy/systemd/ into /etc/systemd/system, then daemon-reload and enable robot.target
@@ -10,7 +11,8 @@
 # - deploy/udev/*.rules into /etc/udev/rules.d (the robot group may write /dev/cpu_dma_latency,
 #   the wake-up latency request of the manifest's realtime settings; the laser and the base get
 #   their stable names /dev/robot/lidar and /dev/robot/base by USB id, the base's adapter
-#   0403:6001 unless --base-usb gives its VID:PID), then applied
+#   0403:6001 unless --base-usb gives its VID:PID; the frame grabber /dev/robot/camera, the
+#   only capture device unless --camera-usb gives its VID:PID), then applied
 #
 # Kept configs that the new binaries refuse (`--check-config`) stop it before anything changes.
 # Idempotent: running it again changes only what differs. --dry-run prints every action instead.
@@ -19,17 +21,19 @@ set -euo pipefail
 
 DRY_RUN=0
 BASE_USB=
+CAMERA_USB=
+usb_ids() {
+    [[ "${2:-}" =~ ^[0-9a-f]{4}:[0-9a-f]{4}$ ]] || {
+        echo "install-robot.sh: $1 wants VID:PID in lowercase hex, e.g. 067b:2303" >&2
+        exit 2
+    }
+}
 while [ $# -gt 0 ]; do
     case "$1" in
         --dry-run) DRY_RUN=1; shift ;;
-        --base-usb)
-            BASE_USB="${2:-}"
-            [[ "$BASE_USB" =~ ^[0-9a-f]{4}:[0-9a-f]{4}$ ]] || {
-                echo "install-robot.sh: --base-usb wants VID:PID in lowercase hex, e.g. 067b:2303" >&2
-                exit 2
-            }
-            shift 2 ;;
-        -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
+        --base-usb) usb_ids "$1" "${2:-}"; BASE_USB="$2"; shift 2 ;;
+        --camera-usb) usb_ids "$1" "${2:-}"; CAMERA_USB="$2"; shift 2 ;;
+        -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
         *) echo "install-robot.sh: unknown argument $1 (try --help)" >&2; exit 2 ;;
     esac
 done
@@ -143,6 +147,16 @@ for r in "$ROOT"/deploy/udev/*.rules; do
             exit 1
         }
     fi
+    if [ -n "$CAMERA_USB" ] && grep -q 'SYMLINK+="robot/camera"' "$src"; then
+        # The grabber's rule narrowed to its ids.
+        narrowed="$udev_tmp/camera-$(basename "$r")"
+        sed "/SYMLINK+=\"robot\/camera\"/ s/ENV{ID_V4L_CAPABILITIES}==\"\*:capture:\*\"/&, ATTRS{idVendor}==\"${CAMERA_USB%%:*}\", ATTRS{idProduct}==\"${CAMERA_USB##*:}\"/" "$src" > "$narrowed"
+        grep -q "idVendor}==\"${CAMERA_USB%%:*}\", ATTRS{idProduct}==\"${CAMERA_USB##*:}\", SYMLINK+=\"robot/camera\"" "$narrowed" || {
+            echo "install-robot.sh: could not set the camera's ids in $(basename "$r")" >&2
+            exit 1
+        }
+        src="$narrowed"
+    fi
     if install_changed "$src" "/etc/udev/rules.d/$(basename "$r")"; then
         rules=1
     fi
@@ -151,6 +165,7 @@ if [ "$rules" = 1 ]; then
     run udevadm control --reload
     run udevadm trigger --action=change --sysname-match=cpu_dma_latency
     run udevadm trigger --action=add --subsystem-match=tty
+    run udevadm trigger --action=add --subsystem-match=video4linux
 fi
 
 # Units.

@@ -22,6 +22,7 @@ while [ $# -gt 0 ]; do
   esac
 done
 
+scripts/setup.sh
 cargo build --release --locked --workspace --bins
 . scripts/lib/sim-pipeline.sh
 bin=$SIM_BIN

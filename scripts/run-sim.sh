@@ -27,6 +27,7 @@ while [ $# -gt 0 ]; do
 done
 
 echo "== building (release)"
+scripts/setup.sh
 cargo build --release --locked --workspace --bins
 
 . scripts/lib/sim-pipeline.sh

@@ -24,8 +24,10 @@ fn check(manifest: &Path) -> (Option<i32>, String) {
 #[test]
 fn check_runs_each_process_check_config() {
     let deploy = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy");
-    let (code, err) = check(&deploy.join("sim.toml"));
-    assert_eq!(code, Some(0), "{err}");
+    for manifest in ["sim.toml", "robot.toml"] {
+        let (code, err) = check(&deploy.join(manifest));
+        assert_eq!(code, Some(0), "{manifest}: {err}");
+    }
 
     // A copy of the manifest beside a config folder whose navigator.toml has a bad key.
     let dir = tempfile::tempdir().unwrap();

@@ -27,6 +27,20 @@ pub struct Config {
     /// `pgm`: start over at the first triplet after the last (default true); otherwise the
     /// process stops publishing and reports degraded.
     pub pgm_loop: bool,
+    /// `v4l2`: the driver's buffer ring, per device (default 4: one being filled, one being
+    /// read, two spare for a slow reader).
+    pub v4l2_buffers: u32,
+    /// `v4l2` with three cameras: the largest spread of the three exposure times in a triplet
+    /// (default 20 ms, under one frame of free-running 30 fps cameras; hardware-triggered
+    /// cameras stay well inside it).
+    pub v4l2_max_skew_ms: u64,
+    /// `v4l2`: a device that delivers no frame for this long is closed and reopened (default
+    /// 2000 ms).
+    pub v4l2_frame_timeout_ms: u64,
+    /// `v4l2`: the first wait before reopening a lost device, doubling up to `retry_max_ms`
+    /// (defaults 100 ms and 2000 ms, as the serial drivers).
+    pub retry_initial_ms: u64,
+    pub retry_max_ms: u64,
 }
 
 impl Default for Config {
@@ -35,6 +49,11 @@ impl Default for Config {
             rate_hz: 1.0,
             max_frame_age_ms: 1500,
             pgm_loop: true,
+            v4l2_buffers: 4,
+            v4l2_max_skew_ms: 20,
+            v4l2_frame_timeout_ms: 2000,
+            retry_initial_ms: 100,
+            retry_max_ms: 2000,
         }
     }
 }
@@ -50,6 +69,31 @@ impl Config {
             (1..=60_000).contains(&self.max_frame_age_ms),
             "max_frame_age_ms",
             "must be 1 to 60000",
+        )?;
+        require(
+            (2..=32).contains(&self.v4l2_buffers),
+            "v4l2_buffers",
+            "must be 2 to 32",
+        )?;
+        require(
+            self.v4l2_max_skew_ms <= 1000,
+            "v4l2_max_skew_ms",
+            "must be 0 to 1000",
+        )?;
+        require(
+            (100..=60_000).contains(&self.v4l2_frame_timeout_ms),
+            "v4l2_frame_timeout_ms",
+            "must be 100 to 60000",
+        )?;
+        require(
+            (1..=60_000).contains(&self.retry_initial_ms),
+            "retry_initial_ms",
+            "must be 1 to 60000",
+        )?;
+        require(
+            (self.retry_initial_ms..=600_000).contains(&self.retry_max_ms),
+            "retry_max_ms",
+            "must be at least retry_initial_ms and at most 600000",
         )?;
         Ok(self)
     }

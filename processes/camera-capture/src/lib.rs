@@ -14,17 +14,15 @@
 //! - `pgm:DIR`: recorded triplets `NAME_0.pgm`, `NAME_1.pgm`, `NAME_2.pgm` (8-bit, 640x480), one
 //!   triplet per tick in name order, starting over at the end when `pgm_loop` is set. An
 //!   unreadable triplet is skipped, counted (`bad_input`) and logged with the file and reason.
-//! - `v4l2:DEV`: a real RGB frame grabber. Not built in this version: no maintained V4L2 crate
-//!   builds here without libclang and the kernel headers, and it could not be tested without a
-//!   grabber. `--source v4l2:DEV` is refused as a usage error (exit 2, `--check-config` too);
-//!   the channel split it would use is [`ipc_types::split_channels`], shared with `sim` and
-//!   unit-tested there.
+//! - `v4l2:DEV` (an RGB frame grabber carrying the three cameras) or `v4l2:DEV0,DEV1,DEV2`
+//!   (three cameras): real V4L2 devices, see [`v4l2`].
 //!
 //! No frame (the grabber stopped): nothing is published, the ticks without a frame are counted
 //! (`no_frame`) and the heartbeat says degraded; door-vision then simply sees no new frame.
 #![forbid(unsafe_code)]
 
 mod pgm;
+pub mod v4l2;
 
 use anyhow::Context as _;
 use ipc_types::{
@@ -47,6 +45,7 @@ pub const PROCESS: &str = "camera-capture";
 pub enum Source {
     Sim,
     Pgm(PathBuf),
+    V4l2(v4l2::Rig),
 }
 
 impl FromStr for Source {
@@ -63,11 +62,10 @@ impl FromStr for Source {
         match s.split_once(':') {
             None if s == "sim" => Ok(Source::Sim),
             Some(("pgm", p)) => path(p, "pgm").map(Source::Pgm),
-            Some(("v4l2", _)) => Err(format!(
-                "{s}: V4L2 capture is not built in this version (see the README); record frames \
-                 as PGM triplets and use pgm:DIR"
+            Some(("v4l2", devices)) => v4l2::Rig::parse(devices).map(Source::V4l2),
+            _ => Err(format!(
+                "unknown source `{s}`: expected sim, pgm:DIR, v4l2:DEV or v4l2:DEV0,DEV1,DEV2"
             )),
-            _ => Err(format!("unknown source `{s}`: expected sim or pgm:DIR")),
         }
     }
 }
@@ -76,7 +74,7 @@ impl FromStr for Source {
 #[derive(Debug, Clone, PartialEq)]
 enum Tick {
     Published,
-    NoFrame(&'static str),
+    NoFrame(String),
 }
 
 /// A frame source opened for the run.
@@ -87,6 +85,10 @@ enum Opened {
     },
     Pgm {
         triplets: PgmTriplets,
+        frame_index: u64,
+    },
+    V4l2 {
+        cameras: v4l2::V4l2,
         frame_index: u64,
     },
 }
@@ -109,6 +111,10 @@ pub fn run(
                 .with_context(|| format!("opening pgm source {}", dir.display()))?,
             frame_index: 0,
         },
+        Source::V4l2(rig) => Opened::V4l2 {
+            cameras: v4l2::V4l2::start(rig, &cfg, ctx.shutdown())?,
+            frame_index: 0,
+        },
     };
     let mut frames = Publisher::<TrinocularFrame>::new(&ctx)?;
     let mut health = Health::new(&ctx)?;
@@ -126,6 +132,13 @@ pub fn run(
                     triplets,
                     frame_index,
                 } => publish_pgm(triplets, &mut frames, frame_index, &mut health)?,
+                Opened::V4l2 {
+                    cameras,
+                    frame_index,
+                } => match cameras.tick(&mut frames, frame_index)? {
+                    v4l2::Outcome::Published => Tick::Published,
+                    v4l2::Outcome::NoFrame(why) => Tick::NoFrame(why),
+                },
             };
             match tick {
                 Tick::Published => {
@@ -134,12 +147,21 @@ pub fn run(
                 }
                 Tick::NoFrame(why) => {
                     health.count("no_frame", 1);
-                    health.set_state(ProcessState::Degraded, why);
+                    health.set_state(ProcessState::Degraded, &why);
                 }
             }
         }
-        if let Opened::Sim { grabber, .. } = &opened {
-            health.set_counter("bad_input", grabber.invalid());
+        match &opened {
+            Opened::Sim { grabber, .. } => health.set_counter("bad_input", grabber.invalid()),
+            Opened::V4l2 { cameras, .. } => {
+                let c = cameras.counters();
+                health.set_counter("frames", c.frames);
+                health.set_counter("dropped", c.dropped);
+                health.set_counter("bad_input", c.bad_frames);
+                health.set_counter("dequeue_stamps", c.dequeue_stamps);
+                health.set_counter("reconnects", c.reconnects);
+            }
+            Opened::Pgm { .. } => {}
         }
         health.tick()?;
         let left_ns = ticker
@@ -162,7 +184,7 @@ fn publish_grabbed(
     frames: &mut Publisher<TrinocularFrame>,
 ) -> anyhow::Result<Tick> {
     let Some(grabbed) = grabber.latest()? else {
-        return Ok(Tick::NoFrame("no frame from the grabber yet"));
+        return Ok(Tick::NoFrame("no frame from the grabber yet".into()));
     };
     let received_ns = clock::now_ns();
     ctx.tap_input(received_ns, grabbed.payload());
@@ -171,7 +193,7 @@ fn publish_grabbed(
             frames.send(|f| captured.fill(f))?;
             Ok(Tick::Published)
         }
-        Err(why) => Ok(Tick::NoFrame(why.reason())),
+        Err(why) => Ok(Tick::NoFrame(why.reason().into())),
     }
 }
 
@@ -182,7 +204,7 @@ fn publish_pgm(
     health: &mut Health,
 ) -> anyhow::Result<Tick> {
     let Some(next) = triplets.next_paths() else {
-        return Ok(Tick::NoFrame("end of the pgm recording"));
+        return Ok(Tick::NoFrame("end of the pgm recording".into()));
     };
     let received_ns = clock::now_ns();
     let outcome = frames.publish(|f| {
@@ -205,7 +227,7 @@ fn publish_pgm(
         Err(e) => {
             health.count("bad_input", 1);
             tracing::warn!(reason = %e, "pgm triplet skipped");
-            Ok(Tick::NoFrame("a pgm triplet could not be read"))
+            Ok(Tick::NoFrame("a pgm triplet could not be read".into()))
         }
     }
 }
@@ -222,11 +244,15 @@ mod tests {
             "pgm:/data/run1".parse::<Source>().unwrap(),
             Source::Pgm("/data/run1".into())
         );
+        assert_eq!(
+            "v4l2:/dev/video0".parse::<Source>().unwrap(),
+            Source::V4l2(v4l2::Rig::Grabber("/dev/video0".into()))
+        );
         assert!(
-            "v4l2:/dev/video0"
+            "v4l2:"
                 .parse::<Source>()
                 .unwrap_err()
-                .contains("not built in this version")
+                .contains("a device path is empty")
         );
         assert!(
             "pgm:"

@@ -8,9 +8,10 @@ use std::process::ExitCode;
 #[derive(Debug, clap::Parser)]
 #[command(name = "camera-capture", version, about)]
 struct Cli {
-    /// Where frames come from: `sim` (robot-sim's frame grabber) or `pgm:DIR` (recorded triplets
-    /// NAME_0.pgm, NAME_1.pgm, NAME_2.pgm, in name order). `v4l2:DEV`, a real RGB frame grabber,
-    /// is not built in this version (see the README).
+    /// Where frames come from: `sim` (robot-sim's frame grabber); `pgm:DIR` (recorded triplets
+    /// NAME_0.pgm, NAME_1.pgm, NAME_2.pgm, in name order); `v4l2:DEV`, a V4L2 RGB frame grabber
+    /// carrying cameras 0, 1, 2 on its R, G, B channels; or `v4l2:DEV0,DEV1,DEV2`, one V4L2
+    /// camera per device (GREY, YUYV, RGB24, BGR24 or XRGB32 at 640x480).
     #[arg(long, value_name = "SOURCE", required_unless_present = "check_config")]
     source: Option<camera_capture::Source>,
     #[command(flatten)]

@@ -6,7 +6,8 @@
 //!   and trace carried on plus this stage's `received` and `published` stamps, and the same
 //!   grabbed frame is not published twice;
 //! - `--source pgm:DIR`: recorded triplets are replayed pixel for pixel;
-//! - a folder without triplets, `v4l2:` and a bad config fail at start with one line.
+//! - a folder without triplets, a `v4l2:` node that is no camera, a wrong number of V4L2
+//!   devices and a bad config fail at start with one line.
 //!
 //! No wall-clock maximum is asserted: every wait is a generous watchdog.
 
@@ -162,16 +163,21 @@ fn unusable_sources_and_configs_fail_at_start_with_one_line() {
     let empty = tempfile::tempdir().unwrap();
     let bad_config = empty.path().join("bad.toml");
     std::fs::write(&bad_config, "rate_hz = 0.0\n").unwrap();
-    let cases: [(Vec<String>, u8, &str); 4] = [
+    let cases: [(Vec<String>, u8, &str); 5] = [
         (
             vec!["--source".into(), format!("pgm:{}", empty.path().display())],
             1,
             "no complete triplet",
         ),
         (
-            vec!["--source".into(), "v4l2:/dev/video0".into()],
+            vec!["--source".into(), "v4l2:/dev/null".into()],
+            1,
+            "/dev/null (not a V4L2 device) is not a video capture device",
+        ),
+        (
+            vec!["--source".into(), "v4l2:/dev/video0,/dev/video1".into()],
             2,
-            "not built",
+            "2 devices; expected one (a frame grabber) or three",
         ),
         (vec!["--source".into(), "usb".into()], 2, "unknown source"),
         (

@@ -103,33 +103,46 @@ fn manifests_are_valid_and_their_configs_exist() {
         }
         assert_eq!(p.realtime, expected, "{}: sim.toml vs robot.toml", p.name);
     }
-    // The robot's serial devices are the stable names the udev rules give them by USB id.
+    // The robot's devices are the stable names the udev rules give them: the serial ones by USB
+    // id, the frame grabber as the capture node of a V4L2 device.
     let rules = std::fs::read_to_string(deploy().join("udev/61-robot-devices.rules")).unwrap();
-    for (process, device, ids) in [
+    for (process, flag, device, subsystem, selects) in [
         (
             "lidar-stream",
-            "lidar",
+            "--port",
+            "/dev/robot/lidar",
+            "tty",
             "ATTRS{idVendor}==\"15d1\", ATTRS{idProduct}==\"0000\"",
         ),
         (
             "motor-command",
-            "base",
+            "--port",
+            "/dev/robot/base",
+            "tty",
             "ATTRS{idVendor}==\"0403\", ATTRS{idProduct}==\"6001\"",
+        ),
+        (
+            "camera-capture",
+            "--source",
+            "v4l2:/dev/robot/camera",
+            "video4linux",
+            "ATTR{index}==\"0\", ENV{ID_V4L_CAPABILITIES}==\"*:capture:*\"",
         ),
     ] {
         let args = &robot.get(process).unwrap().args;
-        let port = args.windows(2).find(|w| w[0] == "--port").map(|w| &w[1]);
-        assert_eq!(
-            port.map(String::as_str),
-            Some(format!("/dev/robot/{device}").as_str())
-        );
+        let value = args.windows(2).find(|w| w[0] == flag).map(|w| &w[1]);
+        assert_eq!(value.map(String::as_str), Some(device), "{process}");
+        let link = device
+            .trim_start_matches("v4l2:")
+            .trim_start_matches("/dev/");
         let rule = rules
             .lines()
-            .find(|l| !l.starts_with('#') && l.contains(&format!("SYMLINK+=\"robot/{device}\"")))
-            .unwrap_or_else(|| panic!("no udev rule names /dev/robot/{device}"));
-        assert!(rule.contains(ids), "{rule}");
+            .find(|l| !l.starts_with('#') && l.contains(&format!("SYMLINK+=\"{link}\"")))
+            .unwrap_or_else(|| panic!("no udev rule names /dev/{link}"));
+        assert!(rule.contains(selects), "{rule}");
         assert!(
-            rule.contains("SUBSYSTEM==\"tty\"") && rule.contains("GROUP=\"robot\""),
+            rule.contains(&format!("SUBSYSTEM==\"{subsystem}\""))
+                && rule.contains("GROUP=\"robot\""),
             "{rule}"
         );
     }
