@@ -11,7 +11,9 @@ pub struct CommonArgs {
     #[arg(long, global = true, env = Namespace::ENV, default_value = Namespace::DEFAULT, value_parser = parse_namespace)]
     pub namespace: Namespace,
 
-    /// Log format on stderr: `json` for journald and log shippers. Filter with RUST_LOG.
+    /// Log format: `text` lines on stderr (colour only on a terminal), `json` lines on stderr for
+    /// log shippers, or `journald` entries with levels and fields (what the generated systemd
+    /// units use; JSON on stderr when no journal is reachable). Filter with RUST_LOG.
     #[arg(long, global = true, value_enum, default_value_t = LogFormat::Text)]
     pub log_format: LogFormat,
 }

@@ -1,29 +1,80 @@
-//! Logging through `tracing-subscriber`: `RUST_LOG` filters (default `info`), `--log-format
-//! json` for journald and log shippers, text otherwise. Logs go to stderr; stdout stays free for
-//! a tool's output (`robotctl echo`). Text has colours only on a terminal: a file, a pipe or the
-//! journal gets plain lines.
+//! Logging through `tracing-subscriber`: `RUST_LOG` filters (default `info`).
+//!
+//! `--log-format`:
+//! - `text` (the default): lines on stderr, with colours only on a terminal (a file, a pipe or
+//!   the journal gets plain lines);
+//! - `json`: one JSON object per line on stderr, for log shippers;
+//! - `journald`: native journal entries (`tracing-journald`), the level as `PRIORITY`, each
+//!   field as a journal field (`F_REASON=...`), the process as `SYSLOG_IDENTIFIER`. The
+//!   generated systemd units choose it. Without a reachable journal it falls back to `json` on
+//!   stderr and says so.
+//!
+//! stdout stays free for a tool's output (`robotctl echo`). A fatal error ([`fatal`]) is logged
+//! in the same format: a `NAME: reason` line in text, an `ERROR` event otherwise.
 
 use std::io::IsTerminal as _;
+use std::sync::OnceLock;
 use tracing_subscriber::EnvFilter;
+use tracing_subscriber::layer::SubscriberExt as _;
+use tracing_subscriber::util::SubscriberInitExt as _;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum LogFormat {
     #[default]
     Text,
     Json,
+    Journald,
+}
+
+/// The format [`init`] installed (after a journald fallback, `Json`).
+static INSTALLED: OnceLock<LogFormat> = OnceLock::new();
+
+fn filter() -> EnvFilter {
+    EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"))
 }
 
 /// Installs the global subscriber; a second call is ignored (tests start several contexts).
 pub fn init(format: LogFormat) {
-    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
-    let builder = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_ansi(std::io::stderr().is_terminal())
-        .with_writer(std::io::stderr);
-    let _ = match format {
-        LogFormat::Text => builder.try_init(),
-        LogFormat::Json => builder.json().flatten_event(true).try_init(),
+    let fmt = || {
+        tracing_subscriber::fmt()
+            .with_env_filter(filter())
+            .with_ansi(std::io::stderr().is_terminal())
+            .with_writer(std::io::stderr)
     };
+    let (installed, fallback) = match format {
+        LogFormat::Text => (fmt().try_init().is_ok(), None),
+        LogFormat::Json => (fmt().json().flatten_event(true).try_init().is_ok(), None),
+        LogFormat::Journald => match tracing_journald::layer() {
+            Ok(journal) => (
+                tracing_subscriber::registry()
+                    .with(filter())
+                    .with(journal)
+                    .try_init()
+                    .is_ok(),
+                None,
+            ),
+            Err(e) => (fmt().json().flatten_event(true).try_init().is_ok(), Some(e)),
+        },
+    };
+    if installed {
+        let _ = INSTALLED.set(if fallback.is_some() {
+            LogFormat::Json
+        } else {
+            format
+        });
+    }
+    if let Some(e) = fallback {
+        tracing::warn!(reason = %e, "journald is not reachable: logging JSON to stderr");
+    }
+}
+
+/// Logs the error a process stops with, in the format in use: `NAME: message` on stderr for
+/// text (or before [`init`]), an `ERROR` event for json and journald.
+pub fn fatal(name: &str, message: &str) {
+    match INSTALLED.get() {
+        None | Some(LogFormat::Text) => eprintln!("{name}: {message}"),
+        Some(_) => tracing::error!(process = name, "{message}"),
+    }
 }
 
 /// Decides when a repeated condition is logged: when it changes, and then at the 1st, 2nd,

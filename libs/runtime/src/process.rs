@@ -67,7 +67,7 @@ where
     let cfg = match crate::config::load_validated(config.config.as_deref(), validate) {
         Ok(cfg) => cfg,
         Err(e) => {
-            eprintln!("{name}: {e}");
+            crate::logging::fatal(name, &e.to_string());
             return ExitCode::from(USAGE_ERROR);
         }
     };
@@ -87,7 +87,7 @@ where
     {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("{name}: {e:#}");
+            crate::logging::fatal(name, &format!("{e:#}"));
             ExitCode::FAILURE
         }
     }
@@ -102,7 +102,7 @@ pub fn apply_realtime(name: &str) -> Result<(), ExitCode> {
         .map_err(|e| (e, ExitCode::from(USAGE_ERROR)))
         .and_then(|s| crate::realtime::apply(&s).map_err(|e| (e, ExitCode::FAILURE)));
     result.map_err(|(e, code)| {
-        eprintln!("{name}: {e}");
+        crate::logging::fatal(name, &e.to_string());
         code
     })
 }

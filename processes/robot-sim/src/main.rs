@@ -19,7 +19,7 @@ fn main() -> ExitCode {
             pose.y,
             pose.theta.to_degrees()
         ),
-        Err(e) => eprintln!("robot-sim: {e:#}"),
+        Err(e) => runtime::logging::fatal("robot-sim", &format!("{e:#}")),
         Ok(_) => {}
     }
     ExitCode::from(exit_code(&outcome))

@@ -10,7 +10,7 @@ fn main() -> ExitCode {
     match robotctl::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("robotctl: {e:#}");
+            runtime::logging::fatal("robotctl", &format!("{e:#}"));
             ExitCode::FAILURE
         }
     }

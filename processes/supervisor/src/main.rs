@@ -9,7 +9,7 @@ fn main() -> ExitCode {
     match supervisor::run(cli) {
         Ok(code) => ExitCode::from(code),
         Err(e) => {
-            eprintln!("supervisor: {e:#}");
+            runtime::logging::fatal("supervisor", &format!("{e:#}"));
             ExitCode::from(supervisor::exit_code(&e))
         }
     }

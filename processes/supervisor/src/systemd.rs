@@ -7,7 +7,8 @@
 //! `RestartPreventExitStatus=2` (a bad argument or config is not restarted, as under the
 //! supervisor);
 //! `backoff_ms` -> `RestartSec`; `restart_limit` -> `StartLimitIntervalSec`/`StartLimitBurst`;
-//! `stop_timeout_ms` -> `TimeoutStopSec`; `after` -> `After=` + `Wants=`; `realtime` ->
+//! `stop_timeout_ms` -> `TimeoutStopSec`; `after` -> `After=` + `Wants=`; every process logs
+//! to the journal (`--log-format journald`, unless its arguments choose another); `realtime` ->
 //! `Environment=ROBOT_RT_*` (the process applies its settings itself, as under the supervisor)
 //! plus what permits them: `LimitRTPRIO=` for a `fifo_priority` (`LimitMEMLOCK=infinity` is in
 //! every unit; a `wake_latency_us` is permitted by the udev rule of `deploy/udev/`, which lets
@@ -167,6 +168,10 @@ fn unit(m: &Manifest, p: &Process) -> (String, String) {
     for a in &p.args {
         cmd.push(' ');
         cmd.push_str(&quote(a));
+    }
+    // Entries with levels and fields in the journal, unless the manifest chose a format.
+    if !p.args.iter().any(|a| a.starts_with("--log-format")) {
+        cmd.push_str(" --log-format journald");
     }
     let _ = writeln!(u, "ExecStart={cmd}");
     let _ = writeln!(

@@ -1,0 +1,157 @@
+//! Log formats as a deployed process writes them: the error a process stops with comes in the
+//! format chosen by `--log-format`, and `journald` sends native journal entries (a level as
+//! `PRIORITY`, fields as fields) or, with no journal, says so and writes JSON to stderr.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod common;
+
+use std::os::unix::net::UnixDatagram;
+use std::path::Path;
+use std::process::{Command, Output};
+use std::time::Duration;
+
+const JOURNAL_SOCKET: &str = "/run/systemd/journal/socket";
+
+/// navigator with a config it refuses: it stops at once with exit 2.
+fn refused(format: &str) -> Output {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("navigator.toml");
+    std::fs::write(&bad, "[nav]\nv_max_mps = -1\n").unwrap();
+    Command::new(common::bin_dir().join("navigator"))
+        .args([
+            "--namespace",
+            "t-e2e-logging",
+            "--log-format",
+            format,
+            "--config",
+        ])
+        .arg(&bad)
+        .output()
+        .unwrap()
+}
+
+fn json_lines(stderr: &[u8]) -> Vec<serde_json::Value> {
+    String::from_utf8_lossy(stderr)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("not JSON ({e}): {l}")))
+        .collect()
+}
+
+#[test]
+fn a_fatal_error_is_logged_in_the_chosen_format() {
+    let text = refused("text");
+    assert_eq!(text.status.code(), Some(2));
+    let line = String::from_utf8_lossy(&text.stderr);
+    assert!(
+        line.starts_with("navigator: ") && line.contains("v_max_mps"),
+        "{line}"
+    );
+
+    let json = refused("json");
+    assert_eq!(json.status.code(), Some(2));
+    let lines = json_lines(&json.stderr);
+    assert_eq!(lines.len(), 1, "{lines:?}");
+    assert_eq!(lines[0]["level"], "ERROR");
+    assert_eq!(lines[0]["process"], "navigator");
+    assert!(lines[0]["message"].as_str().unwrap().contains("v_max_mps"));
+}
+
+#[test]
+fn journald_entries_carry_the_level_and_fields_or_fall_back_to_json() {
+    if Path::new(JOURNAL_SOCKET).exists() {
+        // A real journal: the entry goes there; nothing is on stderr.
+        let out = refused("journald");
+        assert_eq!(out.status.code(), Some(2));
+        assert!(
+            out.stderr.is_empty(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        eprintln!("a journal runs here: the entries went to it (not read back)");
+        return;
+    }
+    // No journal: the fallback says so, in JSON, then logs the error in JSON.
+    let out = refused("journald");
+    assert_eq!(out.status.code(), Some(2));
+    let lines = json_lines(&out.stderr);
+    assert_eq!(lines.len(), 2, "{lines:?}");
+    assert_eq!(lines[0]["level"], "WARN");
+    assert!(
+        lines[0]["message"]
+            .as_str()
+            .unwrap()
+            .contains("journald is not reachable")
+    );
+    assert_eq!(lines[1]["level"], "ERROR");
+
+    // A stand-in journal on the well-known socket, if this machine lets the test create it.
+    let dir = Path::new(JOURNAL_SOCKET).parent().unwrap();
+    let made = (!dir.exists()).then(|| dir.parent().unwrap().exists());
+    let journal = std::fs::create_dir_all(dir)
+        .ok()
+        .and_then(|()| UnixDatagram::bind(JOURNAL_SOCKET).ok());
+    let Some(journal) = journal else {
+        eprintln!("SKIPPED the journal entries: cannot create {JOURNAL_SOCKET}");
+        return;
+    };
+    journal
+        .set_read_timeout(Some(Duration::from_secs(30)))
+        .unwrap();
+    let out = refused("journald");
+    let _ = std::fs::remove_file(JOURNAL_SOCKET);
+    match made {
+        Some(true) => drop(std::fs::remove_dir(dir)),
+        Some(false) => drop(std::fs::remove_dir_all(dir.parent().unwrap())),
+        None => {}
+    }
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        out.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // The layer's probe is an empty datagram; the entry follows.
+    let mut buf = vec![0u8; 64 * 1024];
+    let entry = loop {
+        let n = journal.recv(&mut buf).expect("a journal entry");
+        if n > 0 {
+            break fields(&buf[..n]);
+        }
+    };
+    let field = |k: &str| {
+        entry
+            .iter()
+            .find(|(key, _)| key == k)
+            .map(|(_, v)| v.as_str())
+    };
+    assert_eq!(field("PRIORITY"), Some("3"), "{entry:?}");
+    assert_eq!(field("SYSLOG_IDENTIFIER"), Some("navigator"), "{entry:?}");
+    assert_eq!(field("F_PROCESS"), Some("navigator"), "{entry:?}");
+    assert!(
+        field("MESSAGE").unwrap().contains("`v_max_mps` is -1"),
+        "{entry:?}"
+    );
+}
+
+/// The fields of one entry in journald's native protocol: `KEY=value\n`, or `KEY\n`, a
+/// little-endian u64 length, the value and `\n`.
+fn fields(mut d: &[u8]) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    while let Some(nl) = d.iter().position(|&b| b == b'\n') {
+        let line = &d[..nl];
+        if let Some(eq) = line.iter().position(|&b| b == b'=') {
+            let text = |b: &[u8]| String::from_utf8_lossy(b).into_owned();
+            out.push((text(&line[..eq]), text(&line[eq + 1..])));
+            d = &d[nl + 1..];
+        } else {
+            let len = u64::from_le_bytes(d[nl + 1..nl + 9].try_into().unwrap()) as usize;
+            let value = &d[nl + 9..nl + 9 + len];
+            out.push((
+                String::from_utf8_lossy(line).into_owned(),
+                String::from_utf8_lossy(value).into_owned(),
+            ));
+            d = &d[nl + 9 + len + 1..];
+        }
+    }
+    out
+}
