@@ -5,6 +5,8 @@
 #
 # - binaries of deploy/robot.toml (and supervisor, robotctl) from target/release into /usr/local/bin
 # - the units of deploy/systemd/ into /etc/systemd/system, then daemon-reload and enable robot.target
+# - deploy/tmpfiles/robot.conf into /etc/tmpfiles.d: /tmp/iceoryx2, owned by robot, created now
+#   and at boot (the sandboxed units may write it, not create it)
 # - deploy/config/*.toml into /etc/robot/config (existing files are kept: they may be tuned on the
 #   robot; the shipped version is written next to them as NAME.toml.dist)
 # - the system user `robot` (group robot, supplementary group dialout for the serial ports)
@@ -33,7 +35,7 @@ while [ $# -gt 0 ]; do
         --dry-run) DRY_RUN=1; shift ;;
         --base-usb) usb_ids "$1" "${2:-}"; BASE_USB="$2"; shift 2 ;;
         --camera-usb) usb_ids "$1" "${2:-}"; CAMERA_USB="$2"; shift 2 ;;
-        -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,21p' "$0"; exit 0 ;;
         *) echo "install-robot.sh: unknown argument $1 (try --help)" >&2; exit 2 ;;
     esac
 done
@@ -166,6 +168,11 @@ if [ "$rules" = 1 ]; then
     run udevadm trigger --action=change --sysname-match=cpu_dma_latency
     run udevadm trigger --action=add --subsystem-match=tty
     run udevadm trigger --action=add --subsystem-match=video4linux
+fi
+
+# iceoryx2's folder, which the sandboxed units may write but not create: now and at every boot.
+if install_changed "$ROOT/deploy/tmpfiles/robot.conf" /etc/tmpfiles.d/robot.conf; then
+    run systemd-tmpfiles --create /etc/tmpfiles.d/robot.conf
 fi
 
 # Units.

@@ -82,6 +82,12 @@ pub struct RawProcess {
     /// mlockall = true, wake_latency_us = 0, mode = "required" | "best-effort" }` (see
     /// [`runtime::realtime`]).
     pub realtime: Option<runtime::realtime::Settings>,
+    /// The devices the process opens, for the systemd unit's `DeviceAllow=` (every other device
+    /// is closed to it): a node (`/dev/cpu_dma_latency`) or a kernel driver class
+    /// (`char-ttyACM`, as in `/proc/devices`), which still matches after a replug gives the
+    /// device another minor number. The supervisor itself does not restrict devices.
+    #[serde(default)]
+    pub devices: Vec<String>,
 }
 
 mod defaults {
@@ -188,6 +194,8 @@ pub struct Process {
     pub stop_all_on_exit: bool,
     /// Empty when the entry has no `realtime` table.
     pub realtime: runtime::realtime::Settings,
+    /// `DeviceAllow=` of its systemd unit (see [`RawProcess::devices`]).
+    pub devices: Vec<String>,
 }
 
 /// A validated manifest, processes in start order (dependencies first).
@@ -468,6 +476,14 @@ impl RawManifest {
                     .validate()
                     .map_err(|r| e(format!("realtime: {r}")))?;
             }
+            if let Some(d) = raw.devices.iter().find(|d| {
+                !(d.starts_with("/dev/") || d.starts_with("char-") || d.starts_with("block-"))
+                    || d.contains(char::is_whitespace)
+            }) {
+                return Err(e(format!(
+                    "devices: `{d}` is neither a /dev/ node nor a char-CLASS or block-CLASS"
+                )));
+            }
             let ms = Duration::from_millis;
             let nonzero = |v: u64| (v > 0).then(|| ms(v));
             processes.push(Process {
@@ -487,6 +503,7 @@ impl RawManifest {
                 role: raw.role,
                 stop_all_on_exit: raw.stop_all_on_exit,
                 realtime,
+                devices: raw.devices.clone(),
             });
         }
         for p in &processes {
@@ -700,6 +717,10 @@ mod tests {
                 "depends on itself",
             ),
             ("[[process]]\nname = \"a b\"\n", "only letters"),
+            (
+                "[[process]]\nname = \"a\"\ndevices = [\"ttyACM0\"]\n",
+                "process \"a\": devices: `ttyACM0` is neither a /dev/ node nor a char-CLASS",
+            ),
             (
                 "[[process]]\nname = \"a\"\nrealtime = { fifo_priority = 100 }\n",
                 "process \"a\": realtime: fifo_priority 100 out of range 1..99",

@@ -207,6 +207,7 @@ fn unit(m: &Manifest, p: &Process) -> (String, String) {
         let _ = writeln!(u, "LimitRTPRIO={prio}");
     }
     let _ = writeln!(u, "RemoveIPC=no");
+    u.push_str(&sandbox(p));
     let restart = match p.restart {
         RestartPolicy::Always => "always",
         RestartPolicy::OnFailure => "on-failure",
@@ -234,6 +235,69 @@ fn unit(m: &Manifest, p: &Process) -> (String, String) {
     let _ = writeln!(u, "\n[Install]");
     let _ = writeln!(u, "WantedBy={TARGET}");
     (service(&p.name), u)
+}
+
+/// iceoryx2's folder of discovery files; `deploy/tmpfiles/robot.conf` creates it at boot, owned
+/// by the robot user, since a read-only `/tmp` (below) lets no unit create it.
+pub const ICEORYX2_DIR: &str = "/tmp/iceoryx2";
+
+/// The sandbox: all that the process does not need is taken away, and what iceoryx2 needs is
+/// kept (the host's `/tmp/iceoryx2` and `/dev/shm`, shared by every robot unit). Rated by
+/// `systemd-analyze security` in the test suite.
+fn sandbox(p: &Process) -> String {
+    let mut u = String::from(
+        "# Sandbox. Writable: the state folder (RuntimeDirectory), iceoryx2's discovery files and\n\
+         # /dev/shm; every other path read-only, /home hidden. No network but Unix sockets\n\
+         # (iceoryx2's events, sd_notify, the journal), no capabilities, no device but those listed.\n",
+    );
+    for line in [
+        "NoNewPrivileges=yes",
+        "CapabilityBoundingSet=",
+        "AmbientCapabilities=",
+        "ProtectSystem=strict",
+    ] {
+        let _ = writeln!(u, "{line}");
+    }
+    let _ = writeln!(u, "ReadWritePaths={ICEORYX2_DIR} /dev/shm");
+    for line in [
+        "ProtectHome=yes",
+        "PrivateNetwork=yes",
+        "RestrictAddressFamilies=AF_UNIX",
+        "IPAddressDeny=any",
+        "ProtectKernelTunables=yes",
+        "ProtectKernelModules=yes",
+        "ProtectKernelLogs=yes",
+        "ProtectControlGroups=yes",
+        "ProtectClock=yes",
+        "ProtectHostname=yes",
+        "ProtectProc=invisible",
+        "ProcSubset=pid",
+        "PrivateMounts=yes",
+        "RestrictNamespaces=yes",
+        "RestrictSUIDSGID=yes",
+        "LockPersonality=yes",
+        "MemoryDenyWriteExecute=yes",
+        "UMask=0027",
+        "SystemCallArchitectures=native",
+        // @system-service holds what the real-time settings call too (@resources:
+        // sched_setscheduler, sched_setaffinity, setrlimit; @memlock: mlockall).
+        "SystemCallFilter=@system-service",
+        "SystemCallFilter=~@privileged",
+        "SystemCallErrorNumber=EPERM",
+        "DevicePolicy=closed",
+    ] {
+        let _ = writeln!(u, "{line}");
+    }
+    for d in &p.devices {
+        let _ = writeln!(u, "DeviceAllow={d} rw");
+    }
+    if p.realtime.wake_latency_us.is_some() {
+        let _ = writeln!(u, "DeviceAllow={} w", runtime::realtime::CPU_DMA_LATENCY);
+    }
+    if p.realtime.fifo_priority.is_none() {
+        let _ = writeln!(u, "RestrictRealtime=yes");
+    }
+    u
 }
 
 fn target(m: &Manifest) -> String {

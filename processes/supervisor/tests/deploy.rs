@@ -1,6 +1,7 @@
 //! The deploy files: `deploy/sim.toml` and `deploy/robot.toml` are valid manifests whose
 //! configs exist, the committed units in `deploy/systemd/` are exactly what the generator
-//! writes now, and `systemd-analyze verify` accepts them without a single warning.
+//! writes now, `systemd-analyze verify` accepts them without a single warning, and
+//! `systemd-analyze security` rates every unit's exposure at most 4.0.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
@@ -236,21 +237,59 @@ fn committed_units_are_what_the_generator_writes() {
     }
 }
 
+/// Whether `systemd-analyze` can check the units here; CI must, so there its absence fails.
+fn have_systemd_analyze() -> bool {
+    if Command::new("systemd-analyze")
+        .arg("--version")
+        .output()
+        .is_ok()
+    {
+        return true;
+    }
+    assert!(
+        std::env::var_os("CI").is_none(),
+        "systemd-analyze is not installed, and CI must verify the units"
+    );
+    eprintln!("SKIPPED: systemd-analyze is not installed");
+    false
+}
+
+/// The sandbox of every committed unit, as `systemd-analyze security` rates it (0 is the best,
+/// 10 the worst): at most 4.0.
+#[test]
+fn every_unit_is_exposed_at_most_4() {
+    if !have_systemd_analyze() {
+        return;
+    }
+    for (name, _) in files(&deploy().join("systemd")) {
+        if !name.ends_with(".service") {
+            continue;
+        }
+        let o = Command::new("systemd-analyze")
+            .args(["security", "--offline=true", "--no-pager"])
+            .arg(deploy().join("systemd").join(&name))
+            .output()
+            .unwrap();
+        let out = String::from_utf8_lossy(&o.stdout);
+        let level: f64 = out
+            .lines()
+            .find_map(|l| {
+                l.split_once("Overall exposure level for ")?
+                    .1
+                    .split_once(": ")
+            })
+            .and_then(|(_, rest)| rest.split_whitespace().next()?.parse().ok())
+            .unwrap_or_else(|| panic!("{name}: no exposure level in\n{out}"));
+        eprintln!("{name}: exposure {level}");
+        assert!(level <= 4.0, "{name}: exposure {level} > 4.0\n{out}");
+    }
+}
+
 /// Runs `systemd-analyze verify` on units pointing at existing executables (stand-ins copied
 /// into a temp dir, as the real binaries are not installed here); any output is a failure.
 #[test]
 fn units_pass_systemd_analyze_verify() {
-    if Command::new("systemd-analyze")
-        .arg("--version")
-        .output()
-        .is_err()
-    {
-        // CI must verify the units: there, a missing systemd-analyze is a failure.
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "systemd-analyze is not installed, and CI must verify the units"
-        );
-        eprintln!("SKIPPED: systemd-analyze is not installed");
+    if !have_systemd_analyze() {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();
