@@ -29,6 +29,7 @@ pub mod config;
 mod context;
 mod deadline;
 mod health;
+pub mod introspect;
 pub mod logging;
 mod namespace;
 mod ports;
@@ -46,7 +47,9 @@ pub use deadline::Deadline;
 pub use health::Health;
 pub use iceoryx2::prelude::{CallbackProgression, WaitSet, WaitSetAttachmentId, WaitSetGuard};
 pub use namespace::Namespace;
-pub use ports::{Publisher, Received, Subscriber, topic_ports, wait_once};
+pub use ports::{
+    Endpoint, Publisher, Received, Subscriber, topic_endpoints, topic_ports, wait_once,
+};
 pub use shutdown::Shutdown;
 
 /// The iceoryx2 service flavour of the whole project: inter-process.

@@ -326,3 +326,49 @@ pub fn topic_ports<T: Topic>(ctx: &Context) -> Result<Option<(usize, usize)>> {
         dc.number_of_subscribers(),
     )))
 }
+
+/// A port connected to a topic: the process that owns it and its pid (None for a node that is
+/// gone or is not of the namespace), and for a subscriber its buffer size.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Endpoint {
+    pub process: String,
+    pub pid: Option<i32>,
+    pub buffer: Option<usize>,
+}
+
+/// The publishers and subscribers connected to a topic, with their processes, or `None` when no
+/// process has created the topic's service. `ctx`'s own ports are not among them.
+pub fn topic_endpoints<T: Topic>(ctx: &Context) -> Result<Option<(Vec<Endpoint>, Vec<Endpoint>)>> {
+    use iceoryx2::prelude::{CallbackProgression, PortFactory as _};
+    if topic_ports::<T>(ctx)?.is_none() {
+        return Ok(None);
+    }
+    let nodes = crate::introspect::nodes(ctx)?;
+    let own = *ctx.node().id();
+    let (_, pubsub, _) = open_topic::<T>(ctx)?;
+    let dc = pubsub.dynamic_config();
+    let endpoint = |id: iceoryx2::identifiers::UniqueNodeId, buffer| {
+        let (process, pid) = crate::introspect::process_of(&nodes, &id);
+        Endpoint {
+            process,
+            pid,
+            buffer,
+        }
+    };
+    let (mut publishers, mut subscribers) = (Vec::new(), Vec::new());
+    dc.list_publishers(|p| {
+        if p.node_id != own {
+            publishers.push(endpoint(p.node_id, None));
+        }
+        CallbackProgression::Continue
+    });
+    dc.list_subscribers(|s| {
+        if s.node_id != own {
+            subscribers.push(endpoint(s.node_id, Some(s.buffer_size)));
+        }
+        CallbackProgression::Continue
+    });
+    publishers.sort_by(|a, b| a.process.cmp(&b.process));
+    subscribers.sort_by(|a, b| a.process.cmp(&b.process));
+    Ok(Some((publishers, subscribers)))
+}

@@ -24,6 +24,7 @@
 
 mod echo;
 pub mod experiment;
+mod info;
 pub mod json;
 pub mod latency;
 mod list;
@@ -73,9 +74,11 @@ pub enum Command {
     Hz(rate::RateArgs),
     /// A topic's bandwidth as it arrives (bytes per second).
     Bw(rate::RateArgs),
-    /// List the topics of the namespace with their publisher and subscriber counts.
+    /// List every service of the namespace: pattern, nodes, publishers and subscribers.
     List,
-    /// Show the processes of the namespace's supervisor: state, pid, uptime, restarts, health.
+    /// A topic's type, layout, QoS, and its publishers and subscribers with their processes.
+    Info(info::InfoArgs),
+    /// Show the processes: the supervisor's view, or without one (systemd) their heartbeats.
     Status(status::StatusArgs),
     /// Restart one process of the supervisor while the others keep running.
     Restart(status::RestartArgs),
@@ -111,6 +114,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Hz(args) => rate::run(&ctx, &args, false),
         Command::Bw(args) => rate::run(&ctx, &args, true),
         Command::List => list::run(&ctx),
+        Command::Info(args) => info::run(&ctx, &args),
         Command::Mission(args) => mission::run(&ctx, &args),
         Command::Latency(args) => latency::run(&ctx, &args),
         Command::Status(args) => status::status(&ctx, &args),

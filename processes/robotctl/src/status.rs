@@ -1,10 +1,16 @@
 //! `robotctl status` and `robotctl restart NAME`: requests to the supervisor's control service
 //! `{ns}/supervisor/control` (see [`ipc_types::SupervisorRequest`]), with a timeout and a clear
 //! error when no supervisor runs in the namespace.
+//!
+//! Without a supervisor (under systemd, or processes started by hand) `status` shows the
+//! processes of the namespace as their heartbeats and iceoryx2's node records give them: each
+//! live node (its process name and pid) with the state, reason and age of the last heartbeat
+//! heard within `--window`; a node that sent none is `silent` (hung, or stopped by a signal).
 
 use anyhow::{Result, anyhow, bail};
 use ipc_types::{
-    ProcessEntry, ProcessState, SupervisedState, SupervisorRequest, SupervisorResponse,
+    Heartbeat, ProcessEntry, ProcessState, SupervisedState, SupervisorRequest, SupervisorResponse,
+    Topic as _,
 };
 use runtime::{Context, Ipc};
 use serde_json::{Value, json};
@@ -18,6 +24,9 @@ pub struct StatusArgs {
     /// Give up when the supervisor does not answer within this many seconds.
     #[arg(long, value_name = "SECONDS", default_value_t = 2.0, value_parser = crate::seconds)]
     pub timeout: f64,
+    /// Without a supervisor: listen to the heartbeats (10 Hz) this long.
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.5, value_parser = crate::seconds)]
+    pub window: f64,
 }
 
 #[derive(Debug, clap::Args)]
@@ -122,7 +131,17 @@ pub fn entry_json(e: &ProcessEntry) -> Value {
     })
 }
 
+/// Whether a supervisor serves the namespace's control service.
+fn supervisor_runs(ctx: &Context) -> Result<bool> {
+    Ok(runtime::introspect::services(ctx)?
+        .iter()
+        .any(|s| s.name == SupervisorRequest::SERVICE && s.pattern == "request-response"))
+}
+
 pub fn status(ctx: &Context, args: &StatusArgs) -> Result<()> {
+    if !supervisor_runs(ctx)? {
+        return from_heartbeats(ctx, args);
+    }
     let r = request(
         ctx,
         SupervisorRequest::status(),
@@ -222,4 +241,122 @@ pub fn restart(ctx: &Context, args: &RestartArgs) -> Result<()> {
         }
         std::thread::sleep(Duration::from_millis(50));
     }
+}
+
+/// One process as its node and heartbeats show it.
+#[derive(Debug)]
+struct Seen {
+    process: String,
+    pid: i32,
+    beat: Option<Box<Heartbeat>>,
+}
+
+/// `status` without a supervisor (see the module documentation).
+fn from_heartbeats(ctx: &Context, args: &StatusArgs) -> Result<()> {
+    let beats = runtime::Subscriber::<Heartbeat>::new(ctx)?;
+    let end = Instant::now() + Duration::from_secs_f64(args.window);
+    let mut heard: Vec<Box<Heartbeat>> = Vec::new();
+    while Instant::now() < end && !ctx.shutdown().requested() {
+        while let Some(r) = beats.receive()? {
+            let b = r.payload();
+            heard.retain(|h| !(h.pid == b.pid && h.process == b.process));
+            let mut copy = Heartbeat::boxed_zeroed();
+            (*copy).clone_from(b);
+            heard.push(copy);
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let mut seen: Vec<Seen> = runtime::introspect::nodes(ctx)?
+        .into_iter()
+        // other robotctl instances are tools, not processes of the pipeline
+        .filter(|n| !n.process.starts_with("robotctl-"))
+        .map(|n| Seen {
+            process: n.process,
+            pid: n.pid,
+            beat: None,
+        })
+        .collect();
+    for b in heard {
+        let (name, pid) = (b.process_name(), b.pid as i32);
+        match seen.iter_mut().find(|s| s.pid == pid && s.process == name) {
+            Some(s) => s.beat = Some(b),
+            None => seen.push(Seen {
+                process: name,
+                pid,
+                beat: Some(b),
+            }),
+        }
+    }
+    seen.sort_by(|a, b| a.process.cmp(&b.process).then(a.pid.cmp(&b.pid)));
+    let now = runtime::clock::now_ns();
+    let age_ms = |b: &Heartbeat| now.saturating_sub(b.header.stamp_ns) / 1_000_000;
+    let state = |s: &Seen| {
+        s.beat
+            .as_ref()
+            .map_or("silent", |b| b.state().map_or("?", ProcessState::name))
+    };
+    if args.json {
+        let processes: Vec<Value> = seen
+            .iter()
+            .map(|s| {
+                let b = s.beat.as_deref();
+                json!({
+                    "name": s.process,
+                    "pid": s.pid,
+                    "state": state(s),
+                    "heartbeat_age_ms": b.map(age_ms),
+                    "cycles": b.map(|b| b.cycles),
+                    "counters": b.map(|b| b.counters().map(|(k, v)| (k, Value::from(v))).collect::<serde_json::Map<_, _>>()),
+                    "reason": b.map(Heartbeat::reason_text),
+                })
+            })
+            .collect();
+        println!(
+            "{}",
+            json!({
+                "namespace": ctx.namespace().as_str(),
+                "supervisor_pid": null,
+                "source": "heartbeats",
+                "processes": processes,
+            })
+        );
+        return Ok(());
+    }
+    println!(
+        "no supervisor in namespace {}: {} processes from their nodes and heartbeats ({:.1} s)",
+        ctx.namespace(),
+        seen.len(),
+        args.window
+    );
+    let width = seen
+        .iter()
+        .map(|s| s.process.len())
+        .max()
+        .unwrap_or(0)
+        .max(7);
+    println!(
+        "{:<width$} {:>7} {:<9} {:>8} {:>10} {:>8}  REASON",
+        "PROCESS", "PID", "STATE", "HB_AGE", "CYCLES", "COUNTERS"
+    );
+    for s in &seen {
+        let b = s.beat.as_deref();
+        println!(
+            "{:<width$} {:>7} {:<9} {:>8} {:>10} {:>8}  {}",
+            s.process,
+            s.pid,
+            state(s),
+            b.map_or("-".into(), |b| format!("{} ms", age_ms(b))),
+            b.map_or("-".into(), |b| b.cycles.to_string()),
+            b.map_or("-".into(), |b| b
+                .counters()
+                .map(|(_, v)| v)
+                .sum::<u64>()
+                .to_string()),
+            b.map_or_else(
+                || "no heartbeat within the window".to_owned(),
+                Heartbeat::reason_text
+            )
+        );
+    }
+    Ok(())
 }

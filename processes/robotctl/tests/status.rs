@@ -3,7 +3,8 @@
 //! entries, and checks what robotctl asked and printed (every field of the JSON form, the
 //! restart request naming exactly the process, the wait for its new pid), and the clear error
 //! when no supervisor runs in a namespace. The live supervisor side is proven by the
-//! supervisor crate's tests.
+//! supervisor crate's tests. Without a supervisor, `status` from heartbeats, `info` and `list`
+//! run against ports this test opens.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
@@ -238,15 +239,154 @@ fn restart_asks_for_exactly_that_process_and_waits_for_its_new_pid() {
 }
 
 #[test]
-fn no_supervisor_is_a_clear_error() {
+fn restart_without_a_supervisor_is_a_clear_error() {
     let ns = format!("rs-none-{}", std::process::id());
-    for args in [&["status"][..], &["restart", "navigator"][..]] {
-        let out = robotctl(&ns, args).wait_with_output().unwrap();
-        assert!(!out.status.success());
-        let err = String::from_utf8_lossy(&out.stderr);
+    let out = robotctl(&ns, &["restart", "navigator"])
+        .wait_with_output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains(&format!("no supervisor runs in namespace {ns}")),
+        "{err}"
+    );
+}
+
+/// Under systemd there is no supervisor: `status` finds the processes from their nodes and
+/// heartbeats. Here one process beats (degraded, with a reason and a counter) and one has a
+/// node but sends no heartbeat (as a hung one would).
+#[test]
+fn status_without_a_supervisor_shows_the_processes_from_their_heartbeats() {
+    let ns = Namespace::new(&format!("rs-hb-{}", std::process::id())).unwrap();
+    let beating = Context::new(ns.clone(), "fake-navigator", None, Shutdown::manual()).unwrap();
+    let _silent = Context::new(ns.clone(), "silent-one", None, Shutdown::manual()).unwrap();
+    let mut health = runtime::Health::new(&beating).unwrap();
+    health.ready().unwrap();
+    health.set_state(ProcessState::Degraded, "no planar scan for 300 ms");
+    health.set_counter("missed_deadlines", 7);
+    for json in [true, false] {
+        let args: &[&str] = if json {
+            &["status", "--json", "--window", "1"]
+        } else {
+            &["status", "--window", "1"]
+        };
+        let mut child = robotctl(ns.as_str(), args);
+        let start = Instant::now();
+        while child.try_wait().unwrap().is_none() {
+            health.tick().unwrap();
+            assert!(start.elapsed() < Duration::from_secs(30), "robotctl hangs");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let out = child.wait_with_output().unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
         assert!(
-            err.contains(&format!("no supervisor runs in namespace {ns}")),
-            "{err}"
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
         );
+        let pid = std::process::id();
+        if json {
+            let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+            assert_eq!(v["source"], "heartbeats");
+            assert!(v["supervisor_pid"].is_null());
+            let procs = v["processes"].as_array().unwrap();
+            assert_eq!(procs.len(), 2, "{v}");
+            let nav = &procs[0];
+            assert_eq!(nav["name"], "fake-navigator");
+            assert_eq!(nav["pid"], pid);
+            assert_eq!(nav["state"], "degraded");
+            assert_eq!(nav["reason"], "no planar scan for 300 ms");
+            assert_eq!(nav["counters"]["missed_deadlines"], 7);
+            assert!(nav["heartbeat_age_ms"].as_u64().unwrap() < 10_000);
+            let silent = &procs[1];
+            assert_eq!(silent["name"], "silent-one");
+            assert_eq!(silent["pid"], pid);
+            assert_eq!(silent["state"], "silent");
+            assert!(silent["heartbeat_age_ms"].is_null());
+        } else {
+            let lines: Vec<&str> = text.lines().collect();
+            assert!(
+                lines[0].starts_with(&format!("no supervisor in namespace {ns}: 2 processes")),
+                "{text}"
+            );
+            assert!(lines[2].starts_with("fake-navigator ") && lines[2].contains(" degraded "));
+            assert!(lines[2].ends_with("no planar scan for 300 ms"), "{text}");
+            assert!(lines[3].starts_with("silent-one ") && lines[3].contains(" silent "));
+        }
     }
+}
+
+/// `info` names each port's process, and `list` shows every service of the namespace in
+/// aligned columns, whatever the name length.
+#[test]
+fn info_names_the_ports_processes_and_list_is_aligned() {
+    let ns = Namespace::new(&format!(
+        "rs-info-with-a-long-namespace-{}",
+        std::process::id()
+    ))
+    .unwrap();
+    let producer = Context::new(ns.clone(), "producer", None, Shutdown::manual()).unwrap();
+    let consumer = Context::new(ns.clone(), "consumer", None, Shutdown::manual()).unwrap();
+    let _publisher = runtime::Publisher::<LidarScan>::new(&producer).unwrap();
+    let _subscriber = runtime::Subscriber::<LidarScan>::new(&consumer).unwrap();
+
+    let out = robotctl(ns.as_str(), &["info", "lidar/scan", "--json"])
+        .wait_with_output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let pid = std::process::id();
+    assert_eq!(v["service"], format!("{ns}/lidar/scan"));
+    assert_eq!(v["type"], "LidarScan");
+    assert_eq!(v["size_bytes"], size_of::<LidarScan>());
+    assert_eq!(
+        v["qos"]["subscriber_buffer"],
+        LidarScan::QOS.subscriber_buffer
+    );
+    assert_eq!(
+        v["publishers"],
+        serde_json::json!([{"process": "producer", "pid": pid, "buffer": null}])
+    );
+    assert_eq!(
+        v["subscribers"],
+        serde_json::json!([{"process": "consumer", "pid": pid,
+            "buffer": LidarScan::QOS.subscriber_buffer}])
+    );
+    let unknown = robotctl(ns.as_str(), &["info", "no/such"])
+        .wait_with_output()
+        .unwrap();
+    assert!(!unknown.status.success());
+    assert!(String::from_utf8_lossy(&unknown.stderr).contains("unknown topic no/such"));
+
+    let out = robotctl(ns.as_str(), &["list"]).wait_with_output().unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<&str> = text.lines().collect();
+    // every row's columns start where the header's do
+    let header = lines[0];
+    let starts: Vec<usize> = ["PATTERN", "NODES"]
+        .iter()
+        .map(|c| header.find(c).unwrap())
+        .collect();
+    for l in &lines[1..] {
+        assert_eq!(l.len(), header.len(), "{text}");
+        for s in &starts {
+            assert_eq!(&l[s - 2..*s], "  ", "{l}");
+        }
+    }
+    let row = |name: &str, pattern: &str| {
+        lines
+            .iter()
+            .find(|l| l.starts_with(&format!("{ns}/{name} ")) && l.contains(pattern))
+            .unwrap_or_else(|| panic!("no {name} {pattern} in\n{text}"))
+            .split_whitespace()
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(row("lidar/scan", "publish-subscribe")[2..], ["2", "1", "1"]);
+    assert!(row("lidar/scan", " event ")[1] == "event");
+    assert_eq!(row("odometry", "not created")[1..3], ["not", "created"]);
 }
