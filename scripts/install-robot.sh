@@ -10,6 +10,7 @@
 # - deploy/config/*.toml into /etc/robot/config (existing files are kept: they may be tuned on the
 #   robot; the shipped version is written next to them as NAME.toml.dist)
 # - the system user `robot` (group robot, supplementary group dialout for the serial ports)
+# - each binary's man page and bash, zsh and fish completions under /usr/local/share
 # - deploy/udev/*.rules into /etc/udev/rules.d (the robot group may write /dev/cpu_dma_latency,
 #   the wake-up latency request of the manifest's realtime settings; the laser and the base get
 #   their stable names /dev/robot/lidar and /dev/robot/base by USB id, the base's adapter
@@ -35,7 +36,7 @@ while [ $# -gt 0 ]; do
         --dry-run) DRY_RUN=1; shift ;;
         --base-usb) usb_ids "$1" "${2:-}"; BASE_USB="$2"; shift 2 ;;
         --camera-usb) usb_ids "$1" "${2:-}"; CAMERA_USB="$2"; shift 2 ;;
-        -h|--help) sed -n '2,21p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,22p' "$0"; exit 0 ;;
         *) echo "install-robot.sh: unknown argument $1 (try --help)" >&2; exit 2 ;;
     esac
 done
@@ -119,6 +120,26 @@ for b in $BINARIES; do
         run install -m 0755 "$RELEASE/$b" "$BIN_DIR/$b"
     fi
 done
+
+# Man pages and shell completions, written by the new binaries themselves (--print-man,
+# --print-completions SHELL): where man, bash-completion, zsh and fish look for local ones.
+gen_tmp=$(mktemp -d)
+for b in $BINARIES; do
+    [ -x "$RELEASE/$b" ] || continue
+    "$RELEASE/$b" --print-man > "$gen_tmp/$b.1"
+    "$RELEASE/$b" --print-completions bash > "$gen_tmp/$b.bash"
+    "$RELEASE/$b" --print-completions zsh > "$gen_tmp/_$b"
+    "$RELEASE/$b" --print-completions fish > "$gen_tmp/$b.fish"
+    for pair in "$b.1:/usr/local/share/man/man1/$b.1" \
+                "$b.bash:/usr/local/share/bash-completion/completions/$b" \
+                "_$b:/usr/local/share/zsh/site-functions/_$b" \
+                "$b.fish:/usr/local/share/fish/vendor_completions.d/$b.fish"; do
+        dest="${pair#*:}"
+        [ -d "$(dirname "$dest")" ] || run install -d -m 0755 "$(dirname "$dest")"
+        install_changed "$gen_tmp/${pair%%:*}" "$dest" || true
+    done
+done
+rm -rf "$gen_tmp"
 
 # Configs: never overwrite a file tuned on the robot.
 run install -d -m 0755 /etc/robot "$CONFIG_DIR"

@@ -10,8 +10,17 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 /// Parses the command line; `--help` and `--version` print and exit 0, anything wrong prints
-/// one line `NAME: reason` and exits 2.
+/// one line `NAME: reason` and exits 2. `NAME --print-completions SHELL` (bash, zsh, fish,
+/// elvish, powershell) and `NAME --print-man` print the binary's shell completions and man page,
+/// written from the same clap definition as its `--help` (`scripts/install-robot.sh` installs
+/// them), and exit 0.
 pub fn parse_args<T: clap::Parser>(name: &str) -> T {
+    let args: Vec<String> = std::env::args().skip(1).take(3).collect();
+    match args.iter().map(String::as_str).collect::<Vec<_>>()[..] {
+        ["--print-man"] => std::process::exit(print_man::<T>(name)),
+        ["--print-completions", shell] => std::process::exit(print_completions::<T>(name, shell)),
+        _ => {}
+    }
     match T::try_parse() {
         Ok(args) => args,
         Err(e) => {
@@ -23,6 +32,30 @@ pub fn parse_args<T: clap::Parser>(name: &str) -> T {
             std::process::exit(2);
         }
     }
+}
+
+fn print_man<T: clap::CommandFactory>(name: &str) -> i32 {
+    let mut out = std::io::stdout().lock();
+    match clap_mangen::Man::new(T::command()).render(&mut out) {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("{name}: writing the man page: {e}");
+            1
+        }
+    }
+}
+
+fn print_completions<T: clap::CommandFactory>(name: &str, shell: &str) -> i32 {
+    use clap::ValueEnum as _;
+    let Ok(shell) = clap_complete::Shell::from_str(shell, true) else {
+        eprintln!(
+            "{name}: --print-completions: unknown shell {shell:?}: expected bash, zsh, fish, \
+             elvish or powershell"
+        );
+        return i32::from(USAGE_ERROR);
+    };
+    clap_complete::generate(shell, &mut T::command(), name, &mut std::io::stdout());
+    0
 }
 
 /// For command-line tools whose output is read by a pipe (`robotctl experiment ... | head`):

@@ -1,12 +1,11 @@
 //! `robot-sim`: see `robot-sim --help` and the crate documentation.
 #![forbid(unsafe_code)]
 
-use clap::Parser;
 use robot_sim::{Args, Outcome, check, exit_code, run};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    let args = Args::parse();
+    let args: Args = runtime::process::parse_args("robot-sim");
     runtime::logging::init(args.common.log_format);
     let outcome = check(&args).and_then(|()| {
         let shutdown = runtime::Shutdown::install()?;
