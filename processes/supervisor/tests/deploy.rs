@@ -104,6 +104,50 @@ fn manifests_are_valid_and_their_configs_exist() {
         }
         assert_eq!(p.realtime, expected, "{}: sim.toml vs robot.toml", p.name);
     }
+    // robot.toml and sim.toml differ only where a device is concerned: the value of the device
+    // argument (--port, --source), the device access of the units, robot-sim as a dependency,
+    // and real time (best-effort on the simulator, checked above).
+    // (in one namespace: a namespace is where a pipeline runs, not what it is)
+    let sim_in_robot_ns =
+        Manifest::load(&deploy().join("sim.toml"), Some(&robot.namespace), run).unwrap();
+    for p in &robot.processes {
+        let q = sim_in_robot_ns
+            .get(&p.name)
+            .unwrap_or_else(|| panic!("{} is not in sim.toml", p.name));
+        let device_free = |args: &[String]| -> Vec<String> {
+            let mut out = args.to_vec();
+            for i in 1..out.len() {
+                if out[i - 1] == "--port" || out[i - 1] == "--source" {
+                    out[i] = "DEVICE".into();
+                }
+            }
+            out
+        };
+        assert_eq!(
+            device_free(&p.args),
+            device_free(&q.args),
+            "{}: args",
+            p.name
+        );
+        let sim_after: Vec<&String> = q.after.iter().filter(|d| *d != "robot-sim").collect();
+        assert_eq!(
+            p.after.iter().collect::<Vec<_>>(),
+            sim_after,
+            "{}: after",
+            p.name
+        );
+        assert_eq!(
+            (p.restart, p.heartbeat_deadline, p.role, p.binary.as_str()),
+            (q.restart, q.heartbeat_deadline, q.role, q.binary.as_str()),
+            "{}",
+            p.name
+        );
+        assert!(
+            q.devices.is_empty(),
+            "{}: sim.toml restricts no device",
+            p.name
+        );
+    }
     // The robot's devices are the stable names the udev rules give them: the serial ones by USB
     // id, the frame grabber as the capture node of a V4L2 device.
     let rules = std::fs::read_to_string(deploy().join("udev/61-robot-devices.rules")).unwrap();

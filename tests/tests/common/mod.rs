@@ -132,13 +132,18 @@ impl Pipeline {
     /// its own run dir and `ROBOT_STATE_DIR`. The observer subscribes first, so it sees the first
     /// heartbeats.
     pub fn start(tag: &str) -> Pipeline {
-        Self::start_with(tag, false)
+        Self::start_with(tag, &deploy_dir().join("sim.toml"), false)
+    }
+
+    /// [`Self::start`] with another manifest.
+    pub fn start_manifest(tag: &str, manifest: &Path) -> Pipeline {
+        Self::start_with(tag, manifest, false)
     }
 
     /// [`Self::start`], every process tapping what it steps on and publishes into
     /// [`Self::tap_dir`] (`runtime::tap`).
     pub fn start_tapped(tag: &str) -> Pipeline {
-        Self::start_with(tag, true)
+        Self::start_with(tag, &deploy_dir().join("sim.toml"), true)
     }
 
     /// The folder of the taps: `tap/` in the run folder.
@@ -146,7 +151,7 @@ impl Pipeline {
         self.run_dir.path().join("tap")
     }
 
-    fn start_with(tag: &str, tapped: bool) -> Pipeline {
+    fn start_with(tag: &str, manifest: &Path, tapped: bool) -> Pipeline {
         let bin_dir = bin_dir();
         let ns = unique_ns(tag);
         let run_dir = tempfile::tempdir().expect("run dir");
@@ -180,7 +185,7 @@ impl Pipeline {
         }
         let child = command
             .arg("--manifest")
-            .arg(deploy_dir().join("sim.toml"))
+            .arg(manifest)
             .args(["--namespace", &ns, "--run-dir"])
             .arg(run_dir.path())
             .env("ROBOT_STATE_DIR", state_dir.path())
