@@ -6,7 +6,8 @@
 # - binaries of deploy/robot.toml (and supervisor, robotctl) from target/release into /usr/local/bin
 # - the units of deploy/systemd/ into /etc/systemd/system, then daemon-reload and enable robot.target
 # - deploy/tmpfiles/robot.conf into /etc/tmpfiles.d: /tmp/iceoryx2, owned by robot, created now
-#   and at boot (the sandboxed units may write it, not create it)
+#   and at boot (the sandboxed units may write it, not create it); deploy/modules-load/robot.conf
+#   into /etc/modules-load.d: the device drivers, loaded before the units start
 # - deploy/config/*.toml into /etc/robot/config (existing files are kept: they may be tuned on the
 #   robot; the shipped version is written next to them as NAME.toml.dist)
 # - the system user `robot` (group robot, supplementary group dialout for the serial ports)
@@ -36,7 +37,7 @@ while [ $# -gt 0 ]; do
         --dry-run) DRY_RUN=1; shift ;;
         --base-usb) usb_ids "$1" "${2:-}"; BASE_USB="$2"; shift 2 ;;
         --camera-usb) usb_ids "$1" "${2:-}"; CAMERA_USB="$2"; shift 2 ;;
-        -h|--help) sed -n '2,22p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,23p' "$0"; exit 0 ;;
         *) echo "install-robot.sh: unknown argument $1 (try --help)" >&2; exit 2 ;;
     esac
 done
@@ -56,14 +57,19 @@ run() {
     fi
 }
 
-# Installs $1 as $2 (mode 0644) unless they are the same; succeeds only when it installed.
+# Installs $1 as $2 (mode 0644) unless they are the same; succeeds only when it installed. A
+# failed install stops the script (set -e does not act inside a function called by `if`).
 install_changed() {
     if [ -e "$2" ] && cmp -s "$1" "$2"; then
         echo "$2 is up to date"
         return 1
     fi
-    run install -m 0644 "$1" "$2"
+    run install -m 0644 "$1" "$2" || { echo "install-robot.sh: installing $2 failed" >&2; exit 1; }
 }
+
+# Scratch files (generated man pages and completions, rules with local ids), removed at exit.
+scratch=$(mktemp -d)
+trap 'rm -rf "$scratch"' EXIT
 
 # The process names of the manifest (`name = "..."` of its [[process]] entries).
 PROCESSES=$(sed -n 's/^name *= *"\([a-z0-9_-]*\)".*/\1/p' "$ROOT/deploy/robot.toml")
@@ -123,23 +129,21 @@ done
 
 # Man pages and shell completions, written by the new binaries themselves (--print-man,
 # --print-completions SHELL): where man, bash-completion, zsh and fish look for local ones.
-gen_tmp=$(mktemp -d)
 for b in $BINARIES; do
     [ -x "$RELEASE/$b" ] || continue
-    "$RELEASE/$b" --print-man > "$gen_tmp/$b.1"
-    "$RELEASE/$b" --print-completions bash > "$gen_tmp/$b.bash"
-    "$RELEASE/$b" --print-completions zsh > "$gen_tmp/_$b"
-    "$RELEASE/$b" --print-completions fish > "$gen_tmp/$b.fish"
+    "$RELEASE/$b" --print-man > "$scratch/$b.1"
+    "$RELEASE/$b" --print-completions bash > "$scratch/$b.bash"
+    "$RELEASE/$b" --print-completions zsh > "$scratch/_$b"
+    "$RELEASE/$b" --print-completions fish > "$scratch/$b.fish"
     for pair in "$b.1:/usr/local/share/man/man1/$b.1" \
                 "$b.bash:/usr/local/share/bash-completion/completions/$b" \
                 "_$b:/usr/local/share/zsh/site-functions/_$b" \
                 "$b.fish:/usr/local/share/fish/vendor_completions.d/$b.fish"; do
         dest="${pair#*:}"
         [ -d "$(dirname "$dest")" ] || run install -d -m 0755 "$(dirname "$dest")"
-        install_changed "$gen_tmp/${pair%%:*}" "$dest" || true
+        install_changed "$scratch/${pair%%:*}" "$dest" || true
     done
 done
-rm -rf "$gen_tmp"
 
 # Configs: never overwrite a file tuned on the robot.
 run install -d -m 0755 /etc/robot "$CONFIG_DIR"
@@ -157,13 +161,11 @@ done
 
 # udev rules: applied now, so the units' first start finds the devices' access as it will be.
 rules=0
-udev_tmp=$(mktemp -d)
-trap 'rm -rf "$udev_tmp"' EXIT
 for r in "$ROOT"/deploy/udev/*.rules; do
     src="$r"
     if [ -n "$BASE_USB" ] && grep -q 'SYMLINK+="robot/base"' "$r"; then
         # The base's rule with the adapter's ids instead of the shipped ones.
-        src="$udev_tmp/$(basename "$r")"
+        src="$scratch/$(basename "$r")"
         sed "/SYMLINK+=\"robot\/base\"/ s/ATTRS{idVendor}==\"[0-9a-f]*\", ATTRS{idProduct}==\"[0-9a-f]*\"/ATTRS{idVendor}==\"${BASE_USB%%:*}\", ATTRS{idProduct}==\"${BASE_USB##*:}\"/" "$r" > "$src"
         grep -q "idVendor}==\"${BASE_USB%%:*}\", ATTRS{idProduct}==\"${BASE_USB##*:}\", SYMLINK+=\"robot/base\"" "$src" || {
             echo "install-robot.sh: could not set the base's ids in $(basename "$r")" >&2
@@ -172,7 +174,7 @@ for r in "$ROOT"/deploy/udev/*.rules; do
     fi
     if [ -n "$CAMERA_USB" ] && grep -q 'SYMLINK+="robot/camera"' "$src"; then
         # The grabber's rule narrowed to its ids.
-        narrowed="$udev_tmp/camera-$(basename "$r")"
+        narrowed="$scratch/camera-$(basename "$r")"
         sed "/SYMLINK+=\"robot\/camera\"/ s/ENV{ID_V4L_CAPABILITIES}==\"\*:capture:\*\"/&, ATTRS{idVendor}==\"${CAMERA_USB%%:*}\", ATTRS{idProduct}==\"${CAMERA_USB##*:}\"/" "$src" > "$narrowed"
         grep -q "idVendor}==\"${CAMERA_USB%%:*}\", ATTRS{idProduct}==\"${CAMERA_USB##*:}\", SYMLINK+=\"robot/camera\"" "$narrowed" || {
             echo "install-robot.sh: could not set the camera's ids in $(basename "$r")" >&2
@@ -191,9 +193,14 @@ if [ "$rules" = 1 ]; then
     run udevadm trigger --action=add --subsystem-match=video4linux
 fi
 
-# iceoryx2's folder, which the sandboxed units may write but not create: now and at every boot.
-if install_changed "$ROOT/deploy/tmpfiles/robot.conf" /etc/tmpfiles.d/robot.conf; then
-    run systemd-tmpfiles --create /etc/tmpfiles.d/robot.conf
+# iceoryx2's folder, which the sandboxed units may write but not create: now (also when it was
+# removed since) and at every boot.
+install_changed "$ROOT/deploy/tmpfiles/robot.conf" /etc/tmpfiles.d/robot.conf || true
+run systemd-tmpfiles --create /etc/tmpfiles.d/robot.conf
+
+# The device drivers, loaded before the units start (their DeviceAllow= classes need them).
+if install_changed "$ROOT/deploy/modules-load/robot.conf" /etc/modules-load.d/robot.conf; then
+    run systemctl restart systemd-modules-load.service
 fi
 
 # Units.

@@ -18,18 +18,24 @@ have_libclang() {
   return 1
 }
 
-if have_libclang && [ -f /usr/include/linux/videodev2.h ]; then
+have_all() {
+  have_libclang && [ -f /usr/include/linux/videodev2.h ]
+}
+
+if have_all; then
   exit 0
 fi
+missing="libclang or the kernel's linux/videodev2.h"
 
 packages=(libclang-dev linux-libc-dev)
 if command -v apt-get >/dev/null; then
   if [ "$(id -u)" -eq 0 ]; then
     as_root=()
   elif command -v sudo >/dev/null; then
-    as_root=(sudo)
+    # -n: fail at once rather than wait for a password no one may type (CI)
+    as_root=(sudo -n)
   else
-    echo "setup.sh: libclang is missing; as root run: apt-get install ${packages[*]}" >&2
+    echo "setup.sh: $missing is missing; as root run: apt-get install ${packages[*]}" >&2
     exit 1
   fi
   echo "setup.sh: installing ${packages[*]} (libclang for the V4L2 bindings)" >&2
@@ -38,9 +44,10 @@ if command -v apt-get >/dev/null; then
   "${as_root[@]}" apt-get install -y -q --no-install-recommends "${packages[@]}" >/dev/null \
     || { "${as_root[@]}" apt-get update -q >/dev/null \
          && "${as_root[@]}" apt-get install -y -q --no-install-recommends "${packages[@]}" >/dev/null; }
-  have_libclang || { echo "setup.sh: libclang still not found after installing it" >&2; exit 1; }
+  have_all || { echo "setup.sh: $missing still not found after installing ${packages[*]}" >&2; exit 1; }
 else
-  echo "setup.sh: libclang is missing: install your distribution's libclang development" \
-       "package (Fedora: clang-devel; Arch: clang) or set LIBCLANG_PATH" >&2
+  echo "setup.sh: $missing is missing: install your distribution's libclang and kernel header" \
+       "packages (Fedora: clang-devel kernel-headers; Arch: clang linux-api-headers) or set" \
+       "LIBCLANG_PATH" >&2
   exit 1
 fi

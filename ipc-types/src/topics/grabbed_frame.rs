@@ -43,25 +43,8 @@ topic!(
     }
 );
 
-/// Splits an interleaved RGB frame (`rgb.len() == 3 * pixels`) into the gray images of the
-/// three cameras: byte `3 p + i` is pixel `p` of camera `i`. Any RGB grabber's buffer in this
-/// layout can be split with it. A shorter buffer fills only the pixels it holds.
-pub fn split_channels(rgb: &[u8], images: &mut [[u8; IMAGE_PIXELS]; CAMERAS]) {
-    debug_assert_eq!(rgb.len(), RGB_BYTES);
-    let [a, b, c] = images;
-    for (((px, a), b), c) in rgb
-        .chunks_exact(CAMERAS)
-        .zip(a.iter_mut())
-        .zip(b.iter_mut())
-        .zip(c.iter_mut())
-    {
-        *a = px[0];
-        *b = px[1];
-        *c = px[2];
-    }
-}
-
-/// The inverse of [`split_channels`]: what a grabber does with three synchronised cameras.
+/// What an RGB frame grabber does with three synchronised cameras: byte `3 p + i` is pixel
+/// `p` of camera `i` (camera-capture splits it back, `stages::camera_capture::convert`).
 /// Only as many pixels as the shortest input holds are written (never a panic on a short one).
 pub fn interleave_channels(images: [&[u8]; CAMERAS], rgb: &mut [u8]) {
     debug_assert!(images.iter().all(|i| i.len() * CAMERAS == rgb.len()));
@@ -79,37 +62,5 @@ impl GrabbedFrame {
             return Err(Invalid::new("width", "frame size is not 640x480"));
         }
         Ok(())
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    #![allow(clippy::unwrap_used)]
-    use super::*;
-
-    #[test]
-    fn channel_i_of_the_grabbed_frame_is_camera_i() {
-        let mut rgb = vec![0u8; RGB_BYTES];
-        for (k, b) in rgb.iter_mut().enumerate() {
-            // Pixel p, channel i -> a value that names both.
-            let (p, i) = (k / 3, k % 3);
-            *b = ((p * 7 + i * 101) % 256) as u8;
-        }
-        // On the heap: three images are 900 KiB.
-        let mut storage = vec![[0u8; IMAGE_PIXELS]; CAMERAS];
-        let images: &mut [[u8; IMAGE_PIXELS]; CAMERAS] = (&mut storage[..]).try_into().unwrap();
-        split_channels(&rgb, images);
-        for (i, image) in images.iter().enumerate() {
-            for p in [0, 1, 639, 640, IMAGE_PIXELS / 2, IMAGE_PIXELS - 1] {
-                assert_eq!(
-                    image[p],
-                    ((p * 7 + i * 101) % 256) as u8,
-                    "camera {i} pixel {p}"
-                );
-            }
-        }
-        let mut back = vec![0u8; RGB_BYTES];
-        interleave_channels([&images[0], &images[1], &images[2]], &mut back);
-        assert_eq!(back, rgb);
     }
 }

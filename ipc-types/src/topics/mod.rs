@@ -40,7 +40,7 @@ mod trinocular_frame;
 
 pub use door_estimate::{DoorEstimate, DoorStatus};
 pub use door_observation::{DoorObservation, DoorSource, DoorState};
-pub use grabbed_frame::{GrabbedFrame, RGB_BYTES, interleave_channels, split_channels};
+pub use grabbed_frame::{GrabbedFrame, RGB_BYTES, interleave_channels};
 pub use ground_truth::GroundTruth;
 pub use heartbeat::Counter;
 pub use heartbeat::{Heartbeat, MAX_COUNTERS, MAX_NAME, MAX_REASON, ProcessState};

@@ -69,11 +69,16 @@ pub fn init(format: LogFormat) {
 }
 
 /// Logs the error a process stops with, in the format in use: `NAME: message` on stderr for
-/// text (or before [`init`]), an `ERROR` event for json and journald.
+/// text (or before [`init`], or when `RUST_LOG` filters errors out), an `ERROR` event for json
+/// and journald.
 pub fn fatal(name: &str, message: &str) {
-    match INSTALLED.get() {
-        None | Some(LogFormat::Text) => eprintln!("{name}: {message}"),
-        Some(_) => tracing::error!(process = name, "{message}"),
+    // RUST_LOG may filter errors out: the reason a process stops is never lost.
+    let structured = !matches!(INSTALLED.get(), None | Some(LogFormat::Text))
+        && tracing::enabled!(tracing::Level::ERROR);
+    if structured {
+        tracing::error!(process = name, "{message}");
+    } else {
+        eprintln!("{name}: {message}");
     }
 }
 

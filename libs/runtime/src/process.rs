@@ -15,7 +15,13 @@ use std::time::Duration;
 /// written from the same clap definition as its `--help` (`scripts/install-robot.sh` installs
 /// them), and exit 0.
 pub fn parse_args<T: clap::Parser>(name: &str) -> T {
-    let args: Vec<String> = std::env::args().skip(1).take(3).collect();
+    // Arguments that are not UTF-8 are left to clap, which reports them.
+    let args: Vec<String> = std::env::args_os()
+        .skip(1)
+        .take(3)
+        .map(|a| a.into_string().ok())
+        .collect::<Option<_>>()
+        .unwrap_or_default();
     match args.iter().map(String::as_str).collect::<Vec<_>>()[..] {
         ["--print-man"] => std::process::exit(print_man::<T>(name)),
         ["--print-completions", shell] => std::process::exit(print_completions::<T>(name, shell)),

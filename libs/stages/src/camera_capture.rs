@@ -3,14 +3,22 @@
 //!
 //! [`Ticker`] gives the frame times at `rate_hz`; [`Capture::on_grabbed`] turns the newest
 //! `sim/frame_grabber` frame (what an RGB frame grabber delivers: channel `i` is camera `i`)
-//! into the three images ([`ipc_types::split_channels`]), unless it was already published or is
+//! into the three images ([`convert::Layout::split_into`]), unless it was already published or is
 //! older than `max_frame_age_ms`. The sample carries the grabber's trace plus this stage's
 //! `received` stamp, and `header.stamp_ns` is the exposure time.
 
+//!
+//! A real rig's frames (camera-capture's `v4l2` source) go through the pure parts of its
+//! driver here: [`convert`] (the V4L2 pixel formats to the three gray images), [`stamp`] (driver
+//! timestamps on the robot clock) and [`triplet`] (the newest images per camera, and the
+//! triplet of them to publish).
+
+pub mod convert;
+pub mod stamp;
+pub mod triplet;
+
 use crate::config::{ConfigError, require};
-use ipc_types::{
-    GrabbedFrame, IMAGE_HEIGHT, IMAGE_WIDTH, Stage, TraceEvent, TrinocularFrame, split_channels,
-};
+use ipc_types::{GrabbedFrame, IMAGE_HEIGHT, IMAGE_WIDTH, Stage, TraceEvent, TrinocularFrame};
 use serde::{Deserialize, Serialize};
 
 /// `deploy/config/camera-capture.toml`. Every key is optional; the defaults are documented on
@@ -21,8 +29,8 @@ pub struct Config {
     /// Frames published per second (default 1.0: vision gives the initial door pose, it does
     /// not close the control loop).
     pub rate_hz: f64,
-    /// `sim`: a grabbed frame older than this at a tick is stale and not published (default
-    /// 1500 ms).
+    /// `sim` and `v4l2`: a frame (a triplet) older than this at a tick is stale and not
+    /// published (default 1500 ms).
     pub max_frame_age_ms: u64,
     /// `pgm`: start over at the first triplet after the last (default true); otherwise the
     /// process stops publishing and reports degraded.
@@ -150,8 +158,8 @@ pub enum NoFrame {
 impl NoFrame {
     pub fn reason(self) -> &'static str {
         match self {
-            NoFrame::NotNew => "the grabber delivered no new frame",
-            NoFrame::Stale => "the grabber's newest frame is stale",
+            NoFrame::NotNew => "no new frame from the cameras",
+            NoFrame::Stale => "the cameras' newest frame is stale",
         }
     }
 }
@@ -183,7 +191,8 @@ impl Captured<'_> {
         f.width = IMAGE_WIDTH as u32;
         f.height = IMAGE_HEIGHT as u32;
         f.frame_index = self.frame_index;
-        split_channels(&g.rgb, &mut f.image);
+        // The sample is the grabber's own, checked 640x480 by its validation: it always splits.
+        let _ = convert::Layout::Rgb24.split_into(&g.rgb, IMAGE_WIDTH * 3, f.image.each_mut());
     }
 }
 

@@ -36,12 +36,15 @@ fn every_video_device_of_this_machine_streams_or_says_why_not() {
                 );
                 streamed += 1;
             }
-            // A node that is not a usable camera (a metadata node of a UVC camera, a codec)
-            // must say so by name; it is not a failure of the driver.
-            Err(why) => {
+            // A node that is not a usable camera (a metadata node of a UVC camera, a codec, a
+            // camera without 640x480) says so by name; it is not a failure of the driver. A
+            // usable one that fails is.
+            Err(v4l2::ProbeError::Unusable(why)) => {
+                let why = why.to_string();
                 assert!(why.contains(&node.display().to_string()), "{why}");
                 eprintln!("{}: not usable as a camera: {why}", node.display());
             }
+            Err(v4l2::ProbeError::Failed(why)) => panic!("{}: {why}", node.display()),
         }
     }
     if streamed == 0 {

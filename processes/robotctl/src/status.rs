@@ -1,6 +1,6 @@
 //! `robotctl status` and `robotctl restart NAME`: requests to the supervisor's control service
-//! `{ns}/supervisor/control` (see [`ipc_types::SupervisorRequest`]), with a timeout and a clear
-//! error when no supervisor runs in the namespace.
+//! `{ns}/supervisor/control` (see [`ipc_types::SupervisorRequest`]), with a timeout; `restart`
+//! is a clear error when no supervisor runs in the namespace.
 //!
 //! Without a supervisor (under systemd, or processes started by hand) `status` shows the
 //! processes of the namespace as their heartbeats and iceoryx2's node records give them: each

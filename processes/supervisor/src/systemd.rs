@@ -271,7 +271,8 @@ fn sandbox(p: &Process) -> String {
         "ProtectClock=yes",
         "ProtectHostname=yes",
         "ProtectProc=invisible",
-        "ProcSubset=pid",
+        // No ProcSubset=pid: it hides /proc/sys/kernel/random/boot_id, which the state files'
+        // boot check reads (runtime::state).
         "PrivateMounts=yes",
         "RestrictNamespaces=yes",
         "RestrictSUIDSGID=yes",

@@ -137,15 +137,56 @@ fn manifests_are_valid_and_their_configs_exist() {
             p.name
         );
         assert_eq!(
-            (p.restart, p.heartbeat_deadline, p.role, p.binary.as_str()),
-            (q.restart, q.heartbeat_deadline, q.role, q.binary.as_str()),
+            (
+                p.restart,
+                p.heartbeat_deadline,
+                p.role,
+                p.binary.as_str(),
+                &p.env,
+                &p.ready
+            ),
+            (
+                q.restart,
+                q.heartbeat_deadline,
+                q.role,
+                q.binary.as_str(),
+                &q.env,
+                &q.ready
+            ),
             "{}",
             p.name
         );
+        assert_eq!(
+            (
+                p.backoff,
+                p.backoff_max,
+                p.restart_limit,
+                p.start_timeout,
+                p.stop_timeout
+            ),
+            (
+                q.backoff,
+                q.backoff_max,
+                q.restart_limit,
+                q.start_timeout,
+                q.stop_timeout
+            ),
+            "{}",
+            p.name
+        );
+        assert_eq!(p.stop_all_on_exit, q.stop_all_on_exit, "{}", p.name);
         assert!(
             q.devices.is_empty(),
             "{}: sim.toml restricts no device",
             p.name
+        );
+    }
+    // and sim.toml has nothing else but the simulator
+    for q in &sim.processes {
+        assert!(
+            q.name == "robot-sim" || robot.get(&q.name).is_some(),
+            "{} is in sim.toml only",
+            q.name
         );
     }
     // The robot's devices are the stable names the udev rules give them: the serial ones by USB

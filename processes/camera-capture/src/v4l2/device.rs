@@ -1,9 +1,9 @@
 //! One V4L2 capture device, through the `v4l` crate: opened, its format negotiated, streaming
 //! from a ring of mmap buffers, each frame dequeued with its driver timestamp.
 
-use super::convert::Layout;
-use super::stamp::{self, StampSource};
 use ipc_types::{IMAGE_HEIGHT, IMAGE_WIDTH};
+use stages::camera_capture::convert::Layout;
+use stages::camera_capture::stamp::{self, StampSource};
 use std::io;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -29,6 +29,8 @@ pub enum DeviceError {
     },
     #[error("{dev}: no frame for {ms} ms")]
     Silent { dev: String, ms: u64 },
+    #[error("{dev}: no first frame after starting the stream")]
+    NoFirstFrame { dev: String },
     #[error("{dev} ({card}) is not a video capture device with streaming I/O")]
     NotCapture { dev: String, card: String },
     #[error(
@@ -58,6 +60,19 @@ pub enum DeviceError {
 }
 
 impl DeviceError {
+    /// What kind of error, for rate-limited logging of a repeated one.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            DeviceError::Missing { .. } => "missing",
+            DeviceError::Io { what, .. } => what,
+            DeviceError::Silent { .. } => "silent",
+            DeviceError::NoFirstFrame { .. } => "no first frame",
+            DeviceError::NotCapture { .. } => "not a capture device",
+            DeviceError::NoFormat { .. } => "no format",
+            DeviceError::Size { .. } => "size",
+        }
+    }
+
     /// An error that reopening cannot cure: the device is not what the rig needs.
     pub fn is_fatal(&self) -> bool {
         matches!(
@@ -81,6 +96,10 @@ pub struct Camera {
     pub stride: usize,
     pub card: String,
     last_sequence: Option<u32>,
+    /// How long [`Camera::next`] waits for a frame once streaming.
+    poll_ms: i32,
+    /// Whether the stream is on (the first `next` turns it on).
+    started: bool,
 }
 
 impl std::fmt::Debug for Camera {
@@ -113,13 +132,15 @@ fn fourcc_name(f: FourCC) -> String {
 
 impl Camera {
     /// Opens `path`, negotiates the first of `wanted` it offers at the rig's image size, and
-    /// starts streaming through `buffers` mmap buffers. A dequeue waits at most `poll`.
+    /// prepares `buffers` mmap buffers. The first frame may take `first_frame` (a camera's
+    /// start-up); after it, [`Camera::next`] waits at most `poll` for one.
     pub fn open(
         path: &Path,
         wanted: &[Layout],
         role: &'static str,
         buffers: u32,
         poll: Duration,
+        first_frame: Duration,
     ) -> Result<Camera, DeviceError> {
         let dev = path.display().to_string();
         let io_err = |what| {
@@ -171,9 +192,16 @@ impl Camera {
         let format = device
             .set_format(&format)
             .map_err(io_err("setting the format"))?;
-        if (format.width, format.height) != (IMAGE_WIDTH as u32, IMAGE_HEIGHT as u32)
-            || format.fourcc != FourCC::new(&layout.fourcc())
-        {
+        if format.fourcc != FourCC::new(&layout.fourcc()) {
+            return Err(DeviceError::NoFormat {
+                dev,
+                card,
+                role,
+                wanted: layout.name().to_owned(),
+                offered: format!("{} when asked for it", fourcc_name(format.fourcc)),
+            });
+        }
+        if (format.width, format.height) != (IMAGE_WIDTH as u32, IMAGE_HEIGHT as u32) {
             return Err(DeviceError::Size {
                 dev,
                 card,
@@ -188,7 +216,9 @@ impl Camera {
         let stride = (format.stride as usize).max(IMAGE_WIDTH * layout.bytes_per_pixel());
         let mut stream = Stream::with_buffers(&device, Type::VideoCapture, buffers)
             .map_err(io_err("allocating the mmap buffers"))?;
-        stream.set_timeout(poll);
+        // The stream's own wait bounds the first frame only: later ones are waited for in
+        // `next`, before the stream is asked (see there).
+        stream.set_timeout(first_frame);
         Ok(Camera {
             dev,
             stream,
@@ -197,18 +227,45 @@ impl Camera {
             stride,
             card,
             last_sequence: None,
+            poll_ms: i32::try_from(poll.as_millis()).unwrap_or(i32::MAX),
+            started: false,
         })
     }
 
     /// The next frame; `Ok(None)` when none came within the poll time.
+    ///
+    /// The `v4l` stream hands the previous buffer back to the driver at the start of each
+    /// `next()`, also after a `next()` that timed out and so dequeued nothing: the same buffer
+    /// would then be queued twice, which the driver refuses (EINVAL). So once streaming, this
+    /// polls the device itself and calls `next()` only when a frame is ready; a `next()` that
+    /// still times out (the first frame did not come) ends the stream as a silent device.
     pub fn next(
         &mut self,
         now_ns: impl Fn() -> u64,
         max_latency_ns: u64,
     ) -> Result<Option<Frame<'_>>, DeviceError> {
+        if self.started {
+            let ready = self
+                .stream
+                .handle()
+                .poll(nix::poll::PollFlags::POLLIN.bits(), self.poll_ms)
+                .map_err(|source| DeviceError::Io {
+                    dev: self.dev.clone(),
+                    what: "waiting for a frame",
+                    source,
+                })?;
+            if ready == 0 {
+                return Ok(None);
+            }
+        }
+        self.started = true;
         let (bytes, meta) = match self.stream.next() {
             Ok(f) => f,
-            Err(e) if e.kind() == io::ErrorKind::TimedOut => return Ok(None),
+            Err(e) if e.kind() == io::ErrorKind::TimedOut => {
+                return Err(DeviceError::NoFirstFrame {
+                    dev: self.dev.clone(),
+                });
+            }
             Err(source) => {
                 return Err(DeviceError::Io {
                     dev: self.dev.clone(),

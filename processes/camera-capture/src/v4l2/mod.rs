@@ -7,8 +7,8 @@
 //!   of the images nearest in time whose driver stamps lie within `v4l2_max_skew_ms`.
 //!
 //! Each device has its own capture thread: it opens the device at the rig's 640x480, streams
-//! from `v4l2_buffers` mmap buffers, converts each frame ([`convert`]) with its exposure time on
-//! the robot clock ([`stamp`]) into the newest images of its camera ([`triplet`]). A device that
+//! from `v4l2_buffers` mmap buffers, converts each frame ([`stages::camera_capture::convert`]) with its exposure time on
+//! the robot clock ([`stages::camera_capture::stamp`]) into the newest images of its camera ([`stages::camera_capture::triplet`]). A device that
 //! goes away (unplugged, `ENODEV`) or stays silent for `v4l2_frame_timeout_ms` is reopened after
 //! a back-off doubling from `retry_initial_ms` to `retry_max_ms`, as the serial drivers do; the
 //! heartbeat says degraded, naming the device and why, until it streams again. A device that is
@@ -19,24 +19,22 @@
 //! older than `max_frame_age_ms`. Its trace has this stage's `acquired` (the exposure) and
 //! `received` (the last of the three left its driver) stamps.
 
-pub mod convert;
 mod device;
-pub mod stamp;
-pub mod triplet;
 
-use convert::Layout;
-pub use device::video_nodes;
-use device::{Camera, DeviceError};
-use ipc_types::{CAMERAS, IMAGE_HEIGHT, IMAGE_WIDTH, Stage, TraceEvent, TrinocularFrame};
+use device::Camera;
+pub use device::{DeviceError, video_nodes};
+use ipc_types::{CAMERAS, TrinocularFrame};
 use runtime::{Publisher, Shutdown, clock};
 use stages::camera_capture::Config;
-use stamp::StampSource;
+use stages::camera_capture::NoFrame;
+use stages::camera_capture::convert::Layout;
+use stages::camera_capture::stamp::StampSource;
+use stages::camera_capture::triplet::{self, Rings};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
-use triplet::Rings;
 
 /// The devices of `--source v4l2:...`.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -209,31 +207,19 @@ impl V4l2 {
         if let Some(fatal) = &shared.fatal {
             anyhow::bail!("{fatal}");
         }
-        let now_ns = clock::now_ns();
-        let Some(t) = shared.rings.newest() else {
-            let why = shared.down.iter().flatten().next().cloned();
-            return Ok(Outcome::NoFrame(
-                why.unwrap_or_else(|| "no new triplet from the cameras".into()),
-            ));
+        let t = match triplet::due(&shared.rings, clock::now_ns(), self.max_age_ns) {
+            Ok(t) => t,
+            Err(NoFrame::NotNew) => {
+                // A device that is down says why there is nothing new.
+                let why = shared.down.iter().flatten().next().cloned();
+                return Ok(Outcome::NoFrame(
+                    why.unwrap_or_else(|| NoFrame::NotNew.reason().into()),
+                ));
+            }
+            Err(stale) => return Ok(Outcome::NoFrame(stale.reason().into())),
         };
         let exposure_ns = triplet::exposure_ns(&t);
-        if now_ns.saturating_sub(exposure_ns) > self.max_age_ns {
-            return Ok(Outcome::NoFrame("the newest triplet is stale".into()));
-        }
-        let received_ns = t.iter().map(|s| s.dequeued_ns).max().unwrap_or(now_ns);
-        frames.send(|f| {
-            for (slot, image) in t.iter().zip(f.image.iter_mut()) {
-                image.copy_from_slice(&slot.image[..]);
-            }
-            f.header
-                .stamp(Stage::CameraCapture, TraceEvent::Acquired, exposure_ns);
-            f.header
-                .stamp(Stage::CameraCapture, TraceEvent::Received, received_ns);
-            f.header.stamp_ns = exposure_ns;
-            f.width = IMAGE_WIDTH as u32;
-            f.height = IMAGE_HEIGHT as u32;
-            f.frame_index = *frame_index;
-        })?;
+        frames.send(|f| triplet::fill(&t, *frame_index, f))?;
         shared.rings.mark_published(exposure_ns);
         *frame_index += 1;
         Ok(Outcome::Published)
@@ -252,11 +238,37 @@ pub struct Probe {
     pub driver_stamps: usize,
 }
 
-/// Opens `path` as one camera (any of [`Layout::CAMERA`]) and converts `frames` frames: what
-/// the hardware test checks on a machine with a `/dev/video*`.
-pub fn probe(path: &std::path::Path, frames: usize) -> Result<Probe, String> {
-    let mut camera = Camera::open(path, &Layout::CAMERA, "a camera", 4, Duration::from_secs(2))
-        .map_err(|e| e.to_string())?;
+/// Why [`probe`] got no frames.
+#[derive(Debug, thiserror::Error)]
+pub enum ProbeError {
+    /// The node is not a camera the rig can use (a UVC metadata node, a codec, another size).
+    #[error("{0}")]
+    Unusable(DeviceError),
+    /// A camera the rig could use failed.
+    #[error("{0}")]
+    Failed(String),
+}
+
+/// Opens `path` as one camera (any of [`Layout::CAMERA`]) and converts `frames` frames through
+/// the capture threads' own calls and poll time: what the hardware test checks on a machine
+/// with a `/dev/video*`.
+pub fn probe(path: &std::path::Path, frames: usize) -> Result<Probe, ProbeError> {
+    let failed = |e: &dyn std::fmt::Display| ProbeError::Failed(e.to_string());
+    let mut camera = Camera::open(
+        path,
+        &Layout::CAMERA,
+        "a camera",
+        Config::default().v4l2_buffers,
+        POLL,
+        Duration::from_millis(Config::default().v4l2_frame_timeout_ms),
+    )
+    .map_err(|e| {
+        if e.is_fatal() {
+            ProbeError::Unusable(e)
+        } else {
+            failed(&e)
+        }
+    })?;
     let mut image = triplet::blank();
     let mut probe = Probe {
         card: camera.card.clone(),
@@ -266,14 +278,25 @@ pub fn probe(path: &std::path::Path, frames: usize) -> Result<Probe, String> {
         driver_stamps: 0,
     };
     let (layout, stride) = (camera.layout, camera.stride);
+    let silent_after = Duration::from_millis(Config::default().v4l2_frame_timeout_ms);
+    let mut last_frame = Instant::now();
     while probe.stamps_ns.len() < frames {
-        let frame = camera
+        let Some(frame) = camera
             .next(clock::now_ns, MAX_DRIVER_LATENCY_NS)
-            .map_err(|e| e.to_string())?
-            .ok_or_else(|| format!("{}: no frame within 2 s", path.display()))?;
+            .map_err(|e| failed(&e))?
+        else {
+            if last_frame.elapsed() > silent_after {
+                return Err(failed(&format!(
+                    "{}: no frame for {silent_after:?}",
+                    path.display()
+                )));
+            }
+            continue;
+        };
+        last_frame = Instant::now();
         layout
             .luma_into(frame.bytes, stride, &mut image)
-            .map_err(|e| format!("{}: {e}", path.display()))?;
+            .map_err(|e| failed(&format!("{}: {e}", path.display())))?;
         probe.stamps_ns.push(frame.stamp_ns);
         probe.driver_stamps += usize::from(frame.stamp_source == StampSource::Driver);
     }
@@ -291,7 +314,7 @@ impl Drop for V4l2 {
 
 /// How long one dequeue waits, so a thread notices a stop request in time.
 const POLL: Duration = Duration::from_millis(100);
-/// A driver stamp older than this at dequeue is not believed (see [`stamp`]).
+/// A driver stamp older than this at dequeue is not believed (see [`stages::camera_capture::stamp`]).
 const MAX_DRIVER_LATENCY_NS: u64 = 1_000_000_000;
 
 /// One device's capture thread.
@@ -321,6 +344,7 @@ impl Worker {
         );
         let mut scratch: [_; CAMERAS] = std::array::from_fn(|_| triplet::blank());
         let mut first = true;
+        let mut warnings = runtime::logging::RateLimited::default();
         while !self.stopping() {
             let why = match Camera::open(
                 &self.path,
@@ -328,6 +352,7 @@ impl Worker {
                 self.role.name(),
                 self.cfg.v4l2_buffers,
                 POLL,
+                Duration::from_millis(self.cfg.v4l2_frame_timeout_ms),
             ) {
                 Err(e) if e.is_fatal() => {
                     tracing::error!(device = %self.path.display(), reason = %e, "camera unusable");
@@ -358,8 +383,10 @@ impl Worker {
                 self.forget(&mut shared);
             }
             first = false;
-            tracing::warn!(reason = %why, retry_in_ms = delay.as_millis() as u64,
-                "camera lost; reopening");
+            if warnings.should_log(why.kind()) {
+                tracing::warn!(reason = %why, retry_in_ms = delay.as_millis() as u64,
+                    "camera lost; reopening");
+            }
             let end = Instant::now() + delay;
             while !self.stopping() && Instant::now() < end {
                 std::thread::sleep(POLL.min(end.saturating_duration_since(Instant::now())));
@@ -415,7 +442,9 @@ impl Worker {
                 Err("the driver flagged the buffer corrupted".to_owned())
             } else {
                 match self.role {
-                    Role::Grabber => layout.split_into(frame.bytes, stride, scratch),
+                    Role::Grabber => {
+                        layout.split_into(frame.bytes, stride, scratch.each_mut().map(|b| &mut **b))
+                    }
                     Role::Camera(c) => layout.luma_into(frame.bytes, stride, &mut scratch[c]),
                 }
                 .map_err(|e| e.to_string())

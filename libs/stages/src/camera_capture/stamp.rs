@@ -2,8 +2,11 @@
 //!
 //! The robot clock is `CLOCK_MONOTONIC` (DESIGN.md section 4). A driver that flags its buffer
 //! timestamps `V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC` (uvcvideo and most capture drivers) stamps on
-//! that clock already, at the start of exposure or at the end of the frame as its
-//! `TSTAMP_SRC` flag says; the stamp is then used as it is. A driver stamp on another clock
+//! that clock already, and the stamp is used as it is: the start of exposure for a driver that
+//! flags `TSTAMP_SRC_SOE` (uvcvideo), the end of the frame for one that flags `TSTAMP_SRC_EOF`
+//! (many PCI grabbers), later than the exposure by the frame's readout. The flag is not
+//! corrected for: three cameras of one model stamp alike, and a frame grabber stamps its three
+//! channels at once. A driver stamp on another clock
 //! (`TIMESTAMP_COPY`, `UNKNOWN`), in the future, or older than `max_latency_ns` at dequeue
 //! cannot be placed on the robot clock, and the dequeue time stands in for it (later than the
 //! exposure by the transfer time): each such frame is counted.

@@ -11,7 +11,10 @@
 //! the image nearest in time to the reference one. A triplet is given out once: only a triplet
 //! newer than the last one given ([`Rings::mark_published`]) counts.
 
-use ipc_types::{CAMERAS, IMAGE_PIXELS};
+use super::NoFrame;
+use ipc_types::{
+    CAMERAS, IMAGE_HEIGHT, IMAGE_PIXELS, IMAGE_WIDTH, Stage, TraceEvent, TrinocularFrame,
+};
 
 /// One held image.
 #[derive(Debug)]
@@ -128,6 +131,35 @@ impl Rings {
     }
 }
 
+/// The triplet to publish at a tick at `now_ns`: the newest not yet published, unless it is
+/// older than `max_age_ns`.
+pub fn due(rings: &Rings, now_ns: u64, max_age_ns: u64) -> Result<Triplet<'_>, NoFrame> {
+    let t = rings.newest().ok_or(NoFrame::NotNew)?;
+    if now_ns.saturating_sub(exposure_ns(&t)) > max_age_ns {
+        return Err(NoFrame::Stale);
+    }
+    Ok(t)
+}
+
+/// Writes a triplet into a (zeroed) `camera/trinocular` sample: the images, the exposure time
+/// as `stamp_ns` and this stage's `acquired` stamp, and as its `received` stamp the time the
+/// last of the three left its driver.
+pub fn fill(t: &Triplet<'_>, frame_index: u64, f: &mut TrinocularFrame) {
+    let exposure = exposure_ns(t);
+    let received = t.iter().map(|s| s.dequeued_ns).max().unwrap_or(exposure);
+    for (slot, image) in t.iter().zip(f.image.iter_mut()) {
+        image.copy_from_slice(&slot.image[..]);
+    }
+    f.header
+        .stamp(Stage::CameraCapture, TraceEvent::Acquired, exposure);
+    f.header
+        .stamp(Stage::CameraCapture, TraceEvent::Received, received);
+    f.header.stamp_ns = exposure;
+    f.width = IMAGE_WIDTH as u32;
+    f.height = IMAGE_HEIGHT as u32;
+    f.frame_index = frame_index;
+}
+
 /// A triplet's exposure time: the mean of its three stamps.
 pub fn exposure_ns(t: &Triplet<'_>) -> u64 {
     (t.iter().map(|s| u128::from(s.stamp_ns)).sum::<u128>() / CAMERAS as u128) as u64
@@ -137,6 +169,7 @@ pub fn exposure_ns(t: &Triplet<'_>) -> u64 {
 mod tests {
     #![allow(clippy::unwrap_used, clippy::indexing_slicing)]
     use super::*;
+    use ipc_types::Topic as _;
 
     const MS: u64 = 1_000_000;
 
@@ -207,6 +240,31 @@ mod tests {
         assert_eq!(r.rings[1].held().count(), 0);
         // a camera index out of range is ignored, not a panic
         push(&mut r, 7, 1, 1);
+    }
+
+    #[test]
+    fn a_due_triplet_fills_the_frame_and_a_stale_one_is_not_due() {
+        let mut r = Rings::new(2, 0);
+        for cam in 0..3 {
+            push(&mut r, cam, 100, 10 + cam as u8);
+        }
+        assert_eq!(due(&r, 2000 * MS, 1500 * MS).unwrap_err(), NoFrame::Stale);
+        let t = due(&r, 300 * MS, 1500 * MS).unwrap();
+        let mut f = TrinocularFrame::boxed_zeroed();
+        fill(&t, 7, &mut f);
+        assert_eq!([f.image[0][0], f.image[1][0], f.image[2][0]], [10, 11, 12]);
+        assert_eq!((f.header.stamp_ns, f.frame_index), (100 * MS, 7));
+        let h = &f.header;
+        assert_eq!(
+            h.find(Stage::CameraCapture, TraceEvent::Acquired),
+            Some(100 * MS)
+        );
+        assert_eq!(
+            h.find(Stage::CameraCapture, TraceEvent::Received),
+            Some(105 * MS)
+        );
+        r.mark_published(100 * MS);
+        assert_eq!(due(&r, 300 * MS, 1500 * MS).unwrap_err(), NoFrame::NotNew);
     }
 
     #[test]

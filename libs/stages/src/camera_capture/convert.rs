@@ -127,12 +127,14 @@ impl Layout {
         Ok((0..IMAGE_HEIGHT).map(move |r| &buf[r * stride..r * stride + row]))
     }
 
-    /// A grabber's frame: channel R to camera 0, G to camera 1, B to camera 2.
+    /// A grabber's frame: channel R to camera 0, G to camera 1, B to camera 2 (what an RGB
+    /// frame grabber carrying three gray cameras delivers, DESIGN.md section 5; robot-sim's
+    /// emulated one too).
     pub fn split_into(
         self,
         buf: &[u8],
         stride: usize,
-        images: &mut [Box<[u8; IMAGE_PIXELS]>; CAMERAS],
+        images: [&mut [u8; IMAGE_PIXELS]; CAMERAS],
     ) -> Result<(), ConvertError> {
         let Some(offsets) = self.rgb_offsets() else {
             // Not reachable through negotiation, which offers grabbers only GRABBER formats.
@@ -143,6 +145,7 @@ impl Layout {
             });
         };
         let bpp = self.bytes_per_pixel();
+        let mut images = images;
         for (r, row) in self.rows(buf, stride)?.enumerate() {
             let out = r * IMAGE_WIDTH..(r + 1) * IMAGE_WIDTH;
             for (cam, image) in images.iter_mut().enumerate() {
@@ -224,6 +227,10 @@ mod tests {
         std::array::from_fn(|_| Box::new([0; IMAGE_PIXELS]))
     }
 
+    fn each(images: &mut [Box<[u8; IMAGE_PIXELS]>; CAMERAS]) -> [&mut [u8; IMAGE_PIXELS]; CAMERAS] {
+        images.each_mut().map(|b| &mut **b)
+    }
+
     #[test]
     fn a_grabber_frame_splits_into_its_three_cameras_in_every_rgb_format() {
         let cams = cameras();
@@ -239,7 +246,7 @@ mod tests {
                 }
             });
             let mut images = boxed();
-            layout.split_into(&buf, stride, &mut images).unwrap();
+            layout.split_into(&buf, stride, each(&mut images)).unwrap();
             for cam in 0..CAMERAS {
                 assert!(images[cam][..] == cams[cam][..], "{layout:?} camera {cam}");
             }
@@ -283,7 +290,7 @@ mod tests {
             .unwrap_err();
         assert!(err.to_string().contains("holds 100 bytes"), "{err}");
         let err = Layout::Rgb24
-            .split_into(&vec![0; IMAGE_PIXELS * 3], IMAGE_WIDTH, &mut boxed())
+            .split_into(&vec![0; IMAGE_PIXELS * 3], IMAGE_WIDTH, each(&mut boxed()))
             .unwrap_err();
         assert!(err.to_string().contains("stride of 640"), "{err}");
         // the last row needs no padding after it
@@ -292,6 +299,20 @@ mod tests {
         Layout::Grey
             .luma_into(&vec![1; exact], stride, &mut image)
             .unwrap();
+    }
+
+    #[test]
+    fn the_simulated_grabber_round_trips_through_the_split() {
+        let cams = cameras();
+        let mut rgb = vec![0u8; ipc_types::RGB_BYTES];
+        ipc_types::interleave_channels([&cams[0], &cams[1], &cams[2]], &mut rgb);
+        let mut images = boxed();
+        Layout::Rgb24
+            .split_into(&rgb, IMAGE_WIDTH * 3, each(&mut images))
+            .unwrap();
+        for cam in 0..CAMERAS {
+            assert!(images[cam][..] == cams[cam][..], "camera {cam}");
+        }
     }
 
     #[test]
