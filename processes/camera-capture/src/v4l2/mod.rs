@@ -382,11 +382,15 @@ impl Worker {
                 shared.down[self.index] = Some(why.to_string());
                 self.forget(&mut shared);
             }
-            first = false;
             if warnings.should_log(why.kind()) {
-                tracing::warn!(reason = %why, retry_in_ms = delay.as_millis() as u64,
-                    "camera lost; reopening");
+                let what = if first {
+                    "camera not available; retrying"
+                } else {
+                    "camera lost; reopening"
+                };
+                tracing::warn!(reason = %why, retry_in_ms = delay.as_millis() as u64, "{what}");
             }
+            first = false;
             let end = Instant::now() + delay;
             while !self.stopping() && Instant::now() < end {
                 std::thread::sleep(POLL.min(end.saturating_duration_since(Instant::now())));
