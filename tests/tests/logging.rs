@@ -1,14 +1,16 @@
 //! Log formats as a deployed process writes them: the error a process stops with comes in the
 //! format chosen by `--log-format`, and `journald` sends native journal entries (a level as
-//! `PRIORITY`, fields as fields) or, with no journal, says so and writes JSON to stderr.
+//! `PRIORITY`, fields as fields) or, with no journal, says so and writes JSON to stderr. A
+//! process whose stderr closes (its reader went away) keeps running.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod common;
 
+use std::io::{BufRead as _, BufReader};
 use std::os::unix::net::UnixDatagram;
 use std::path::Path;
-use std::process::{Command, Output};
-use std::time::Duration;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
 
 const JOURNAL_SOCKET: &str = "/run/systemd/journal/socket";
 
@@ -154,4 +156,58 @@ fn fields(mut d: &[u8]) -> Vec<(String, String)> {
         }
     }
     out
+}
+
+/// The reader of a process's stderr goes away (`navigator 2>&1 | head -1`): the process keeps
+/// running and beating, and still stops cleanly on SIGTERM.
+#[test]
+fn a_closed_stderr_does_not_stop_a_process() {
+    use ipc_types::Heartbeat;
+    let ns = runtime::Namespace::new(&common::unique_ns("closed-stderr")).unwrap();
+    let ctx = runtime::Context::new(
+        ns.clone(),
+        "e2e-observer",
+        None,
+        runtime::Shutdown::manual(),
+    )
+    .unwrap();
+    let beats = runtime::Subscriber::<Heartbeat>::new(&ctx).unwrap();
+    let state = tempfile::tempdir().unwrap();
+    let mut child = Command::new(common::bin_dir().join("navigator"))
+        .args(["--namespace", ns.as_str()])
+        .env("ROBOT_STATE_DIR", state.path())
+        .env("RUST_LOG", "debug")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut err = BufReader::new(child.stderr.take().unwrap());
+    let mut first = String::new();
+    err.read_line(&mut first).unwrap();
+    drop(err); // the reader goes away; every later log line fails with EPIPE
+    // It keeps beating (and so logging: it has no input, and says so) well after.
+    let closed = Instant::now();
+    let mut beats_after = 0;
+    while closed.elapsed() < Duration::from_secs(3) {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "navigator died with its stderr"
+        );
+        while let Some(b) = beats.receive().unwrap() {
+            if b.payload().process_name() == "navigator"
+                && closed.elapsed() > Duration::from_secs(1)
+            {
+                beats_after += 1;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(
+        beats_after > 5,
+        "{beats_after} heartbeats after the stderr closed"
+    );
+    common::signal(child.id(), nix::sys::signal::Signal::SIGTERM);
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(0), "{status:?}");
 }

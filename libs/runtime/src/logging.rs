@@ -12,7 +12,7 @@
 //! stdout stays free for a tool's output (`robotctl echo`). A fatal error ([`fatal`]) is logged
 //! in the same format: a `NAME: reason` line in text, an `ERROR` event otherwise.
 
-use std::io::IsTerminal as _;
+use std::io::{IsTerminal as _, Write as _};
 use std::sync::OnceLock;
 use tracing_subscriber::EnvFilter;
 use tracing_subscriber::layer::SubscriberExt as _;
@@ -35,11 +35,15 @@ fn filter() -> EnvFilter {
 
 /// Installs the global subscriber; a second call is ignored (tests start several contexts).
 pub fn init(format: LogFormat) {
+    // A log line that cannot be written (stderr closed: a reader that went away, `| head`) is
+    // dropped. tracing-subscriber would report it with eprintln!, which panics on that same
+    // closed stderr and, with panic = abort, kills the process.
     let fmt = || {
         tracing_subscriber::fmt()
             .with_env_filter(filter())
             .with_ansi(std::io::stderr().is_terminal())
             .with_writer(std::io::stderr)
+            .log_internal_errors(false)
     };
     let (installed, fallback) = match format {
         LogFormat::Text => (fmt().try_init().is_ok(), None),
@@ -78,7 +82,8 @@ pub fn fatal(name: &str, message: &str) {
     if structured {
         tracing::error!(process = name, "{message}");
     } else {
-        eprintln!("{name}: {message}");
+        // Not eprintln!: it panics when stderr is closed.
+        let _ = writeln!(std::io::stderr(), "{name}: {message}");
     }
 }
 

@@ -12,11 +12,14 @@ fn main() -> ExitCode {
         run(&args, shutdown)
     });
     match &outcome {
-        Ok(Outcome::Collision { t_s, pose }) => eprintln!(
-            "robot-sim: collision at t = {t_s:.2} s, pose x = {:.3} m, y = {:.3} m, theta = {:.1} deg",
-            pose.x,
-            pose.y,
-            pose.theta.to_degrees()
+        Ok(Outcome::Collision { t_s, pose }) => runtime::logging::fatal(
+            "robot-sim",
+            &format!(
+                "collision at t = {t_s:.2} s, pose x = {:.3} m, y = {:.3} m, theta = {:.1} deg",
+                pose.x,
+                pose.y,
+                pose.theta.to_degrees()
+            ),
         ),
         Err(e) => runtime::logging::fatal("robot-sim", &format!("{e:#}")),
         Ok(_) => {}
