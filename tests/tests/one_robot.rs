@@ -197,8 +197,9 @@ fn replay_motor_command(records: &[Record]) -> Vec<Out> {
             (Kind::Event, events::SERIAL) => {
                 decoder.push(&r.bytes);
                 while let Some(packet) = decoder.next_packet() {
-                    if let Ok(ServerPacket::Sip(sip)) = packet {
-                        let s = base.on_sip(r.t_ns, &sip);
+                    if let Ok(ServerPacket::Sip(sip)) = packet
+                        && let Ok(s) = base.on_sip(r.t_ns, &sip)
+                    {
                         out.push(produced(Stage::MotorCommand, |o| s.fill(o)));
                     }
                 }

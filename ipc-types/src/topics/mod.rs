@@ -202,6 +202,14 @@ mod tests {
         o.battery_v = 12.5;
         o.v_mps = f64::NAN;
         assert_eq!(reason(&*o), "not finite");
+        // what a confused base's packet claims: 32.767 m/s, 198.6 rad/s
+        o.v_mps = 32.767;
+        assert_eq!(reason(&*o), "faster than any base of this class");
+        o.v_mps = -1.2;
+        o.w_radps = 198.6;
+        assert_eq!(reason(&*o), "turning faster than any base of this class");
+        o.w_radps = 5.0;
+        assert_eq!(reason(&*o), "ok");
 
         let mut c = zeroed::<MotorCommand>();
         assert_eq!(reason(&*c), "ok");

@@ -1,4 +1,4 @@
-use super::{Header, Pose, Qos};
+use super::{Header, MAX_V_MPS, MAX_W_RADPS, Pose, Qos};
 use crate::validate::{Invalid, check_finite};
 use iceoryx2::prelude::ZeroCopySend;
 use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
@@ -59,6 +59,17 @@ impl Odometry {
             "velocity",
             &[self.v_mps, self.w_radps, self.battery_v.into()],
         )?;
+        // Twice what any command may ask of this class of base: beyond it is no base's motion
+        // (motor-command drops such status packets before they get here).
+        if self.v_mps.abs() > 2.0 * MAX_V_MPS {
+            return Err(Invalid::new("v_mps", "faster than any base of this class"));
+        }
+        if self.w_radps.abs() > 2.0 * MAX_W_RADPS {
+            return Err(Invalid::new(
+                "w_radps",
+                "turning faster than any base of this class",
+            ));
+        }
         if self.battery_v < 0.0 {
             return Err(Invalid::new("battery_v", "negative battery voltage"));
         }

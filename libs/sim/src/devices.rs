@@ -316,6 +316,10 @@ pub struct BaseDevice {
     origin: Option<Pose2>,
     out: Vec<u8>,
     pub bad_packets: u64,
+    /// The fraction of SIPs sent with nonsense content, and the draws that pick and fill them.
+    nonsense: Option<(f64, rand_chacha::ChaCha8Rng)>,
+    /// SIPs sent with nonsense content so far.
+    pub nonsense_sips: u64,
 }
 
 impl BaseDevice {
@@ -340,6 +344,8 @@ impl BaseDevice {
             origin: Some(Pose2::IDENTITY),
             out: Vec::new(),
             bad_packets: 0,
+            nonsense: None,
+            nonsense_sips: 0,
         }
     }
 
@@ -347,6 +353,14 @@ impl BaseDevice {
     /// rebooted would, or keeps them running (the default).
     pub fn resetting_odometry(mut self, on: bool) -> BaseDevice {
         self.resets_on_open = on;
+        self
+    }
+
+    /// A base whose firmware is confused: a fraction `rate` of its SIPs carry random counters
+    /// and wheel speeds in a well-formed packet (a valid checksum), drawn from `seed`.
+    pub fn sending_nonsense(mut self, rate: f64, seed: u64) -> BaseDevice {
+        use rand::SeedableRng as _;
+        self.nonsense = (rate > 0.0).then(|| (rate, rand_chacha::ChaCha8Rng::seed_from_u64(seed)));
         self
     }
 
@@ -497,7 +511,7 @@ impl BaseDevice {
         let units_per_rad = f64::from(p2os::THETA_UNITS_PER_REV) / std::f64::consts::TAU;
         let origin = *self.origin.get_or_insert(odom.pose);
         let counted = origin.relative(&odom.pose);
-        let sip = StandardSip {
+        let mut sip = StandardSip {
             moving: odom.left_wheel != 0.0 || odom.right_wheel != 0.0,
             x_mm: p2os::wrap_position_mm((counted.x * 1000.0).round() as i64),
             y_mm: p2os::wrap_position_mm((counted.y * 1000.0).round() as i64),
@@ -514,6 +528,17 @@ impl BaseDevice {
             },
             ..StandardSip::default()
         };
+        if let Some((rate, rng)) = &mut self.nonsense {
+            use rand::Rng as _;
+            if rng.random_bool(*rate) {
+                sip.x_mm = p2os::wrap_position_mm(rng.random::<i64>());
+                sip.y_mm = p2os::wrap_position_mm(rng.random::<i64>());
+                sip.theta = p2os::wrap_theta(rng.random::<i64>());
+                sip.left_vel_mm_s = rng.random();
+                sip.right_vel_mm_s = rng.random();
+                self.nonsense_sips += 1;
+            }
+        }
         if let Ok(bytes) = sip.encode() {
             self.out.extend_from_slice(&bytes);
         }

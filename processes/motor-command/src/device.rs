@@ -18,9 +18,9 @@ pub enum LinkError {
     Port(#[from] PortError),
     #[error("no SYNC handshake with the base on {port} after {attempts} attempts")]
     NoSync { port: String, attempts: u32 },
-    #[error("no status packet from {port} for {ms} ms")]
+    #[error("no usable status packet from {port} for {ms} ms")]
     Timeout { port: String, ms: u64 },
-    #[error("{count} bad packets in a row from {port}: garbage stream")]
+    #[error("{count} bad or implausible packets in a row from {port}: garbage stream")]
     Garbage { port: String, count: u32 },
     #[error("encoding a command: {0}")]
     Encode(#[from] P2osError),

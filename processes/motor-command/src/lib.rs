@@ -321,7 +321,35 @@ impl Driver<'_> {
                 while let Some(packet) = decoder.next_packet() {
                     match packet {
                         Ok(ServerPacket::Sip(sip)) => {
-                            let odometry = self.base.on_sip(rx_ns, &sip);
+                            let odometry = match self.base.on_sip(rx_ns, &sip) {
+                                Ok(o) => o,
+                                Err(why) => {
+                                    // A valid checksum around what no base can do: never
+                                    // published; in a row, the link is reopened.
+                                    self.health.count("implausible_sips", 1);
+                                    let total = self.health.counter("implausible_sips");
+                                    if total.is_power_of_two() {
+                                        tracing::warn!(reason = %why, total,
+                                            left_mm_s = sip.left_vel_mm_s,
+                                            right_mm_s = sip.right_vel_mm_s,
+                                            x_mm = sip.x_mm, y_mm = sip.y_mm,
+                                            theta = sip.theta,
+                                            "implausible status packet dropped");
+                                    }
+                                    self.health.set_state(
+                                        ProcessState::Degraded,
+                                        &format!("implausible status packet: {why}"),
+                                    );
+                                    bad_in_row += 1;
+                                    if bad_in_row >= cfg.max_bad_packets_in_row {
+                                        return LinkError::Garbage {
+                                            port: port.name().to_owned(),
+                                            count: bad_in_row,
+                                        };
+                                    }
+                                    continue;
+                                }
+                            };
                             if let Err(e) = self.odometry.send(|s| odometry.fill(s)) {
                                 return e.into();
                             }
@@ -330,8 +358,10 @@ impl Driver<'_> {
                             }
                             *sips += 1;
                             if *sips == 1 {
-                                self.health.set_state(ProcessState::Running, "");
                                 tracing::info!("status packets flowing");
+                            }
+                            if *sips == 1 || bad_in_row > 0 {
+                                self.health.set_state(ProcessState::Running, "");
                             }
                             self.health.count("sips", 1);
                             bad_in_row = 0;

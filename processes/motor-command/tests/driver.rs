@@ -21,7 +21,9 @@
 //! - after motor-command is killed and restarted on a base that restarts its counters on
 //!   OPEN, the `odom` frame continues where the killed one left it;
 //! - with 1 % of the base's bytes corrupted, bad packets are counted and dropped, most SIPs
-//!   still arrive and no published pose or twist is wrong.
+//!   still arrive and no published pose or twist is wrong;
+//! - a base that sends well-formed status packets with nonsense content (valid checksums)
+//!   gets them dropped and counted: no published sample is beyond what the base can do.
 //!
 //! Timing bounds are the issue's own (valid_until + one cycle, recovery within 2 s) plus the
 //! base's physics; they are checked only when the samples show no stall of the simulator (a
@@ -554,6 +556,50 @@ fn one_percent_corruption_never_publishes_a_wrong_pose() {
         );
         assert!(
             w[1].v_mps.abs() <= 0.25 && w[1].w_radps.abs() < 0.1,
+            "implausible twist {:?}",
+            w[1]
+        );
+    }
+}
+
+#[test]
+fn well_formed_nonsense_from_the_base_is_never_published() {
+    let ns = unique_namespace("nonsense");
+    let ctx = probe(&ns);
+    let odometry = Subscriber::<Odometry>::new(&ctx).unwrap();
+    let health = Subscriber::<Heartbeat>::new(&ctx).unwrap();
+    // One SIP in five: never five in a row long enough to reopen the link (10 in a row).
+    let rig = SimRig::start(&ns, &["--nonsense-sip-rate", "0.2"]);
+    let _base = driver(&ns, &rig);
+    let mut nav = Navigator::new(&ns);
+    wait_moving(&odometry);
+    let mut odo = Vec::new();
+    nav.drive(0.2, 0.1, Duration::from_secs(4), || {
+        drain(&odometry, &mut odo)
+    });
+    let hb = heartbeat_of(&health, motor_command::PROCESS);
+    let dropped = counter(&hb, "implausible_sips");
+    let span_ns = odo.last().unwrap().header.stamp_ns - odo.first().unwrap().header.stamp_ns;
+    eprintln!(
+        "nonsense at 20 %: {} SIPs published over {:.1} s, {dropped} implausible dropped",
+        odo.len(),
+        span_ns as f64 * 1e-9
+    );
+    assert_eq!(odometry.invalid(), 0);
+    assert!(dropped > 0, "no implausible SIP was seen");
+    assert!(odo.len() > 10);
+    for w in odo.windows(2) {
+        let step = ((w[1].pose_odom.x_m - w[0].pose_odom.x_m).powi(2)
+            + (w[1].pose_odom.y_m - w[0].pose_odom.y_m).powi(2))
+        .sqrt();
+        let dt = (w[1].header.stamp_ns - w[0].header.stamp_ns) as f64 * 1e-9;
+        // 0.2 m/s commanded: a dropped SIP or two between them, never a jump.
+        assert!(
+            step <= 0.25 * dt.max(SIP_PERIOD_NS as f64 * 1e-9) + 0.01,
+            "odometry jumped {step} m in {dt} s"
+        );
+        assert!(
+            w[1].v_mps.abs() <= 0.25 && w[1].w_radps.abs() <= 0.2,
             "implausible twist {:?}",
             w[1]
         );

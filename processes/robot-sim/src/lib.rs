@@ -17,7 +17,8 @@
 //!   the vision stages.
 //!
 //! A collision ends the run with a non-zero exit and the pose. `--corrupt-rate`, `--drop-rate`
-//! and `--unplug` inject line faults so driver tests can prove recovery. There is no deadline to
+//! and `--unplug` inject line faults, and `--nonsense-sip-rate` well-formed status packets
+//! with nonsense content, so driver tests can prove recovery. There is no deadline to
 //! miss: a late wake-up catches up on the physics and never skips a scan's ray casting.
 #![forbid(unsafe_code)]
 
@@ -76,6 +77,10 @@ pub struct Args {
     /// Unplug a device for a while: `DEVICE@AT+FOR` in seconds, e.g. `lidar@5+1.5`. Repeatable.
     #[arg(long, value_name = "DEVICE@AT+FOR")]
     pub unplug: Vec<Unplug>,
+    /// Fraction of the base's status packets sent with random counters and wheel speeds, in a
+    /// well-formed packet with a valid checksum (a confused base firmware).
+    #[arg(long, value_parser = parse_rate, default_value_t = 0.0, value_name = "RATE")]
+    pub nonsense_sip_rate: f64,
     /// Make the base restart its odometry counters at (0, 0, 0) on every OPEN, as a rebooted
     /// base (or firmware that resets them on connection) would; without it they run on.
     #[arg(long)]
@@ -157,7 +162,9 @@ pub fn run(args: &Args, shutdown: Shutdown) -> Result<Outcome> {
     let mut health = Health::new(&ctx)?;
 
     let mut laser = LaserDevice::new(&cfg.lidar, LaserDevice::clock_offset_ms(args.seed));
-    let mut base = BaseDevice::new(&cfg.base).resetting_odometry(args.base_resets_odometry);
+    let mut base = BaseDevice::new(&cfg.base)
+        .resetting_odometry(args.base_resets_odometry)
+        .sending_nonsense(args.nonsense_sip_rate, args.seed ^ 0x5150);
     let mut lines = [Device::Lidar, Device::Base].map(|device| Line {
         device,
         link: args.run_dir.join(device.name()),
@@ -300,6 +307,7 @@ pub fn run(args: &Args, shutdown: Shutdown) -> Result<Outcome> {
         health.set_counter("bytes_dropped", lines.iter().map(|l| l.noise.dropped).sum());
         health.set_counter("bytes_lost", lines.iter().map(|l| l.lost).sum());
         health.set_counter("bad_commands", laser.unknown_commands + base.bad_packets);
+        health.set_counter("nonsense_sips", base.nonsense_sips);
         health.tick()?;
 
         // Sleep until the next physics step or a host byte, whichever comes first.

@@ -23,7 +23,8 @@ pub struct Config {
     pub pulse_ms: u64,
     /// No status packet (SIP) for this long: the link is taken as lost (default 500 ms).
     pub sip_timeout_ms: u64,
-    /// This many bad packets in a row (a garbage stream) also reopen the link (default 10).
+    /// This many bad or implausible packets in a row (a garbage stream, a confused base) also
+    /// reopen the link (default 10).
     pub max_bad_packets_in_row: u32,
     /// How long each SYNC step waits for its echo (default 200 ms).
     pub sync_timeout_ms: u64,
@@ -40,6 +41,16 @@ pub struct Config {
     /// No command is obeyed longer than this after it arrived, whatever its `valid_until_ns`
     /// says (default 1000 ms; the navigator's commands are valid for a few 100 ms cycles).
     pub max_command_validity_ms: u64,
+    /// What the base can physically do; a status packet beyond it (valid checksum, nonsense
+    /// content) is dropped, not published: wheel speeds beyond `max_wheel_mps` (default 2.0,
+    /// above a Pioneer 3-DX's 1.2 m/s top speed), or a pose step since the last packet
+    /// longer than `max_wheel_mps`, or a heading step faster than `max_turn_radps` (default
+    /// 2 pi rad/s, above the Pioneer's 300 deg/s), over the time between the two packets, at
+    /// least the base's packet period `sip_period_ms` (default 100 ms: packets read together
+    /// were sent that far apart).
+    pub max_wheel_mps: f64,
+    pub max_turn_radps: f64,
+    pub sip_period_ms: u64,
 }
 
 impl Default for Config {
@@ -58,6 +69,9 @@ impl Default for Config {
             max_v_mps: 1.0,
             max_w_radps: 1.75,
             max_command_validity_ms: 1000,
+            max_wheel_mps: 2.0,
+            max_turn_radps: 2.0 * std::f64::consts::PI,
+            sip_period_ms: 100,
         }
     }
 }
@@ -131,6 +145,26 @@ impl Config {
             (self.cycle_ms..=10_000).contains(&self.max_command_validity_ms),
             "max_command_validity_ms",
             "must be cycle_ms to 10000",
+        )?;
+        // Odometry's own validation refuses twice the command limits (ipc-types).
+        require(
+            self.max_wheel_mps.is_finite()
+                && self.max_wheel_mps >= self.max_v_mps
+                && self.max_wheel_mps <= 2.0 * MAX_V_MPS,
+            "max_wheel_mps",
+            "must be max_v_mps to 4",
+        )?;
+        require(
+            self.max_turn_radps.is_finite()
+                && self.max_turn_radps >= self.max_w_radps
+                && self.max_turn_radps <= 2.0 * MAX_W_RADPS,
+            "max_turn_radps",
+            "must be max_w_radps to 4 pi",
+        )?;
+        require(
+            (10..=1000).contains(&self.sip_period_ms),
+            "sip_period_ms",
+            "must be 10 to 1000",
         )?;
         Ok(self)
     }

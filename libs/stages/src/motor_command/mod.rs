@@ -13,7 +13,10 @@
 //!   ([`odometry::OdometryTracker`]: pose unwrapped from the wrapping counters, `v` and `w` from
 //!   the wheel speeds and `wheelbase_m`, flags, battery), stamped with the host time of the read
 //!   that completed it. The `odom` frame continues across connections and restarts
-//!   ([`odometry::Continuity`], which the process saves).
+//!   ([`odometry::Continuity`], which the process saves). A SIP that claims what the base
+//!   cannot do ([`Implausible`]: wheel speeds, a pose or heading step beyond its limits) is
+//!   not: it leaves the odometry as it was, and the next plausible one continues from the last
+//!   plausible one.
 
 pub mod config;
 pub mod deadman;
@@ -100,6 +103,27 @@ impl Sip {
     }
 }
 
+/// A status packet beyond what the base can do (see [`Config`]'s `max_wheel_mps`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Implausible {
+    /// What is beyond the limit: `left wheel speed`, `right wheel speed`, `pose step`, `heading
+    /// step`.
+    pub what: &'static str,
+    /// Its value (m/s, m, rad) and the limit.
+    pub value: f64,
+    pub limit: f64,
+}
+
+impl std::fmt::Display for Implausible {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} {:.3} beyond the base's {:.3}",
+            self.what, self.value, self.limit
+        )
+    }
+}
+
 /// The step of motor-command: commands to velocities under the deadman, status packets to
 /// odometry.
 #[derive(Debug, Clone)]
@@ -117,6 +141,11 @@ pub struct BaseControl {
     cycle_ns: u64,
     /// When [`Self::drive`] last said to write, on this connection.
     last_send_ns: Option<u64>,
+    max_wheel_mps: f64,
+    max_turn_radps: f64,
+    sip_period_ns: u64,
+    /// When the last plausible SIP of this connection was read.
+    last_sip_ns: Option<u64>,
 }
 
 impl BaseControl {
@@ -135,6 +164,10 @@ impl BaseControl {
             fresh: None,
             cycle_ns: cfg.cycle_ms * 1_000_000,
             last_send_ns: None,
+            max_wheel_mps: cfg.max_wheel_mps,
+            max_turn_radps: cfg.max_turn_radps,
+            sip_period_ns: cfg.sip_period_ms * 1_000_000,
+            last_sip_ns: None,
         }
     }
 
@@ -146,6 +179,7 @@ impl BaseControl {
         self.obeyed = None;
         self.fresh = None;
         self.last_send_ns = None;
+        self.last_sip_ns = None;
     }
 
     /// A `motor/command` (validated by the subscriber) received at `received_ns`: the newest
@@ -195,11 +229,43 @@ impl BaseControl {
         self.deadman.expires_in_ns(now_ns)
     }
 
-    /// One standard SIP, completed by the read at `rx_ns`: the `odometry` sample.
-    pub fn on_sip(&mut self, rx_ns: u64, sip: &StandardSip) -> Sip {
+    /// One standard SIP, completed by the read at `rx_ns`: the `odometry` sample, unless it
+    /// is implausible (then nothing changes).
+    pub fn on_sip(&mut self, rx_ns: u64, sip: &StandardSip) -> Result<Sip, Implausible> {
+        self.check(rx_ns, sip)?;
         let state = self.tracker.update(sip);
         self.last = self.tracker.continuity();
-        Sip { rx_ns, state }
+        self.last_sip_ns = Some(rx_ns);
+        Ok(Sip { rx_ns, state })
+    }
+
+    fn check(&self, rx_ns: u64, sip: &StandardSip) -> Result<(), Implausible> {
+        let beyond = |what, value: f64, limit: f64| {
+            if value > limit {
+                Err(Implausible { what, value, limit })
+            } else {
+                Ok(())
+            }
+        };
+        let mps = |v: i16| f64::from(v).abs() / 1000.0;
+        beyond(
+            "left wheel speed",
+            mps(sip.left_vel_mm_s),
+            self.max_wheel_mps,
+        )?;
+        beyond(
+            "right wheel speed",
+            mps(sip.right_vel_mm_s),
+            self.max_wheel_mps,
+        )?;
+        if let (Some((distance, turn)), Some(last_ns)) = (self.tracker.step(sip), self.last_sip_ns)
+        {
+            let dt = rx_ns.saturating_sub(last_ns).max(self.sip_period_ns) as f64 * 1e-9;
+            // The counters' resolution: 1 mm each, 1/4096 turn.
+            beyond("pose step", distance, self.max_wheel_mps * dt + 0.002)?;
+            beyond("heading step", turn, self.max_turn_radps * dt + 0.002)?;
+        }
+        Ok(())
     }
 
     /// The `odom` frame at the last SIP, to save.
@@ -254,6 +320,49 @@ mod tests {
         b.on_command(3000, &command(0.3, 9000));
         b.connected();
         assert_eq!(b.drive(3001).v_mps, 0.0);
+    }
+
+    fn sip(x_mm: i64, theta: i64, wheel_mm_s: i16) -> StandardSip {
+        StandardSip {
+            x_mm: protocols::p2os::wrap_position_mm(x_mm),
+            theta: protocols::p2os::wrap_theta(theta),
+            left_vel_mm_s: wheel_mm_s,
+            right_vel_mm_s: wheel_mm_s,
+            ..StandardSip::default()
+        }
+    }
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn status_packets_beyond_the_base_are_dropped_and_leave_the_odometry_as_it_was() {
+        let mut b = BaseControl::new(&Config::default(), None);
+        b.connected();
+        b.on_sip(0, &sip(0, 0, 200)).unwrap();
+        b.on_sip(100 * MS, &sip(20, 0, 200)).unwrap();
+        let what = |r: Result<Sip, Implausible>| r.unwrap_err().what;
+        // wheel speeds, as a confused base reports them
+        assert_eq!(
+            what(b.on_sip(200 * MS, &sip(40, 0, 32_767))),
+            "left wheel speed"
+        );
+        // a pose step: 2 m in 100 ms
+        assert_eq!(what(b.on_sip(200 * MS, &sip(2020, 0, 200))), "pose step");
+        // a heading step: a quarter turn in 100 ms
+        assert_eq!(
+            what(b.on_sip(200 * MS, &sip(40, 1024, 200))),
+            "heading step"
+        );
+        // the next good packet continues from the last good one
+        let ok = b.on_sip(200 * MS, &sip(40, 0, 200)).unwrap();
+        assert!((ok.state.pose_odom.x_m - 0.040).abs() < 1e-9);
+        // two packets read together were sent a SIP period apart: 20 mm in no host time is fine
+        b.on_sip(200 * MS, &sip(60, 0, 200)).unwrap();
+        // after a gap of 2 s, 1 m is possible
+        b.on_sip(2200 * MS, &sip(1060, 0, 200)).unwrap();
+        // a new connection's first packet is not compared with the last connection's
+        b.connected();
+        b.on_sip(2300 * MS, &sip(9000, 0, 0)).unwrap();
     }
 
     #[test]

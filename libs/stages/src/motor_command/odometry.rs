@@ -145,6 +145,16 @@ impl OdometryTracker {
         self.counters.theta += i64::from(theta_delta(th, nth));
     }
 
+    /// How far the base's counters moved from the last SIP of this connection to `sip`: the
+    /// distance (m) and the heading change (rad), or `None` for its first SIP.
+    pub fn step(&self, sip: &StandardSip) -> Option<(f64, f64)> {
+        let (x, y, th) = self.last_raw?;
+        let dx = f64::from(position_delta_mm(x, sip.x_mm)) / 1000.0;
+        let dy = f64::from(position_delta_mm(y, sip.y_mm)) / 1000.0;
+        let dth = f64::from(theta_delta(th, sip.theta)) * TAU / f64::from(THETA_UNITS_PER_REV);
+        Some((dx.hypot(dy), dth.abs()))
+    }
+
     /// The state of the last SIP ([`Self::update`]), for the next connection.
     pub fn continuity(&self) -> Option<Continuity> {
         let (x, y, th) = self.last_raw?;

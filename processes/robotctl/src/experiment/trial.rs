@@ -638,7 +638,11 @@ impl<'a> Run<'a> {
             let Ok(ServerPacket::Sip(sip)) = packet else {
                 continue;
             };
-            let state = self.stages.base.on_sip(t_ns, &sip);
+            // The simulated base sends what it can do; an implausible packet is dropped, as
+            // motor-command drops it.
+            let Ok(state) = self.stages.base.on_sip(t_ns, &sip) else {
+                continue;
+            };
             let odometry = self.ports.odometry.publish(t_ns, |o| state.fill(o));
             self.stages.correction.on_odometry(odometry);
             self.stages.pilot.on_odometry(odometry);
