@@ -45,6 +45,7 @@ pub fn run(cfg: Config, rig: Rig, namespace: Namespace, shutdown: Shutdown) -> a
     tracing::info!(namespace = %ctx.namespace(), deadline_ms = cfg.frame_deadline_ms, "door-vision running");
 
     let mut deadline = Deadline::new(cfg.frame_deadline(), clock::now_ns());
+    let mut last_found: Option<bool> = None;
     while !ctx.shutdown().requested() {
         let timeout = deadline.remaining(clock::now_ns()).min(Health::PERIOD);
         wait_once(&waitset, timeout, |_| {})?;
@@ -59,7 +60,15 @@ pub fn run(cfg: Config, rig: Rig, namespace: Namespace, shutdown: Shutdown) -> a
                     health.count("frames", 1);
                     health.count("doors", u64::from(d.detection.door.is_some()));
                     health.count("rejected", d.detection.pattern.rejected as u64);
-                    tracing::info!(frame = frame.frame_index, "{}", d.describe());
+                    // One line when what the frames show changes (a door found, or lost),
+                    // not one per frame.
+                    let found = d.detection.door.is_some();
+                    if last_found != Some(found) {
+                        tracing::info!(frame = frame.frame_index, "{}", d.describe());
+                    } else {
+                        tracing::debug!(frame = frame.frame_index, "{}", d.describe());
+                    }
+                    last_found = Some(found);
                     for r in &d.detection.rejected {
                         tracing::debug!(frame = frame.frame_index, "rejected {r}");
                     }
@@ -67,7 +76,10 @@ pub fn run(cfg: Config, rig: Rig, namespace: Namespace, shutdown: Shutdown) -> a
                 }
                 Err(e) => {
                     health.count("unusable_frames", 1);
-                    tracing::warn!(reason = %e, "frame not usable");
+                    if health.counter("unusable_frames").is_power_of_two() {
+                        tracing::warn!(reason = %e, total = health.counter("unusable_frames"),
+                            "frame not usable");
+                    }
                 }
             }
         }

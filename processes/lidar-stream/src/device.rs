@@ -190,7 +190,11 @@ impl Transactor<'_> {
                         ),
                         Err(e) if self.count_bad => {
                             self.health.count("bad_frames", 1);
-                            tracing::warn!(command = command.name(), error = %e, "bad frame dropped during start-up");
+                            let total = self.health.counter("bad_frames");
+                            if total.is_power_of_two() {
+                                tracing::warn!(command = command.name(), error = %e, total,
+                                    "bad frame dropped during start-up");
+                            }
                         }
                         Err(e) => tracing::debug!(error = %e, "old stream's frame dropped"),
                     }
