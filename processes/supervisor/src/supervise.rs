@@ -403,6 +403,9 @@ impl Supervisor {
                 if ready {
                     inst.ready_at = Some(now);
                     slot.state = SupervisedState::Running;
+                    // Why the last instance ended no longer holds (the log keeps it; the
+                    // restart count shows there was one).
+                    slot.reason.clear();
                     tracing::info!(process = %slot.spec.name, pid = inst.pid,
                         after_ms = ms(now.duration_since(inst.started)), "ready");
                 } else if slot.spec.ready != Ready::Started

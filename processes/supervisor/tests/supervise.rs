@@ -315,7 +315,8 @@ fn control_status_and_restart_exactly_one() {
     assert_eq!(a2.pid, a.pid, "a kept running");
     assert_eq!(a2.restarts, 0);
     assert_eq!(b2.restarts, 1);
-    assert_eq!(b2.reason_text(), "restarted on request");
+    // running again: the restart's reason is over
+    assert_eq!(b2.reason_text(), "");
     let refused = sup.request(SupervisorRequest::restart("nope"));
     assert!(!refused.is_ok());
     assert!(
