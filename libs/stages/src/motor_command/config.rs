@@ -43,7 +43,8 @@ pub struct Config {
     pub max_command_validity_ms: u64,
     /// What the base can physically do; a status packet beyond it (valid checksum, nonsense
     /// content) is dropped, not published: wheel speeds beyond `max_wheel_mps` (default 2.0,
-    /// above a Pioneer 3-DX's 1.2 m/s top speed), or a pose step since the last packet
+    /// above a Pioneer 3-DX's 1.2 m/s top speed), a turn rate from the wheel speeds beyond
+    /// `max_turn_radps`, or a pose step since the last packet
     /// longer than `max_wheel_mps`, or a heading step faster than `max_turn_radps` (default
     /// 2 pi rad/s, above the Pioneer's 300 deg/s), over the time between the two packets, at
     /// least the base's packet period `sip_period_ms` (default 100 ms: packets read together

@@ -106,8 +106,8 @@ impl Sip {
 /// A status packet beyond what the base can do (see [`Config`]'s `max_wheel_mps`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Implausible {
-    /// What is beyond the limit: `left wheel speed`, `right wheel speed`, `pose step`, `heading
-    /// step`.
+    /// What is beyond the limit: `left wheel speed`, `right wheel speed`, `turn rate` (from
+    /// the wheel speeds), `pose step`, `heading step`.
     pub what: &'static str,
     /// Its value (m/s, m, rad) and the limit.
     pub value: f64,
@@ -258,6 +258,11 @@ impl BaseControl {
             mps(sip.right_vel_mm_s),
             self.max_wheel_mps,
         )?;
+        let turn_radps = f64::from(i32::from(sip.right_vel_mm_s) - i32::from(sip.left_vel_mm_s))
+            .abs()
+            / 1000.0
+            / self.wheelbase_m;
+        beyond("turn rate", turn_radps, self.max_turn_radps)?;
         if let (Some((distance, turn)), Some(last_ns)) = (self.tracker.step(sip), self.last_sip_ns)
         {
             let dt = rx_ns.saturating_sub(last_ns).max(self.sip_period_ns) as f64 * 1e-9;
@@ -348,6 +353,13 @@ mod tests {
         );
         // a pose step: 2 m in 100 ms
         assert_eq!(what(b.on_sip(200 * MS, &sip(2020, 0, 200))), "pose step");
+        // wheels each within their limit, turning the base faster than it can
+        let spin = StandardSip {
+            left_vel_mm_s: -1500,
+            right_vel_mm_s: 1500,
+            ..sip(40, 0, 0)
+        };
+        assert_eq!(what(b.on_sip(200 * MS, &spin)), "turn rate");
         // a heading step: a quarter turn in 100 ms
         assert_eq!(
             what(b.on_sip(200 * MS, &sip(40, 1024, 200))),
