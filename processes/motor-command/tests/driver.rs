@@ -542,8 +542,14 @@ fn one_percent_corruption_never_publishes_a_wrong_pose() {
         "{} of {expected} SIPs",
         odo.len()
     );
+    // At 0.2 m/s, consecutive SIPs (even a few apart) are centimetres apart.
+    assert_motion_within(&odo, 0.25, 0.1);
+}
+
+/// Consecutive samples no further apart than `max_v` allows over the time between them, and no
+/// twist beyond `max_v` and `max_w`: odometry without a jump.
+fn assert_motion_within(odo: &[Odometry], max_v: f64, max_w: f64) {
     for w in odo.windows(2) {
-        // At 0.2 m/s, consecutive SIPs (even a few apart) are centimetres apart.
         let step = ((w[1].pose_odom.x_m - w[0].pose_odom.x_m).powi(2)
             + (w[1].pose_odom.y_m - w[0].pose_odom.y_m).powi(2))
         .sqrt();
@@ -551,11 +557,11 @@ fn one_percent_corruption_never_publishes_a_wrong_pose() {
         // sent them at least a SIP period apart.
         let dt = (w[1].header.stamp_ns - w[0].header.stamp_ns) as f64 * 1e-9;
         assert!(
-            step <= 0.25 * dt.max(SIP_PERIOD_NS as f64 * 1e-9) + 0.01,
+            step <= max_v * dt.max(SIP_PERIOD_NS as f64 * 1e-9) + 0.01,
             "odometry jumped {step} m in {dt} s"
         );
         assert!(
-            w[1].v_mps.abs() <= 0.25 && w[1].w_radps.abs() < 0.1,
+            w[1].v_mps.abs() <= max_v && w[1].w_radps.abs() <= max_w,
             "implausible twist {:?}",
             w[1]
         );
@@ -568,7 +574,7 @@ fn well_formed_nonsense_from_the_base_is_never_published() {
     let ctx = probe(&ns);
     let odometry = Subscriber::<Odometry>::new(&ctx).unwrap();
     let health = Subscriber::<Heartbeat>::new(&ctx).unwrap();
-    // One SIP in five: never five in a row long enough to reopen the link (10 in a row).
+    // One SIP in five: ten in a row, which would reopen the link, are all but impossible.
     let rig = SimRig::start(&ns, &["--nonsense-sip-rate", "0.2"]);
     let _base = driver(&ns, &rig);
     let mut nav = Navigator::new(&ns);
@@ -588,20 +594,6 @@ fn well_formed_nonsense_from_the_base_is_never_published() {
     assert_eq!(odometry.invalid(), 0);
     assert!(dropped > 0, "no implausible SIP was seen");
     assert!(odo.len() > 10);
-    for w in odo.windows(2) {
-        let step = ((w[1].pose_odom.x_m - w[0].pose_odom.x_m).powi(2)
-            + (w[1].pose_odom.y_m - w[0].pose_odom.y_m).powi(2))
-        .sqrt();
-        let dt = (w[1].header.stamp_ns - w[0].header.stamp_ns) as f64 * 1e-9;
-        // 0.2 m/s commanded: a dropped SIP or two between them, never a jump.
-        assert!(
-            step <= 0.25 * dt.max(SIP_PERIOD_NS as f64 * 1e-9) + 0.01,
-            "odometry jumped {step} m in {dt} s"
-        );
-        assert!(
-            w[1].v_mps.abs() <= 0.25 && w[1].w_radps.abs() <= 0.2,
-            "implausible twist {:?}",
-            w[1]
-        );
-    }
+    // 0.2 m/s and 0.1 rad/s commanded: a dropped SIP or two between samples, never a jump.
+    assert_motion_within(&odo, 0.25, 0.2);
 }
