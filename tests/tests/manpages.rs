@@ -21,14 +21,11 @@ const BINARIES: [&str; 10] = [
 ];
 
 fn print(bin: &str, args: &[&str]) -> (Option<i32>, String, String) {
-    let o = Command::new(common::bin_dir().join(bin))
-        .args(args)
-        .output()
-        .unwrap();
+    let o = testkit::run(common::bin_dir().join(bin).to_str().unwrap(), args);
     (
         o.status.code(),
         String::from_utf8_lossy(&o.stdout).into_owned(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
+        testkit::stderr(&o),
     )
 }
 

@@ -101,6 +101,16 @@ pub fn run(bin: &str, args: &[&str]) -> Output {
         .unwrap()
 }
 
+/// `log`, checked to carry no terminal escape code (logs to a non-terminal are plain text).
+pub fn plain(log: String) -> String {
+    assert!(
+        !log.contains('\x1b'),
+        "a log written to a file carries ANSI codes: {:?}",
+        log.lines().find(|l| l.contains('\x1b'))
+    );
+    log
+}
+
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }

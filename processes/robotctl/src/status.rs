@@ -38,14 +38,33 @@ pub struct RestartArgs {
     pub timeout: f64,
 }
 
+/// The namespace's control service.
+fn control_service(ctx: &Context) -> Result<iceoryx2::prelude::ServiceName> {
+    let full = ctx.namespace().service(SupervisorRequest::SERVICE);
+    full.as_str()
+        .try_into()
+        .map_err(|e| anyhow!("service name {full}: {e:?}"))
+}
+
+/// Whether a supervisor serves the namespace's control service.
+fn supervisor_runs(ctx: &Context) -> Result<bool> {
+    use iceoryx2::prelude::MessagingPattern;
+    use iceoryx2::service::Service as _;
+    let name = control_service(ctx)?;
+    Ipc::does_exist(
+        &name,
+        ctx.node().config(),
+        MessagingPattern::RequestResponse,
+    )
+    .map_err(|e| anyhow!("looking up {name}: {e:?}"))
+}
+
 /// Sends one request and waits for the answer.
 pub fn request(
     ctx: &Context,
     req: SupervisorRequest,
     timeout: Duration,
 ) -> Result<SupervisorResponse> {
-    use iceoryx2::prelude::MessagingPattern;
-    use iceoryx2::service::Service as _;
     let full = ctx.namespace().service(SupervisorRequest::SERVICE);
     let no_supervisor = || {
         anyhow!(
@@ -54,19 +73,10 @@ pub fn request(
             ctx.namespace()
         )
     };
-    let name: iceoryx2::prelude::ServiceName = full
-        .as_str()
-        .try_into()
-        .map_err(|e| anyhow!("service name {full}: {e:?}"))?;
-    let exists = Ipc::does_exist(
-        &name,
-        ctx.node().config(),
-        MessagingPattern::RequestResponse,
-    )
-    .map_err(|e| anyhow!("looking up {full}: {e:?}"))?;
-    if !exists {
+    if !supervisor_runs(ctx)? {
         return Err(no_supervisor());
     }
+    let name = control_service(ctx)?;
     let q = SupervisorRequest::QOS;
     let service = ctx
         .node()
@@ -129,13 +139,6 @@ pub fn entry_json(e: &ProcessEntry) -> Value {
         "counters": counters,
         "reason": e.reason_text(),
     })
-}
-
-/// Whether a supervisor serves the namespace's control service.
-fn supervisor_runs(ctx: &Context) -> Result<bool> {
-    Ok(runtime::introspect::services(ctx)?
-        .iter()
-        .any(|s| s.name == SupervisorRequest::SERVICE && s.pattern == "request-response"))
 }
 
 pub fn status(ctx: &Context, args: &StatusArgs) -> Result<()> {

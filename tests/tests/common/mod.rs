@@ -226,7 +226,7 @@ impl Pipeline {
     /// The supervisor's log (its children's included); written to a file, it has no colour
     /// codes.
     pub fn log_text(&self) -> String {
-        plain(std::fs::read_to_string(&self.log).unwrap_or_default())
+        testkit::plain(std::fs::read_to_string(&self.log).unwrap_or_default())
     }
 
     pub fn log_tail(&self, lines: usize) -> String {
@@ -413,14 +413,4 @@ impl Drop for Pipeline {
             }
         }
     }
-}
-
-/// `log`, checked to carry no terminal escape code (logs to a non-terminal are plain text).
-pub fn plain(log: String) -> String {
-    assert!(
-        !log.contains('\x1b'),
-        "a log written to a file carries ANSI codes: {:?}",
-        log.lines().find(|l| l.contains('\x1b'))
-    );
-    log
 }

@@ -84,7 +84,7 @@ impl Sup {
 
     /// The supervisor's log so far; written to a file, it has no colour codes.
     pub fn log(&self) -> String {
-        plain(std::fs::read_to_string(&self.log).unwrap_or_default())
+        testkit::plain(std::fs::read_to_string(&self.log).unwrap_or_default())
     }
 
     /// Heartbeats received since the last call, as (name, pid, when).
@@ -265,14 +265,4 @@ pub fn request(ctx: &Context, req: SupervisorRequest) -> SupervisorResponse {
 
 pub fn kill(pid: u32, sig: nix::sys::signal::Signal) {
     nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), sig).unwrap();
-}
-
-/// `log`, checked to carry no terminal escape code (logs to a non-terminal are plain text).
-pub fn plain(log: String) -> String {
-    assert!(
-        !log.contains('\x1b'),
-        "a log written to a file carries ANSI codes: {:?}",
-        log.lines().find(|l| l.contains('\x1b'))
-    );
-    log
 }
