@@ -5,7 +5,7 @@
 //! them with `cargo test -p protocols --test replay -- --ignored` after a deliberate format
 //! change, and update the README.
 
-#![allow(clippy::unwrap_used, clippy::panic)]
+#![allow(clippy::unwrap_used, clippy::panic, clippy::single_range_in_vec_init)]
 
 mod common;
 
@@ -146,7 +146,13 @@ fn scip_fixture_decodes_as_documented() {
     assert_eq!(first.timestamp_ms, 1000);
     assert_eq!(first.ranges_mm.len(), 682);
     assert_eq!(&first.ranges_mm[..3], &[0, 1001, 1002]);
-    assert!(matches!(replies[6], Err(ScipError::BadChecksum { .. })));
+    // The damaged block (characters 0..64) costs beams 0 to 21, whose last character is in the
+    // next block; the rest of the scan is what was sent.
+    let Ok(Reply::Scan(second)) = &replies[6] else {
+        panic!("{:?}", replies[6])
+    };
+    assert_eq!(second.lost, [0..22]);
+    assert_eq!((second.ranges_mm[21], second.ranges_mm[22]), (0, 1032));
     let Ok(Reply::Scan(third)) = &replies[7] else {
         panic!("{:?}", replies[7])
     };

@@ -273,6 +273,7 @@ fn session(
                     status: Status::OK,
                     timestamp_ms: t,
                     ranges_mm: ranges,
+                    lost: Vec::new(),
                 };
                 match &mut stream {
                     Some(st) => {
@@ -383,6 +384,24 @@ fn masked(reply: &Reply) -> Reply {
     }
 }
 
+/// `got` is `want`, or `want` with some of its scan values lost (and those marked lost).
+fn same_or_partial(got: &Reply, want: &Reply) -> bool {
+    match (got, want) {
+        (Reply::Scan(g), Reply::Scan(w)) if !g.is_complete() => {
+            let mut expected = w.clone();
+            for run in &g.lost {
+                match expected.ranges_mm.get_mut(run.clone()) {
+                    Some(values) => values.fill(0),
+                    None => return false,
+                }
+            }
+            expected.lost = g.lost.clone();
+            *g == expected && g.lost_count() < g.ranges_mm.len()
+        }
+        _ => got == want,
+    }
+}
+
 fn drain(d: &mut ReplyDecoder) -> Vec<Result<Reply, protocols::scip::ScipError>> {
     std::iter::from_fn(|| d.next_reply()).collect()
 }
@@ -439,11 +458,17 @@ proptest! {
         without_next.remove(victim + 1);
         let mut without_both = without_victim.clone();
         without_both.remove(victim);
+        // A damaged scan may come out partial: then every value it keeps is the one sent.
+        let partial = oks.iter().filter(|r| matches!(r, Reply::Scan(s) if !s.is_complete())).count();
+        prop_assert!(partial <= 1, "{} partial scans from one damaged byte: {:?}", partial, oks);
+        let same = |want: &[Reply]| {
+            oks.len() == want.len() && oks.iter().zip(want).all(|(got, want)| same_or_partial(got, want))
+        };
         prop_assert!(
-            oks == values
-                || oks == without_victim
-                || (next_instead && oks == without_next)
-                || (next_too && oks == without_both),
+            same(&values)
+                || same(&without_victim)
+                || ((next_instead || next_too) && same(&without_next))
+                || (next_too && same(&without_both)),
             "victim {} of {:?} got {:?}", victim, values, oks
         );
     }

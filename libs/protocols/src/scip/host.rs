@@ -1,6 +1,7 @@
 //! Host side of SCIP 2.0: the incremental reply decoder used by `lidar-stream`.
 
 use std::collections::VecDeque;
+use std::ops::Range;
 
 use super::command::{Command, Request, ScanMode, ScanRequest, TimeMode};
 use super::{BLOCK_LEN, MAX_LINE_LEN, ScipError, Status, check_summed_line, decode_value};
@@ -92,8 +93,12 @@ pub struct Scan {
     /// Sensor millisecond counter (24 bits, wraps; see [`super::timestamp_delta_ms`]).
     pub timestamp_ms: u32,
     /// Raw values, one per cluster from `start_step`. Values below `SensorParameters::min_range_mm`
-    /// are sensor error codes (0 is typically "no echo"), not distances.
+    /// are sensor error codes (0 is typically "no echo"), not distances. A lost value is 0.
     pub ranges_mm: Vec<u32>,
+    /// Values whose characters came in a data block that did not verify (a bad sum, a lost or
+    /// extra character), as sorted, disjoint index ranges into `ranges_mm`: what the sensor
+    /// sent for them is unknown. Empty for a complete scan.
+    pub lost: Vec<Range<usize>>,
 }
 
 impl Scan {
@@ -104,6 +109,15 @@ impl Scan {
             ScanMode::Single => None,
             ScanMode::Continuous { scans, .. } => Some(scans),
         }
+    }
+
+    /// Values lost to damaged data blocks.
+    pub fn lost_count(&self) -> usize {
+        self.lost.iter().map(ExactSizeIterator::len).sum()
+    }
+
+    pub fn is_complete(&self) -> bool {
+        self.lost.is_empty()
     }
 }
 
@@ -206,9 +220,11 @@ fn stream_key(scan: ScanRequest, tag: &Option<String>) -> Request {
 /// Incremental SCIP 2.0 reply decoder: [`push`](Self::push) bytes as they arrive, then pull
 /// with [`next_reply`](Self::next_reply).
 ///
-/// Each error stands for one dropped reply (or garbage run); the driver counts them. After
-/// garbage, an overlong line or a lost terminator the decoder resumes at the next reply that
-/// verifies completely.
+/// Each error stands for one dropped reply (or garbage run); the driver counts them. A scan whose
+/// echo, status and timestamp verify but some data blocks do not is still a reply, with the
+/// values of those blocks marked lost ([`Scan::lost`]): on a noisy line a bad block costs ~21
+/// beams, not the scan. After garbage, an overlong line or a lost terminator the decoder resumes
+/// at the next reply that verifies.
 ///
 /// The echo line carries no sum, so a corrupt echo could describe a different command. In
 /// checked mode ([`ReplyDecoder::new`]) the driver registers every command it sends with
@@ -358,35 +374,62 @@ impl ReplyDecoder {
             return;
         }
         let lines: Vec<Vec<u8>> = self.lines.drain(..).collect();
-        let search_from = match self.resume_at.take() {
-            Some(k) => k,
-            None => match self.accept(&lines) {
-                Ok(reply) => {
-                    self.emit(Ok(reply));
+        // `from` is where the next reply starts when `known_start`, else where to look for one.
+        let (mut from, mut known_start) = match self.resume_at.take() {
+            Some(k) => (k, false),
+            None => (0, true),
+        };
+        while from < lines.len() {
+            let found = if known_start {
+                match self.accept(&lines[from..]) {
+                    Ok(accepted) => Some((from, accepted)),
+                    Err(e) => {
+                        self.emit(Err(e));
+                        None
+                    }
+                }
+            } else {
+                // A reply whose terminator was lost merges with the next one: the next one
+                // starts at an echo line and verifies.
+                let mut found = None;
+                for k in from..lines.len() {
+                    let starts_with_echo = Request::parse(&lines[k]).is_ok();
+                    if starts_with_echo && let Ok(accepted) = self.accept(&lines[k..]) {
+                        found = Some((k, accepted));
+                        break;
+                    }
+                }
+                if found.is_none() {
                     return;
                 }
-                Err(e) => {
-                    self.emit(Err(e));
-                    1
+                found
+            };
+            match found {
+                Some((at, (reply, Some(used)))) => {
+                    self.emit(Ok(reply));
+                    // What follows a reply whose end is known starts the next one.
+                    from = at + used;
+                    known_start = true;
                 }
-            },
-        };
-        // A reply whose terminator was lost merges with the next one; the next one is the
-        // suffix that starts with an echo and verifies completely.
-        for k in search_from..lines.len() {
-            let Some(tail) = lines.get(k..) else { break };
-            let starts_with_echo = tail.first().is_some_and(|l| Request::parse(l).is_ok());
-            if starts_with_echo && let Ok(reply) = self.accept(tail) {
-                self.emit(Ok(reply));
-                return;
+                Some((at, (reply, None))) => {
+                    self.emit(Ok(reply));
+                    from = at + 1;
+                    known_start = false;
+                }
+                None => {
+                    from += 1;
+                    known_start = false;
+                }
             }
         }
     }
 
-    fn accept(&mut self, lines: &[Vec<u8>]) -> Result<Reply, ScipError> {
-        let reply = parse_reply(lines)?;
+    /// The reply that starts at `lines[0]`, and how many lines it takes if that is known (see
+    /// [`parse_reply`]).
+    fn accept(&mut self, lines: &[Vec<u8>]) -> Result<(Reply, Option<usize>), ScipError> {
+        let (reply, used) = parse_reply(lines)?;
         self.check_echo(&reply)?;
-        Ok(reply)
+        Ok((reply, used))
     }
 
     /// Checked mode: the echo must match a command sent. Mutates the expectations only on
@@ -461,8 +504,14 @@ impl ReplyDecoder {
     }
 }
 
-/// Parses one reply (its lines, without the final empty line).
-fn parse_reply(lines: &[Vec<u8>]) -> Result<Reply, ScipError> {
+/// Parses the reply that starts at `lines[0]` (the lines up to the empty line). Also returns how
+/// many of the lines the reply takes when that is known: all of them for a reply without scan
+/// data; for a scan, the lines up to its last data block when every line up to it has its exact
+/// length (what follows, e.g. the next frame after a lost terminator, is another reply), or all
+/// of them when the damaged lines still add up to the scan's layout; `None` when the end of a
+/// damaged scan is not known.
+fn parse_reply(lines: &[Vec<u8>]) -> Result<(Reply, Option<usize>), ScipError> {
+    let whole = Some(lines.len());
     let (echo, rest) = lines.split_first().ok_or(ScipError::MissingLine("echo"))?;
     let request = Request::parse(echo)?;
     let (status_line, body) = rest.split_first().ok_or(ScipError::MissingLine("status"))?;
@@ -479,7 +528,7 @@ fn parse_reply(lines: &[Vec<u8>]) -> Result<Reply, ScipError> {
                 protocol: field(&fields, "PROT")?,
                 serial: field(&fields, "SERI")?,
             };
-            Ok(Reply::Version { request, info })
+            Ok((Reply::Version { request, info }, whole))
         }
         Command::Parameters if ok => {
             let fields = parse_fields(body)?;
@@ -493,7 +542,7 @@ fn parse_reply(lines: &[Vec<u8>]) -> Result<Reply, ScipError> {
                 front_step: number(&fields, "AFRT")?,
                 scan_rpm: number(&fields, "SCAN")?,
             };
-            Ok(Reply::Parameters { request, params })
+            Ok((Reply::Parameters { request, params }, whole))
         }
         Command::State if ok => {
             let fields = parse_fields(body)?;
@@ -506,7 +555,7 @@ fn parse_reply(lines: &[Vec<u8>]) -> Result<Reply, ScipError> {
                 time: field(&fields, "TIME")?,
                 status: field(&fields, "STAT")?,
             };
-            Ok(Reply::State { request, state })
+            Ok((Reply::State { request, state }, whole))
         }
         Command::Time(TimeMode::Read) if ok => {
             let (line, tail) = body
@@ -516,18 +565,23 @@ fn parse_reply(lines: &[Vec<u8>]) -> Result<Reply, ScipError> {
                 return Err(ScipError::TrailingLines(tail.len()));
             }
             let timestamp_ms = parse_timestamp(line, 2)?;
-            Ok(Reply::Time {
-                request,
-                timestamp_ms,
-            })
+            Ok((
+                Reply::Time {
+                    request,
+                    timestamp_ms,
+                },
+                whole,
+            ))
         }
         Command::Scan(scan) => match (scan.mode, status) {
             (ScanMode::Single, Status::OK) | (ScanMode::Continuous { .. }, Status::SCAN_DATA) => {
-                parse_scan(scan, request.tag, status, body).map(Reply::Scan)
+                let (scan, used) = parse_scan(scan, request.tag, status, body)?;
+                // The echo and the status line come first.
+                Ok((Reply::Scan(scan), used.map(|n| n + 2)))
             }
-            _ => no_body(Reply::Status { request, status }, body),
+            _ => no_body(Reply::Status { request, status }, body).map(|r| (r, whole)),
         },
-        _ => no_body(Reply::Status { request, status }, body),
+        _ => no_body(Reply::Status { request, status }, body).map(|r| (r, whole)),
     }
 }
 
@@ -547,55 +601,192 @@ fn parse_timestamp(line: &[u8], index: usize) -> Result<u32, ScipError> {
     decode_value(content)
 }
 
+/// A scan's data blocks, block by block: a block that does not verify costs only the values
+/// it carries (see [`Scan::lost`]); the scan is an error only when its timestamp line fails or
+/// no value survives. Returns the scan and the body lines it takes (see [`parse_reply`]).
+///
+/// Which block a line is decides which beams its values are, so a line is used only where its
+/// place is certain. Bit errors and lost bytes can cut a line in two (a character read as LF)
+/// or join two (a lost or damaged LF), but they do not move the lines around it: a line of a
+/// block's exact length is that block if every line before it has its exact length too (the
+/// prefix), or if the damaged lines between, taken as the blocks their lengths allow, still
+/// come to the scan's block count. Everything else is lost, never guessed.
 fn parse_scan(
     request: ScanRequest,
     tag: Option<String>,
     status: Status,
     body: &[Vec<u8>],
-) -> Result<Scan, ScipError> {
-    let (ts_line, blocks) = body
+) -> Result<(Scan, Option<usize>), ScipError> {
+    let (ts_line, lines) = body
         .split_first()
         .ok_or(ScipError::MissingLine("timestamp"))?;
     let timestamp_ms = parse_timestamp(ts_line, 2)?;
-    let expected = request.data_len();
-    if blocks.is_empty() {
+    if lines.is_empty() {
         return Err(ScipError::MissingLine("data"));
     }
-    let mut data = Vec::with_capacity(expected.min(blocks.len() * BLOCK_LEN));
-    let last = blocks.len() - 1;
-    for (i, line) in blocks.iter().enumerate() {
-        let content = check_summed_line(line, i + 3)?;
-        let len = content.len();
-        // Only the last block may be short; this also catches inserted or deleted characters
-        // whose value is a multiple of 64, which the 6-bit sum cannot see.
-        if len == 0 || len > BLOCK_LEN || (i != last && len != BLOCK_LEN) {
-            return Err(ScipError::BadBlockLength { block: i, len });
-        }
-        data.extend_from_slice(content);
-        if data.len() > expected {
-            return Err(ScipError::DataLengthMismatch {
-                expected,
-                actual: data.len(),
+    let layout = BlockLayout::new(request.data_len());
+    let placed = layout.place(lines);
+    let mut data = vec![b'0'; layout.data_len];
+    let mut verified = vec![false; layout.blocks];
+    let mut first_error = None;
+    for (block, line) in placed.lines.iter().enumerate() {
+        let Some(k) = *line else {
+            first_error.get_or_insert(ScipError::BadBlockLength {
+                block,
+                len: lines.get(block).map_or(0, |l| l.len().saturating_sub(1)),
             });
+            continue;
+        };
+        // Body lines are numbered from 3 in errors: 0 is the echo, 1 the status, 2 the time.
+        match check_summed_line(&lines[k], k + 3) {
+            // The range check catches a flipped bit 6 or 7, which the 6-bit sum cannot see;
+            // such a block may hold other damage the sum missed, so all of it is lost.
+            Ok(content) if content.iter().all(|c| (0x30..=0x6f).contains(c)) => {
+                data[block * BLOCK_LEN..][..content.len()].copy_from_slice(content);
+                verified[block] = true;
+            }
+            Ok(content) => {
+                let byte = content
+                    .iter()
+                    .copied()
+                    .find(|c| !(0x30..=0x6f).contains(c))
+                    .unwrap_or_default();
+                first_error.get_or_insert(ScipError::InvalidEncodingChar { byte });
+            }
+            Err(e) => {
+                first_error.get_or_insert(e);
+            }
         }
     }
-    if data.len() != expected {
-        return Err(ScipError::DataLengthMismatch {
-            expected,
-            actual: data.len(),
-        });
+    let width = request.encoding.width();
+    let mut ranges_mm = Vec::with_capacity(request.points());
+    let mut lost: Vec<Range<usize>> = Vec::new();
+    for (i, chars) in data.chunks_exact(width).enumerate() {
+        let (first, last) = (i * width / BLOCK_LEN, (i * width + width - 1) / BLOCK_LEN);
+        if verified[first] && verified[last] {
+            ranges_mm.push(decode_value(chars)?);
+            continue;
+        }
+        ranges_mm.push(0);
+        match lost.last_mut() {
+            Some(run) if run.end == i => run.end = i + 1,
+            _ => lost.push(i..i + 1),
+        }
     }
-    let ranges_mm = data
-        .chunks_exact(request.encoding.width())
-        .map(decode_value)
-        .collect::<Result<Vec<u32>, ScipError>>()?;
-    Ok(Scan {
+    if lost.first().is_some_and(|run| run.len() == ranges_mm.len()) {
+        return Err(first_error.unwrap_or(ScipError::MissingLine("data")));
+    }
+    let scan = Scan {
         request,
         tag,
         status,
         timestamp_ms,
         ranges_mm,
-    })
+        lost,
+    };
+    // The timestamp line comes first.
+    Ok((scan, placed.used.map(|n| n + 1)))
+}
+
+/// How a scan's data characters are cut into blocks: `BLOCK_LEN` each, the last one shorter.
+struct BlockLayout {
+    data_len: usize,
+    blocks: usize,
+}
+
+/// Where the data lines of one scan go.
+struct Placement {
+    /// Per block, the index of the line that is certainly that block, if one is.
+    lines: Vec<Option<usize>>,
+    /// Lines the scan takes, when known (see [`parse_reply`]).
+    used: Option<usize>,
+}
+
+impl BlockLayout {
+    fn new(data_len: usize) -> BlockLayout {
+        BlockLayout {
+            data_len,
+            blocks: data_len.div_ceil(BLOCK_LEN),
+        }
+    }
+
+    /// Characters of line `block`, its sum included. Lines past the last block (another
+    /// frame's, after a lost terminator) are taken as full blocks.
+    fn line_len(&self, block: usize) -> usize {
+        if block + 1 < self.blocks || block >= self.blocks {
+            BLOCK_LEN + 1
+        } else {
+            self.data_len - BLOCK_LEN * (self.blocks - 1) + 1
+        }
+    }
+
+    fn place(&self, lines: &[Vec<u8>]) -> Placement {
+        // (block, line) of every line with its block's exact length.
+        let mut exact: Vec<(usize, usize)> = Vec::with_capacity(self.blocks);
+        // How many of `exact` come before the first damaged line.
+        let mut prefix = None;
+        let mut block = 0;
+        let mut k = 0;
+        while let Some(line) = lines.get(k) {
+            let want = self.line_len(block);
+            let len = line.len();
+            if len == want {
+                exact.push((block, k));
+                block += 1;
+                k += 1;
+                continue;
+            }
+            prefix.get_or_insert(exact.len());
+            k += 1;
+            if len < want {
+                // A block that lost characters, or the pieces of one that a damaged character
+                // cut: pieces that add up to at most one block are one block.
+                let mut total = len;
+                while let Some(next) = lines.get(k) {
+                    if total + 1 + next.len() > want {
+                        break;
+                    }
+                    total += 1 + next.len();
+                    k += 1;
+                }
+                block += 1;
+            } else {
+                // Blocks joined by a lost LF, or a block with an extra character: as many
+                // blocks as come nearest its length.
+                let mut span = want;
+                block += 1;
+                loop {
+                    let longer = span + 1 + self.line_len(block);
+                    if longer.abs_diff(len) >= span.abs_diff(len) {
+                        break;
+                    }
+                    span = longer;
+                    block += 1;
+                }
+            }
+        }
+        let consistent = block == self.blocks;
+        let prefix = prefix.unwrap_or(exact.len());
+        let mut placed = vec![None; self.blocks];
+        for (i, &(b, line)) in exact.iter().enumerate() {
+            if (i < prefix || consistent)
+                && let Some(slot) = placed.get_mut(b)
+            {
+                *slot = Some(line);
+            }
+        }
+        let used = if prefix >= self.blocks {
+            Some(self.blocks)
+        } else if consistent {
+            Some(lines.len())
+        } else {
+            None
+        };
+        Placement {
+            lines: placed,
+            used,
+        }
+    }
 }
 
 /// `KEY:value;sum` lines. The SCIP 2.0 spec sums `KEY:value` without the `;` (`DMIN:20;4`),
@@ -675,6 +866,8 @@ fn number(fields: &[(String, String)], key: &'static str) -> Result<u32, ScipErr
 
 #[cfg(test)]
 mod tests {
+    // Lost beams are lists of ranges, one range long as often as not.
+    #![allow(clippy::single_range_in_vec_init)]
     use super::*;
     use crate::scip::device::{continuous_scan_frame, single_scan_reply, status_reply};
     use crate::scip::{RangeEncoding, TimeMode};
@@ -743,7 +936,7 @@ mod tests {
     }
 
     #[test]
-    fn lost_terminator_loses_only_the_damaged_reply() {
+    fn a_lost_terminator_loses_no_reply() {
         let mut bytes = gd_bytes(1);
         bytes.pop(); // the empty line's LF
         bytes.extend(gd_bytes(2));
@@ -751,13 +944,110 @@ mod tests {
         d.expect(&gd());
         d.expect(&gd());
         d.push(&bytes);
+        let stamps: Vec<u32> = drain(&mut d)
+            .into_iter()
+            .map(|r| match r {
+                Ok(Reply::Scan(s)) if s.is_complete() => s.timestamp_ms,
+                other => panic!("{other:?}"),
+            })
+            .collect();
+        assert_eq!(stamps, [1, 2]);
+    }
+
+    /// A 1081-beam `MD` frame (51 data lines, the last one 43 characters) damaged one way,
+    /// then a clean frame: which beams the damaged one loses.
+    fn damaged_md(damage: impl FnOnce(&mut Vec<u8>, &[usize])) -> Vec<Result<Reply, ScipError>> {
+        let echo = b"MD0000108001000";
+        let codes: Vec<u32> = (0..1081).map(|i| 100 + 7 * i).collect();
+        let mut bytes = continuous_scan_frame(echo, 0, 1, &codes).unwrap();
+        // Start of each line: echo 0, status 1, timestamp 2, data blocks from 3.
+        let starts: Vec<usize> = std::iter::once(0)
+            .chain(
+                bytes
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, b)| **b == b'\n')
+                    .map(|(i, _)| i + 1),
+            )
+            .collect();
+        damage(&mut bytes, &starts);
+        bytes.extend(continuous_scan_frame(echo, 0, 2, &codes).unwrap());
+        let mut d = ReplyDecoder::new();
+        d.expect(&Request::parse(echo).unwrap());
+        d.push(&bytes);
         let replies = drain(&mut d);
-        assert_eq!(replies.len(), 2, "{replies:?}");
-        assert!(replies[0].is_err());
-        let Ok(Reply::Scan(scan)) = &replies[1] else {
-            panic!("{replies:?}")
-        };
-        assert_eq!(scan.timestamp_ms, 2);
+        for r in &replies {
+            if let Ok(Reply::Scan(s)) = r {
+                for (i, &v) in s.ranges_mm.iter().enumerate() {
+                    let lost = s.lost.iter().any(|run| run.contains(&i));
+                    assert_eq!(v, if lost { 0 } else { codes[i] }, "beam {i}");
+                }
+            }
+        }
+        replies
+    }
+
+    /// The lost beams of each reply (`None` for an error).
+    fn lost(replies: &[Result<Reply, ScipError>]) -> Vec<Option<Vec<Range<usize>>>> {
+        replies
+            .iter()
+            .map(|r| match r {
+                Ok(Reply::Scan(s)) => Some(s.lost.clone()),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_damaged_data_block_costs_only_its_beams() {
+        // Block 10 holds characters 640..704: beams 213 (640..643) to 234 (702..705, which
+        // runs into block 11).
+        let block10 = Some(vec![213..235]);
+        let flipped = damaged_md(|b, at| b[at[13] + 5] ^= 0x04);
+        assert_eq!(lost(&flipped), [block10.clone(), Some(vec![])]);
+        let dropped = damaged_md(|b, at| {
+            b.remove(at[13] + 5);
+        });
+        assert_eq!(lost(&dropped), [block10.clone(), Some(vec![])]);
+        let inserted = damaged_md(|b, at| b.insert(at[13] + 5, b'A'));
+        assert_eq!(lost(&inserted), [block10.clone(), Some(vec![])]);
+        // 'J' with bit 6 flipped is an LF: the block comes in two pieces.
+        let split = damaged_md(|b, at| b[at[13] + 5] = b'\n');
+        assert_eq!(lost(&split), [block10, Some(vec![])]);
+        // A lost LF joins blocks 10 and 11 (beams 213 to 255, which runs into block 12).
+        let joined = damaged_md(|b, at| {
+            b.remove(at[14] - 1);
+        });
+        assert_eq!(lost(&joined), [Some(vec![213..256]), Some(vec![])]);
+        // Two places: the lines between are placed because the damage adds up to the layout.
+        let two = damaged_md(|b, at| {
+            b[at[40] + 1] ^= 0x01;
+            b.remove(at[4] + 3);
+        });
+        assert_eq!(lost(&two), [Some(vec![21..43, 789..811]), Some(vec![])]);
+        // The last block (beams 1067..1081) and the terminator.
+        let last = damaged_md(|b, at| b[at[53] + 2] ^= 0x02);
+        assert_eq!(lost(&last), [Some(vec![1066..1081]), Some(vec![])]);
+    }
+
+    #[test]
+    fn damage_outside_the_data_loses_the_frame_only() {
+        // Echo, status and timestamp lines: the frame cannot be trusted at all.
+        for line in 0..3 {
+            let replies = damaged_md(|b, at| b[at[line] + 1] ^= 0x01);
+            assert_eq!(lost(&replies), [None, Some(vec![])], "line {line}");
+        }
+        // The terminator overwritten: this frame is whole, the next one's echo is damaged.
+        let replies = damaged_md(|b, _| {
+            let n = b.len();
+            b[n - 1] = b'M';
+        });
+        assert_eq!(lost(&replies), [Some(vec![]), None]);
+        // The terminator lost: both frames are whole.
+        let replies = damaged_md(|b, _| {
+            b.pop();
+        });
+        assert_eq!(lost(&replies), [Some(vec![]), Some(vec![])]);
     }
 
     #[test]
