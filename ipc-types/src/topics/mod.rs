@@ -44,7 +44,7 @@ pub use grabbed_frame::{GrabbedFrame, RGB_BYTES, interleave_channels};
 pub use ground_truth::GroundTruth;
 pub use heartbeat::Counter;
 pub use heartbeat::{Heartbeat, MAX_COUNTERS, MAX_NAME, MAX_REASON, ProcessState};
-pub use lidar_scan::{LidarScan, MAX_BEAMS};
+pub use lidar_scan::{BEAM_MASK_WORDS, BeamMask, LidarScan, MAX_BEAMS};
 pub use motor_applied::AppliedCommand;
 pub use motor_command::{MAX_V_MPS, MAX_W_RADPS, MotorCommand};
 pub use odometry::{Odometry, base_flags};

@@ -1,4 +1,6 @@
-use super::{Header, MAX_BEAMS, Pose, Qos, check_count, check_finite_f32};
+use super::{
+    BEAM_MASK_WORDS, BeamMask, Header, MAX_BEAMS, Pose, Qos, check_count, check_finite_f32,
+};
 use crate::validate::{Invalid, check_finite};
 use iceoryx2::prelude::ZeroCopySend;
 use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
@@ -10,7 +12,7 @@ use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 #[derive(
     Debug, Clone, Copy, PartialEq, ZeroCopySend, FromBytes, IntoBytes, Immutable, KnownLayout,
 )]
-#[type_name("robot::PlanarScan/v2")]
+#[type_name("robot::PlanarScan/v3")]
 pub struct PlanarScan {
     pub header: Header,
     /// Odometry pose of the robot at `header.stamp_ns`: relocation aligns the scan with its
@@ -23,12 +25,19 @@ pub struct PlanarScan {
     pub first_angle_rad: f32,
     pub angle_step_rad: f32,
     pub max_range_m: f32,
-    /// Corrected range per beam, in the laser frame; 0 = no return.
+    /// Corrected range per beam, in the laser frame; 0 = no return, unless the beam is in
+    /// `lost`.
     pub range_m: [f32; MAX_BEAMS],
-    pub _reserved: u32,
+    /// Beams in `lost`.
+    pub lost_beams: u32,
+    /// Beams whose range is unknown (range 0; see [`crate::LidarScan::lost`]): the hole
+    /// detector must not take them as an opening.
+    pub lost: BeamMask,
 }
 
-const _: () = assert!(core::mem::size_of::<PlanarScan>() == 280 + 48 + 16 + 4 * MAX_BEAMS + 4);
+const _: () = assert!(
+    core::mem::size_of::<PlanarScan>() == 280 + 48 + 16 + 4 * MAX_BEAMS + 4 + 8 * BEAM_MASK_WORDS
+);
 const _: () = assert!(core::mem::align_of::<PlanarScan>() == 8);
 
 impl PlanarScan {
@@ -61,6 +70,10 @@ impl PlanarScan {
         check_finite_f32("range_m", &self.range_m[..n])?;
         if self.range_m[..n].iter().any(|&r| r < 0.0) {
             return Err(Invalid::new("range_m", "negative range"));
+        }
+        self.lost.check("lost", n, self.lost_beams)?;
+        if (0..n).any(|i| self.lost.contains(i) && self.range_m[i] != 0.0) {
+            return Err(Invalid::new("range_m", "a lost beam has a range"));
         }
         Ok(())
     }

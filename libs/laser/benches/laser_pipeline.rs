@@ -84,7 +84,7 @@ fn main() {
     let predicted = door.compose(&Pose2::new(0.1, -0.05, 0.03));
     let mut detector = HoleDetector::new(&cfg).unwrap();
     measure("hole detection", 50.0, 20_000, || {
-        black_box(detector.detect(black_box(&scan.beams), Some(&predicted)));
+        black_box(detector.detect(black_box(&scan.beams), &[], Some(&predicted)));
     });
 
     let rcfg = RelocationConfig::default();
@@ -98,7 +98,7 @@ fn main() {
         || {
             let mut tracker = tracker0.clone();
             measurements.clear();
-            for h in detector.detect(black_box(&scan.beams), Some(&predicted)) {
+            for h in detector.detect(black_box(&scan.beams), &[], Some(&predicted)) {
                 if let Ok(m) = DoorMeasurement::from_flanks(
                     Flank::new(h.start.rho_m, h.start.theta_rad),
                     Flank::new(h.end.rho_m, h.end.theta_rad),

@@ -86,13 +86,23 @@ impl HoleDetector {
     /// [`crate::ScanCorrector`] produces it; `rho_m == 0` (or non-finite) is no return. The
     /// holes come out in the **robot** frame, where the door EKF lives.
     ///
+    /// `lost[i]` marks beam `i` as unknown (its data was damaged on the line; empty: none
+    /// is). An unknown beam is not an opening: a run of no-return beams with an unknown beam in
+    /// it, or within half a median window of its ends (where the flank is searched), is no
+    /// hole, since the unknown beam may be the wall that closes it or the jamb that bounds it.
+    ///
     /// `predicted_door_in_robot` is the EKF's prediction; with it, step 1 (distance filter)
     /// drops returns more than `edge_margin_m` beyond the predicted door line, i.e. what is
     /// seen through the door. The rule is per beam against the line through the predicted
     /// edges rather than one radius ("farther than the farther edge"): seen obliquely, the wall
     /// past the far jamb is farther than that jamb but on the door line, and a radius would cut
     /// it away and merge it into the hole. `None` skips the filter.
-    pub fn detect(&mut self, beams: &[Beam], predicted_door_in_robot: Option<&Pose2>) -> &[Hole] {
+    pub fn detect(
+        &mut self,
+        beams: &[Beam],
+        lost: &[bool],
+        predicted_door_in_robot: Option<&Pose2>,
+    ) -> &[Hole] {
         self.holes.clear();
         let n = beams.len();
         self.rho.clear();
@@ -160,6 +170,10 @@ impl HoleDetector {
             if first == 0 || i >= n {
                 continue;
             }
+            let searched = first.saturating_sub(1 + h)..(i + 1 + h).min(n);
+            if lost.get(searched).is_some_and(|l| l.contains(&true)) {
+                continue;
+            }
             let start = self.flank(beams, first - 1, -1);
             let end = self.flank(beams, i, 1);
             let width = (end.in_robot - start.in_robot).norm();
@@ -224,8 +238,15 @@ impl HoleDetector {
     /// of the door `door_in_robot`, `width_m` wide: the beams that cross its line within the
     /// middle half of the opening (a lateral error of the prediction up to a quarter of the
     /// width keeps them in it) either return at or before the line, within `edge_margin_m`
-    /// ([`Opening::Blocked`]), or pass it ([`Opening::Clear`]), by a quorum of 80 %.
-    pub fn opening(&self, beams: &[Beam], door_in_robot: &Pose2, width_m: f64) -> Opening {
+    /// ([`Opening::Blocked`]), or pass it ([`Opening::Clear`]), by a quorum of 80 %. Beams
+    /// in `lost` (as for [`Self::detect`]) show nothing.
+    pub fn opening(
+        &self,
+        beams: &[Beam],
+        lost: &[bool],
+        door_in_robot: &Pose2,
+        width_m: f64,
+    ) -> Opening {
         let door_l = self.mount.relative(door_in_robot);
         let c = door_l.position();
         let mut normal = Vector2::new(door_l.theta.cos(), door_l.theta.sin());
@@ -239,7 +260,12 @@ impl HoleDetector {
         }
         let tangent = Vector2::new(-normal.y, normal.x);
         let (mut blocked, mut clear) = (0usize, 0usize);
-        for b in beams.iter().filter(|b| b.theta_rad.is_finite()) {
+        let known = beams
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| !lost.get(*i).copied().unwrap_or(false))
+            .map(|(_, b)| b);
+        for b in known.filter(|b| b.theta_rad.is_finite()) {
             let d = Vector2::new(b.theta_rad.cos(), b.theta_rad.sin());
             let cosine = d.dot(&normal);
             if cosine < OPENING_MIN_COSINE {
@@ -344,7 +370,7 @@ mod tests {
         {
             let beams = scan(&room_with_door(), robot, k as u64);
             let mut det = detector(3);
-            let holes = det.detect(&beams, Some(&predicted(robot)));
+            let holes = det.detect(&beams, &[], Some(&predicted(robot)));
             let truth = robot.relative(&door_world());
             let at_door: Vec<_> = holes.iter().filter(|h| near_door(h, robot)).collect();
             assert_eq!(at_door.len(), 1, "robot {robot:?}: {holes:?}");
@@ -360,9 +386,79 @@ mod tests {
 
             // Without the distance filter the far wall seen through the door fills the hole.
             let mut det = detector(3);
-            let holes = det.detect(&beams, None);
+            let holes = det.detect(&beams, &[], None);
             assert!(!holes.iter().any(|h| near_door(h, robot)), "{holes:?}");
         }
+    }
+
+    /// Beams lost on the line are unknown, not openings: a lost block inside the door or at its
+    /// flank hides the hole, one elsewhere changes nothing, and a lost block of wall is no hole.
+    #[test]
+    fn lost_beams_are_never_an_opening() {
+        let robot = Pose2::new(2.0, 1.8, 0.1);
+        let beams = scan(&room_with_door(), &robot, 0);
+        let mut det = detector(3);
+        let pred = predicted(&robot);
+        let door = *det
+            .detect(&beams, &[], Some(&pred))
+            .iter()
+            .find(|h| near_door(h, &robot))
+            .unwrap();
+        let (a, b) = (door.start.beam, door.end.beam);
+        let lose = |range: std::ops::Range<usize>| {
+            let mut lost = vec![false; beams.len()];
+            lost[range].fill(true);
+            lost
+        };
+        let at_door = |det: &mut HoleDetector, lost: &[bool]| {
+            det.detect(&beams, lost, Some(&pred))
+                .iter()
+                .filter(|h| near_door(h, &robot))
+                .count()
+        };
+        for lost in [
+            lose(a + 5..a + 8),
+            lose(a..a + 1),
+            lose(b - 2..b - 1),
+            lose(b + 1..b + 3),
+        ] {
+            assert_eq!(at_door(&mut det, &lost), 0);
+        }
+        // Far from the door: the same hole.
+        let far = if a > 300 {
+            lose(10..40)
+        } else {
+            lose(beams.len() - 40..beams.len() - 10)
+        };
+        let found = det.detect(&beams, &far, Some(&pred)).to_vec();
+        assert!(found.contains(&door), "{found:?}");
+        // A stretch of wall read as no return would be a hole of door width; lost, it is none.
+        let mut walled = beams.clone();
+        let mid = if a > 300 { 200 } else { 900 };
+        // Beams that span 0.9 m of wall at its range.
+        let half = (0.45 / (beams[mid].rho_m * 0.25f64.to_radians())) as usize;
+        let gap = mid - half..mid + half;
+        let holes_at_mid = |det: &mut HoleDetector, beams: &[Beam], lost: &[bool]| {
+            det.detect(beams, lost, None)
+                .iter()
+                .filter(|h| (h.start.beam..=h.end.beam).contains(&mid))
+                .count()
+        };
+        for b in &mut walled[gap.clone()] {
+            b.rho_m = 0.0;
+        }
+        assert_eq!(
+            holes_at_mid(&mut det, &walled, &[]),
+            1,
+            "the wall gap is a hole"
+        );
+        assert_eq!(holes_at_mid(&mut det, &walled, &lose(gap)), 0);
+        // The opening evidence counts only known beams: all of them lost, nothing is seen.
+        assert_eq!(det.opening(&beams, &[], &pred, 0.9), Opening::Clear);
+        assert_eq!(
+            det.opening(&beams, &vec![true; beams.len()], &pred, 0.9),
+            Opening::Unseen
+        );
     }
 
     #[test]
@@ -374,7 +470,7 @@ mod tests {
         let pred = predicted(&robot);
         let mut det = detector(1);
         let clean = *det
-            .detect(&beams, Some(&pred))
+            .detect(&beams, &[], Some(&pred))
             .iter()
             .find(|h| near_door(h, &robot))
             .unwrap();
@@ -386,14 +482,14 @@ mod tests {
         let mut no_median = detector(1);
         assert!(
             !no_median
-                .detect(&beams, Some(&pred))
+                .detect(&beams, &[], Some(&pred))
                 .iter()
                 .any(|h| near_door(h, &robot))
         );
         for w in [3, 5] {
             let mut det = detector(w);
             let holes: Vec<_> = det
-                .detect(&beams, Some(&pred))
+                .detect(&beams, &[], Some(&pred))
                 .iter()
                 .copied()
                 .filter(|h| near_door(h, &robot))
@@ -417,7 +513,7 @@ mod tests {
         world.push(seg([5.7, 2.0], [5.7, 2.8]));
         let beams = scan(&world, &robot, 4);
         let mut det = detector(3);
-        let holes = det.detect(&beams, Some(&predicted(&robot)));
+        let holes = det.detect(&beams, &[], Some(&predicted(&robot)));
         assert!(holes.is_empty(), "{holes:?}");
     }
 
@@ -426,8 +522,8 @@ mod tests {
         for robot in [Pose2::new(2.0, 1.8, 0.1), Pose2::new(4.0, 2.5, -0.3)] {
             let beams = scan(&room_without_door(), &robot, 5);
             let mut det = detector(3);
-            assert!(det.detect(&beams, Some(&predicted(&robot))).is_empty());
-            assert!(det.detect(&beams, None).is_empty());
+            assert!(det.detect(&beams, &[], Some(&predicted(&robot))).is_empty());
+            assert!(det.detect(&beams, &[], None).is_empty());
         }
     }
 
@@ -441,25 +537,36 @@ mod tests {
         for robot in [Pose2::new(2.0, 2.0, 0.0), Pose2::new(3.5, 0.8, 0.4)] {
             let p = predicted(&robot);
             let open = scan(&room_with_door(), &robot, 6);
-            assert_eq!(det.opening(&open, &p, 0.9), Opening::Clear, "{robot:?}");
+            assert_eq!(
+                det.opening(&open, &[], &p, 0.9),
+                Opening::Clear,
+                "{robot:?}"
+            );
             let closed = scan(&room_without_door(), &robot, 7);
-            assert_eq!(det.opening(&closed, &p, 0.9), Opening::Blocked, "{robot:?}");
+            assert_eq!(
+                det.opening(&closed, &[], &p, 0.9),
+                Opening::Blocked,
+                "{robot:?}"
+            );
         }
         let robot = Pose2::new(2.0, 2.0, 0.0);
         let mut hidden = room_with_door();
         hidden.push(seg([5.7, 2.25], [5.7, 2.8]));
         let beams = scan(&hidden, &robot, 8);
-        assert_eq!(det.opening(&beams, &predicted(&robot), 0.9), Opening::Clear);
+        assert_eq!(
+            det.opening(&beams, &[], &predicted(&robot), 0.9),
+            Opening::Clear
+        );
         let beside = Pose2::new(5.9, 3.6, -std::f64::consts::FRAC_PI_2);
         let beams = scan(&room_with_door(), &beside, 9);
         assert_eq!(
-            det.opening(&beams, &beside.relative(&door_world()), 0.9),
+            det.opening(&beams, &[], &beside.relative(&door_world()), 0.9),
             Opening::Unseen
         );
         let behind = Pose2::new(2.0, 2.0, std::f64::consts::PI);
         let beams = scan(&room_without_door(), &behind, 10);
         assert_eq!(
-            det.opening(&beams, &behind.relative(&door_world()), 0.9),
+            det.opening(&beams, &[], &behind.relative(&door_world()), 0.9),
             Opening::Unseen
         );
     }
@@ -467,13 +574,13 @@ mod tests {
     #[test]
     fn degenerate_input_is_harmless() {
         let mut det = detector(5);
-        assert!(det.detect(&[], None).is_empty());
+        assert!(det.detect(&[], &[], None).is_empty());
         let beams = [Beam {
             rho_m: f64::NAN,
             theta_rad: 0.0,
         }; 3];
         assert!(
-            det.detect(&beams, Some(&Pose2::new(f64::NAN, 0.0, 0.0)))
+            det.detect(&beams, &[], Some(&Pose2::new(f64::NAN, 0.0, 0.0)))
                 .is_empty()
         );
     }
@@ -486,7 +593,7 @@ mod tests {
         let beams = scan(&room_with_door(), &robot, 6);
         let mut det = detector(3);
         let h = det
-            .detect(&beams, Some(&predicted(&robot)))
+            .detect(&beams, &[], Some(&predicted(&robot)))
             .iter()
             .copied()
             .find(|h| near_door(h, &robot))

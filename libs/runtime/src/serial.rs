@@ -40,6 +40,15 @@ pub enum PortError {
     Closed { port: String },
 }
 
+impl PortError {
+    /// The device node is not there (unplugged, not enumerated yet): trying it again costs
+    /// nothing, so a driver need not back off.
+    pub fn is_absent(&self) -> bool {
+        matches!(self, PortError::Open { source, .. }
+            if matches!(source.kind(), serialport::ErrorKind::Io(std::io::ErrorKind::NotFound)))
+    }
+}
+
 /// An open port with its name, for errors.
 #[derive(Debug)]
 pub struct Port {

@@ -61,6 +61,7 @@ mod config;
 pub mod devices;
 mod error;
 mod laser;
+mod line;
 pub mod render;
 mod sim;
 pub mod vision;
@@ -70,6 +71,7 @@ pub use config::{BaseConfig, CameraConfig, LidarConfig, OdometryConfig, RenderCo
 pub use devices::{BaseDevice, LaserDevice, WheelCommand};
 pub use error::{WorldError, WorldErrorKind};
 pub use laser::Laser;
+pub use line::LineNoise;
 pub use render::{RenderError, Renderer, door_fully_visible, door_in_robot};
 pub use sim::{Collision, OdometryReading, Sim, SimConfig, StepOutcome, Systematic};
 pub use vision::VisionObservation;

@@ -11,6 +11,11 @@ use std::time::{Duration, Instant};
 /// How long one blocking read waits: bounds the reaction to SIGTERM and the heartbeat period.
 pub const READ_POLL: Duration = Duration::from_millis(50);
 
+/// Times a start-up command is sent again at once because its reply came corrupted, on top of
+/// `startup_attempts` (which count replies that did not come at all): a sensor that answers is
+/// there, and on a line with one bad byte in a hundred a 200-byte `PP` reply needs several.
+pub const CORRUPT_RETRIES: u32 = 20;
+
 /// Why a connection ended.
 #[derive(Debug, thiserror::Error)]
 pub enum LinkError {
@@ -30,9 +35,9 @@ pub enum LinkError {
     },
     #[error("{port}: unusable sensor parameters: {reason}")]
     Parameters { port: String, reason: String },
-    #[error("no scan from {port} for {ms} ms")]
+    #[error("nothing decodable from {port} for {ms} ms")]
     Timeout { port: String, ms: u64 },
-    #[error("{count} bad frames in a row from {port}: garbage stream")]
+    #[error("{count} undecodable frames in a row from {port}: garbage stream")]
     Garbage { port: String, count: u32 },
     #[error("{0}")]
     Publish(#[from] runtime::Error),
@@ -146,9 +151,9 @@ pub fn start(
     // The stream's frames must match this request.
     decoder.expect(&md);
     let clock = DeviceClock::new(cfg.clock_window(), cfg.clock_tolerance());
-    Ok(Started {
-        stream: ScanStream::new(decoder, geometry, clock),
-    })
+    let mut stream = ScanStream::new(decoder, geometry, clock);
+    stream.set_min_valid_fraction(cfg.min_valid_fraction);
+    Ok(Started { stream })
 }
 
 struct Transactor<'a> {
@@ -170,11 +175,14 @@ impl Transactor<'_> {
             command: command.name(),
             source,
         })?;
-        for attempt in 1..=attempts {
+        let mut attempt = 0;
+        let mut corrupt = 0;
+        while attempt < attempts {
+            attempt += 1;
             self.decoder.expect(&request);
             self.port.write_all(&bytes)?;
             let deadline = Instant::now() + self.cfg.reply_timeout();
-            while Instant::now() < deadline {
+            'wait: while Instant::now() < deadline {
                 if self.shutdown.requested() {
                     return Err(LinkError::Shutdown);
                 }
@@ -194,6 +202,13 @@ impl Transactor<'_> {
                             if total.is_power_of_two() {
                                 tracing::warn!(command = command.name(), error = %e, total,
                                     "bad frame dropped during start-up");
+                            }
+                            // Likely the reply, damaged: ask again now, without using up an
+                            // attempt.
+                            if corrupt < CORRUPT_RETRIES {
+                                corrupt += 1;
+                                attempt -= 1;
+                                break 'wait;
                             }
                         }
                         Err(e) => tracing::debug!(error = %e, "old stream's frame dropped"),
@@ -261,7 +276,8 @@ pub fn stream(
 ) -> LinkError {
     let Started { mut stream } = started;
     let mut buf = vec![0u8; 16 * 1024];
-    let mut last_scan = Instant::now();
+    // Last frame that decoded: a scan, even one dropped for too few beams, or another reply.
+    let mut last_decoded = Instant::now();
     let mut bad_in_row = 0u32;
     loop {
         if shutdown.requested() {
@@ -285,10 +301,15 @@ pub fn stream(
                             return e;
                         }
                         bad_in_row = 0;
-                        last_scan = Instant::now();
+                        last_decoded = Instant::now();
                     }
                     Frame::Bad(why) => {
                         sink.bad_frame(&why);
+                        if why.decoded() {
+                            bad_in_row = 0;
+                            last_decoded = Instant::now();
+                            continue;
+                        }
                         bad_in_row += 1;
                         if bad_in_row >= cfg.max_bad_frames_in_row {
                             return LinkError::Garbage {
@@ -297,14 +318,17 @@ pub fn stream(
                             };
                         }
                     }
-                    Frame::Other(reply) => tracing::debug!(
-                        echo = reply.request().command.name(),
-                        "reply ignored in the stream"
-                    ),
+                    Frame::Other(reply) => {
+                        last_decoded = Instant::now();
+                        tracing::debug!(
+                            echo = reply.request().command.name(),
+                            "reply ignored in the stream"
+                        );
+                    }
                 }
             }
         }
-        if last_scan.elapsed() > cfg.scan_timeout() {
+        if last_decoded.elapsed() > cfg.scan_timeout() {
             return LinkError::Timeout {
                 port: port.name().to_owned(),
                 ms: cfg.scan_timeout_ms,

@@ -14,8 +14,8 @@
 //! `AMIN..AMAX` with the scan interval above.
 //!
 //! Each scan's lines are verified by the checked [`protocols::scip::ReplyDecoder`] (line
-//! sums, block lengths, echo against the request); a scan with any bad line is dropped and
-//! counted (`bad_frames`), never published. Published samples carry
+//! sums, block lengths, echo against the request, no value above `DMAX`). Published samples
+//! carry
 //! - `header.stamp_ns`: the host time of the first beam, the sensor's 24-bit millisecond
 //!   counter mapped onto `CLOCK_MONOTONIC` by [`clock::DeviceClock`] (minimum-latency offset
 //!   over a sliding window, wrap and drift tolerant);
@@ -25,13 +25,25 @@
 //!   range limits, and `range_m` (code / 1000; codes below DMIN or above DMAX are 0, no return);
 //! - trace: `acquired` (the read that completed the scan), then `published`.
 //!
-//! Missed deadline and faults: no verified scan for `scan_timeout_ms` (default 500 ms), a port
-//! that vanishes or fails, or `max_bad_frames_in_row` bad frames in a row (a garbage stream) end
-//! the connection: it is logged, the heartbeat goes degraded with the reason, and the port is
-//! reopened with a back-off (100 ms doubling to 1 s by default) and the start-up redone;
-//! `reconnects` counts every reopening attempt (an unplugged port that stays away for a second
-//! counts several). Frames dropped during start-up count as `bad_frames` too. Every connection has a fresh decoder and clock estimate, so no byte from
-//! before a reconnect reaches a sample: nothing corrupt or stale is ever published.
+//! A noisy line costs beams, not scans: a data line with a bad sum (or a lost or extra byte)
+//! loses the ~21 beams it carries, which are published flagged lost (`LidarScan::lost`, range
+//! 0, never guessed; `lost_beams` counts them); a scan left with fewer than
+//! `min_valid_fraction` of its beams, or whose echo, status or timestamp line is damaged, is
+//! dropped and counted (`bad_frames`). `lost_beams` on the heartbeat totals the lost beams.
+//! During start-up a corrupted reply is asked for again at once ([`device::CORRUPT_RETRIES`]
+//! times per command) instead of waiting out the reply timeout or starting over.
+//!
+//! Missed deadline and faults: nothing decodable for `scan_timeout_ms` (default 500 ms; a scan
+//! with lost beams, or one dropped for too few, is decodable: the sensor is there), a port
+//! that vanishes or fails, or `max_bad_frames_in_row` undecodable frames in a row (a garbage
+//! stream) end the connection: it is logged, the heartbeat goes degraded with the reason, and
+//! the port is reopened with a back-off (100 ms doubling to 1 s by default, reset by a session
+//! that delivered scans) and the start-up redone. A port that is not there (unplugged) is
+//! looked for again every `retry_initial_ms`, without back-off. `reconnects` counts every
+//! reopening attempt (an unplugged port that stays away for a second counts several). Frames
+//! dropped during start-up count as `bad_frames` too. Every connection has a fresh decoder and
+//! clock estimate, so no byte from before a reconnect reaches a sample: nothing stale is ever
+//! published.
 //! Downstream, scan-correction's own deadline on `lidar/scan` sees the gap.
 #![forbid(unsafe_code)]
 
@@ -61,6 +73,10 @@ impl ScanSink for Sink<'_> {
     fn scan(&mut self, stream: &ScanStream, scan: &DecodedScan) -> Result<(), LinkError> {
         self.publisher.send(|s| scan.fill(stream.geometry(), s))?;
         self.published += 1;
+        let lost = scan.scan.lost_count() as u64;
+        if lost > 0 {
+            self.health.count("lost_beams", lost);
+        }
         if self.published == 1 {
             self.health.set_state(ProcessState::Running, "");
             tracing::info!("scans flowing");
@@ -93,7 +109,7 @@ pub fn run(
     let ctx = Context::new(namespace, PROCESS, Some(Stage::LidarStream), shutdown)?;
     let mut publisher = Publisher::<LidarScan>::new(&ctx).context("lidar/scan publisher")?;
     let mut health = Health::new(&ctx)?;
-    for counter in ["scans", "bad_frames", "reconnects"] {
+    for counter in ["scans", "bad_frames", "lost_beams", "reconnects"] {
         health.set_counter(counter, 0);
     }
     health.ready()?;
@@ -117,7 +133,14 @@ pub fn run(
                 if delivered {
                     backoff.reset();
                 }
-                let delay = backoff.next_delay();
+                // An unplugged sensor is looked for at the first retry's pace, so it streams
+                // again within that of its return; a sensor that is there but fails backs off.
+                let delay = match &why {
+                    LinkError::Port(e) if e.is_absent() => {
+                        Duration::from_millis(cfg.retry_initial_ms)
+                    }
+                    _ => backoff.next_delay(),
+                };
                 health.count("reconnects", 1);
                 tracing::warn!(reason = %why, retry_in_ms = delay.as_millis() as u64,
                     reconnects = health.counter("reconnects"), "laser link lost; reopening");

@@ -8,9 +8,9 @@
 //!   ground truth composed with the 0.15 m mount) within the simulator's 2.5 cm noise; angles,
 //!   beam and scan periods are the sensor's; stamps are 100 ms apart in device time and never
 //!   later than the read that completed the scan minus the scan's measuring time;
-//! - with 1 % of the bytes corrupted (a full scan of 3393 bytes is then never intact:
-//!   0.99^3393 = 1.6e-15), nothing is published that is not a correct scan, the driver counts
-//!   bad frames, reconnects, reports degraded and keeps running;
+//! - with 1 % of the bytes corrupted, or lost (a full scan of 3393 bytes is then never intact:
+//!   0.99^3393 = 1.6e-15), at least half of the scans still arrive, with the beams of the
+//!   damaged data lines flagged lost, their other beams correct, and the link is never reopened;
 //! - with 2e-5 of the bytes corrupted (P(scan intact) = (1 - 2e-5)^3393 = 0.934), at least
 //!   80 % of the scans arrive (counted against the device's own clock) and every one is correct;
 //! - after an unplug/replug (`--unplug lidar@2+1`) data flows again within 2 s of the replug;
@@ -61,6 +61,9 @@ fn wall_check(scan: &LidarScan, robot: Pose) -> (usize, usize, f64) {
     let ly = robot.y_m + robot.theta_rad.sin() * MOUNT_X_M;
     let (mut n, mut ok, mut sum) = (0, 0, 0.0);
     for (i, &r) in scan.ranges().iter().enumerate() {
+        if scan.lost.contains(i) {
+            continue;
+        }
         let a = f64::from(scan.first_angle_rad) + i as f64 * f64::from(scan.angle_step_rad);
         let phi = wrap(robot.theta_rad + a).to_degrees();
         let expected = if (-120.0..=-30.0).contains(&phi) {
@@ -91,9 +94,10 @@ fn wall_check(scan: &LidarScan, robot: Pose) -> (usize, usize, f64) {
     )
 }
 
-/// A scan is correct if its geometry is the sensor's and its wall beams are where the walls are
-/// (spurious returns, 0.2 % of the beams in the simulator, allowed).
-fn assert_correct(scan: &LidarScan, robot: Pose) {
+/// A scan is correct if its geometry is the sensor's and its wall beams that were not lost on
+/// the line are where the walls are (spurious returns, 0.2 % of the beams in the simulator,
+/// allowed). `noisy`: on a noisy line half the beams may be lost.
+fn assert_correct(scan: &LidarScan, robot: Pose, noisy: bool) {
     assert_eq!(scan.count, 1081);
     assert_eq!(scan.beam_dt_ns, 69_444);
     assert_eq!(scan.scan_period_ns, 100_000_000);
@@ -101,7 +105,7 @@ fn assert_correct(scan: &LidarScan, robot: Pose) {
     assert!((f64::from(scan.angle_step_rad) - 0.25f64.to_radians()).abs() < 1e-7);
     assert_eq!((scan.min_range_m, scan.max_range_m), (0.02, 6.5));
     let (n, ok, mean) = wall_check(scan, robot);
-    assert!(n > 400, "{n} wall beams");
+    assert!(n > if noisy { 100 } else { 400 }, "{n} wall beams");
     assert!(
         ok as f64 >= 0.97 * n as f64,
         "only {ok} of {n} wall beams within {TOLERANCE_M} m"
@@ -151,7 +155,7 @@ fn scans_match_the_ground_truth_geometry_and_sigterm_exits_0() {
     let got = collect(&scans, Duration::from_millis(2500));
     assert!(got.len() >= 15, "{} scans", got.len());
     for s in &got {
-        assert_correct(s, robot);
+        assert_correct(s, robot, false);
         let acquired = s
             .header
             .find(Stage::LidarStream, TraceEvent::Acquired)
@@ -204,56 +208,56 @@ fn scans_match_the_ground_truth_geometry_and_sigterm_exits_0() {
     assert_eq!(lidar.terminate(), 0);
 }
 
+/// One bad or lost byte in a hundred: scans keep coming with their damaged beams flagged, the
+/// link is never reopened (data keeps arriving), and what is published is right.
 #[test]
-fn one_percent_corruption_publishes_nothing_wrong_and_the_driver_keeps_going() {
-    let ns = unique_namespace("c1pc");
-    let ctx = probe(&ns);
-    let (scans, truth, health) = subscribers(&ctx);
-    let rig = SimRig::start(&ns, &["--corrupt-rate", "0.01"]);
-    let mut lidar = driver(&ns, &rig);
-    let robot = next(&truth, "ground truth").robot_in_world;
-    let start = Instant::now();
-    let mut published = Vec::new();
-    let mut last_hb = None;
-    // Until the driver has given up on the garbage stream at least twice, and 3 s have passed.
-    while start.elapsed() < Duration::from_secs(3)
-        || last_hb
-            .as_ref()
-            .is_none_or(|hb: &Heartbeat| counter(hb, "reconnects") < 2)
-    {
-        assert!(
-            start.elapsed() < WATCHDOG,
-            "watchdog: the driver never reconnected"
+fn one_percent_noise_still_delivers_scans_without_reconnecting() {
+    for (name, fault) in [("c1pc", "--corrupt-rate"), ("d1pc", "--drop-rate")] {
+        let ns = unique_namespace(name);
+        let ctx = probe(&ns);
+        let (scans, truth, health) = subscribers(&ctx);
+        let rig = SimRig::start(&ns, &[fault, "0.01"]);
+        let mut lidar = driver(&ns, &rig);
+        let robot = next(&truth, "ground truth").robot_in_world;
+        let got = collect(&scans, Duration::from_secs(3));
+        let hb = std::iter::from_fn(|| health.receive().unwrap())
+            .filter(|hb| hb.payload().process_name() == lidar_stream::PROCESS)
+            .last()
+            .map(|hb| *hb.payload())
+            .unwrap();
+        let (first, last) = (got.first().unwrap(), got.last().unwrap());
+        let span_ms =
+            protocols::scip::timestamp_delta_ms(first.device_stamp_ms, last.device_stamp_ms);
+        let expected = span_ms / 100 + 1;
+        let lost: u32 = got.iter().map(|s| s.lost_beams).sum();
+        eprintln!(
+            "{fault} 0.01: {} of {expected} scans, {:.1} % of their beams lost; bad_frames {}, \
+             reconnects {}, state {:?}",
+            got.len(),
+            100.0 * f64::from(lost) / (got.len() * 1081) as f64,
+            counter(&hb, "bad_frames"),
+            counter(&hb, "reconnects"),
+            hb.state(),
         );
-        while let Some(s) = scans.receive().unwrap() {
-            published.push(*s.payload());
+        assert_eq!(scans.invalid(), 0, "an invalid sample was published");
+        for s in &got {
+            assert_correct(s, robot, true);
         }
-        while let Some(hb) = health.receive().unwrap() {
-            if hb.payload().process_name() == lidar_stream::PROCESS {
-                last_hb = Some(*hb.payload());
-            }
-        }
-        std::thread::sleep(Duration::from_millis(5));
+        assert!(
+            got.len() as f64 >= 0.5 * f64::from(expected),
+            "{fault}: {} of {expected} scans",
+            got.len()
+        );
+        assert!(lost > 0 && counter(&hb, "lost_beams") > 0);
+        assert_eq!(
+            counter(&hb, "reconnects"),
+            0,
+            "{fault}: the link was reopened"
+        );
+        assert_eq!(hb.state(), Some(ProcessState::Running));
+        assert!(lidar.is_running());
+        assert_eq!(lidar.terminate(), 0);
     }
-    let hb = last_hb.unwrap();
-    eprintln!(
-        "1% corruption over {:.1} s: {} scans published, bad_frames {}, reconnects {}, state {:?} ({})",
-        start.elapsed().as_secs_f64(),
-        published.len(),
-        counter(&hb, "bad_frames"),
-        counter(&hb, "reconnects"),
-        hb.state(),
-        hb.reason_text()
-    );
-    assert_eq!(scans.invalid(), 0, "an invalid sample was published");
-    for s in &published {
-        assert_correct(s, robot);
-    }
-    assert!(counter(&hb, "bad_frames") > 0);
-    assert_eq!(hb.state(), Some(ProcessState::Degraded));
-    assert!(!hb.reason_text().is_empty());
-    assert!(lidar.is_running());
-    assert_eq!(lidar.terminate(), 0);
 }
 
 #[test]
@@ -267,7 +271,7 @@ fn rare_corruption_loses_few_scans_and_publishes_none_wrong() {
     let got = collect(&scans, Duration::from_secs(4));
     assert_eq!(scans.invalid(), 0);
     for s in &got {
-        assert_correct(s, robot);
+        assert_correct(s, robot, true);
     }
     let (first, last) = (got.first().unwrap(), got.last().unwrap());
     let span_ms = protocols::scip::timestamp_delta_ms(first.device_stamp_ms, last.device_stamp_ms);
@@ -314,7 +318,7 @@ fn unplug_and_replug_recovers_within_two_seconds() {
         std::thread::sleep(Duration::from_millis(5));
     }
     for s in &got {
-        assert_correct(s, robot);
+        assert_correct(s, robot, false);
     }
     let acquired = |s: &LidarScan| {
         s.header

@@ -206,9 +206,9 @@ fn a_hung_and_a_babbling_laser_are_given_up_and_resumed() {
         // Each fault takes its own path: a silent device the read timeout, garbage the count
         // of bad frames in a row (ten arrive within one scan's bytes, long before the timeout).
         let expect = if mode == HUNG {
-            "no scan"
+            "nothing decodable"
         } else {
-            "bad frames in a row"
+            "undecodable frames in a row"
         };
         let reasons = hb.reason_text();
         assert!(reasons.contains(expect), "{name}: reason {reasons:?}");

@@ -6,15 +6,16 @@
 //! - `normal.bin`: 6 intact scans. Every frame decodes; the wall beams read the analytic
 //!   distances from the robot's start pose (an independent check of the decoded ranges).
 //! - `corrupted.bin`: 12 scans with 3e-4 of the bytes bit-flipped (robot-sim
-//!   `--corrupt-rate 0.0003`). Every scan with a damaged line is dropped; every scan that is
-//!   published is correct.
+//!   `--corrupt-rate 0.0003`). Every damage is in a data line: every scan is published, those
+//!   with a damaged line with its beams flagged lost, and every beam that is not is correct.
 //! - `dropped.bin`: 12 scans with 3e-4 of the bytes lost (`--drop-rate 0.0003`): the same.
 //! - `truncated.bin`: `normal.bin` cut in the middle of its fourth scan: the partial scan is
 //!   never emitted, the three before it are exactly those of `normal.bin`.
 //!
 //! The stream is pushed in 512-byte reads at synthetic host times, paced as the sensor sends
 //! (one 3393-byte scan per 100 ms), so stamps are deterministic. Re-record with `cargo test -p lidar-stream --test replay -- --ignored record`
-//! (needs robot-sim built).
+//! (needs robot-sim built); rewrite the expectations after a deliberate change of the decoder with
+//! `REGENERATE_EXPECTED=1 cargo test -p lidar-stream --test replay`.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
@@ -59,8 +60,8 @@ fn replay(bytes: &[u8]) -> (String, Vec<Box<ipc_types::LidarScan>>) {
                     let zeros = s.ranges().iter().filter(|r| **r == 0.0).count();
                     writeln!(
                         text,
-                        "scan device_ms={} stamp_ns={} acquired_ns={} count={} zeros={zeros} sum_mm={sum_mm} r0={} r140={} r540={} r860={} r1080={}",
-                        s.device_stamp_ms, s.header.stamp_ns, d.acquired_ns, s.count,
+                        "scan device_ms={} stamp_ns={} acquired_ns={} count={} lost={} zeros={zeros} sum_mm={sum_mm} r0={} r140={} r540={} r860={} r1080={}",
+                        s.device_stamp_ms, s.header.stamp_ns, d.acquired_ns, s.count, s.lost_beams,
                         s.range_m[0], s.range_m[140], s.range_m[540], s.range_m[860], s.range_m[1080]
                     )
                     .unwrap();
@@ -94,18 +95,23 @@ fn frames_in(bytes: &[u8]) -> usize {
 fn bottom_wall_fraction(s: &ipc_types::LidarScan) -> f64 {
     let th = 10f64.to_radians();
     let ly = 0.6 + th.sin() * 0.15;
-    let ok = (20..=380)
-        .filter(|&i| {
+    let known: Vec<usize> = (20..=380).filter(|&i| !s.lost.contains(i)).collect();
+    let ok = known
+        .iter()
+        .filter(|&&i| {
             let phi = th + f64::from(s.first_angle_rad) + i as f64 * f64::from(s.angle_step_rad);
             (f64::from(s.range_m[i]) + ly / phi.sin()).abs() < 0.1
         })
         .count();
-    ok as f64 / 361.0
+    ok as f64 / known.len().max(1) as f64
 }
 
 fn check(name: &str) -> (String, Vec<Box<ipc_types::LidarScan>>, Vec<u8>) {
     let bytes = std::fs::read(data(&format!("{name}.bin"))).unwrap();
     let (text, scans) = replay(&bytes);
+    if std::env::var_os("REGENERATE_EXPECTED").is_some() {
+        std::fs::write(data(&format!("{name}.expected")), &text).unwrap();
+    }
     let expected = std::fs::read_to_string(data(&format!("{name}.expected"))).unwrap();
     assert_eq!(
         text, expected,
@@ -133,20 +139,22 @@ fn normal_stream_decodes_every_scan() {
 }
 
 #[test]
-fn corrupted_streams_drop_damaged_scans_only() {
+fn corrupted_streams_lose_only_the_damaged_beams() {
     for name in ["corrupted", "dropped"] {
         let (text, scans, bytes) = check(name);
         let bad = text.lines().filter(|l| l.starts_with("bad")).count();
+        let partial = scans.iter().filter(|s| s.lost_beams > 0).count();
         eprintln!(
-            "{name}: {} scans, {bad} bad frames, {} frames recorded",
+            "{name}: {} scans ({partial} with lost beams), {bad} bad frames, {} frames recorded",
             scans.len(),
             frames_in(&bytes)
         );
+        // Every damaged line of these recordings is a data line: no scan is lost.
+        assert_eq!((scans.len(), bad), (frames_in(&bytes), 0), "{name}");
         assert!(
-            bad > 0 && !scans.is_empty(),
-            "{name}: the recording should hold both"
+            partial > 0,
+            "{name}: the recording should hold damaged scans"
         );
-        assert!(scans.len() < 12);
     }
 }
 

@@ -27,13 +27,14 @@ pub mod grabber;
 mod pty;
 
 use anyhow::{Context as _, Result, bail};
-use faults::{Device, LineNoise, Unplug, parse_rate};
+use faults::{Device, Unplug, parse_rate};
 use geometry::Pose2;
 use grabber::Grabber;
 use ipc_types::{DoorObservation, GrabbedFrame, GroundTruth, Stage};
 use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
 use pty::VirtualPort;
 use runtime::{CommonArgs, Context, Health, Publisher, Shutdown, clock};
+use sim::LineNoise;
 use sim::{BaseDevice, LaserDevice, Sim, SimConfig, World};
 use stages::poses::pose;
 use std::path::PathBuf;

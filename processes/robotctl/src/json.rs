@@ -111,8 +111,15 @@ impl ToJson for LidarScan {
             "min_range_m" => self.min_range_m,
             "max_range_m" => self.max_range_m,
             "range_m" => self.ranges(),
+            "lost_beams" => self.lost_beams,
+            "lost" => lost_beams(&self.lost, self.ranges().len()),
         }
     }
+}
+
+/// The indexes of the beams a mask flags.
+fn lost_beams(mask: &BeamMask, n: usize) -> Value {
+    json!((0..n).filter(|&i| mask.contains(i)).collect::<Vec<_>>())
 }
 
 impl ToJson for Odometry {
@@ -191,6 +198,8 @@ impl ToJson for PlanarScan {
             "angle_step_rad" => self.angle_step_rad,
             "max_range_m" => self.max_range_m,
             "range_m" => self.ranges(),
+            "lost_beams" => self.lost_beams,
+            "lost" => lost_beams(&self.lost, self.ranges().len()),
         }
     }
 }

@@ -252,6 +252,8 @@ pub struct ReplyDecoder {
     out: VecDeque<Result<Reply, ScipError>>,
     dropped: u64,
     checked: bool,
+    /// Scan values above this cannot come from the sensor (see [`Self::limit_values`]).
+    max_value: u32,
     pending: VecDeque<Request>,
     streams: VecDeque<Stream>,
 }
@@ -274,6 +276,7 @@ impl ReplyDecoder {
             out: VecDeque::new(),
             dropped: 0,
             checked: true,
+            max_value: u32::MAX,
             pending: VecDeque::new(),
             streams: VecDeque::new(),
         }
@@ -297,11 +300,20 @@ impl ReplyDecoder {
         self.pending.push_back(request.clone());
     }
 
+    /// Scan values above `max` are impossible: the sensor's `DMAX`, when it sends nothing above
+    /// it (error codes are below `DMIN`). A data block holding one is damaged, and all its
+    /// values are lost: the 6-bit sum misses two bit errors that cancel, and a flipped high bit
+    /// of a range is the commonest of them that shows.
+    pub fn limit_values(&mut self, max: u32) {
+        self.max_value = max;
+    }
+
     /// Forgets partial input, queued output and expectations (e.g. after reopening the port).
     pub fn reset(&mut self) {
         *self = ReplyDecoder {
             checked: self.checked,
             dropped: self.dropped,
+            max_value: self.max_value,
             ..ReplyDecoder::new()
         };
     }
@@ -427,7 +439,7 @@ impl ReplyDecoder {
     /// The reply that starts at `lines[0]`, and how many lines it takes if that is known (see
     /// [`parse_reply`]).
     fn accept(&mut self, lines: &[Vec<u8>]) -> Result<(Reply, Option<usize>), ScipError> {
-        let (reply, used) = parse_reply(lines)?;
+        let (reply, used) = parse_reply(lines, self.max_value)?;
         self.check_echo(&reply)?;
         Ok((reply, used))
     }
@@ -510,7 +522,7 @@ impl ReplyDecoder {
 /// length (what follows, e.g. the next frame after a lost terminator, is another reply), or all
 /// of them when the damaged lines still add up to the scan's layout; `None` when the end of a
 /// damaged scan is not known.
-fn parse_reply(lines: &[Vec<u8>]) -> Result<(Reply, Option<usize>), ScipError> {
+fn parse_reply(lines: &[Vec<u8>], max_value: u32) -> Result<(Reply, Option<usize>), ScipError> {
     let whole = Some(lines.len());
     let (echo, rest) = lines.split_first().ok_or(ScipError::MissingLine("echo"))?;
     let request = Request::parse(echo)?;
@@ -575,7 +587,7 @@ fn parse_reply(lines: &[Vec<u8>]) -> Result<(Reply, Option<usize>), ScipError> {
         }
         Command::Scan(scan) => match (scan.mode, status) {
             (ScanMode::Single, Status::OK) | (ScanMode::Continuous { .. }, Status::SCAN_DATA) => {
-                let (scan, used) = parse_scan(scan, request.tag, status, body)?;
+                let (scan, used) = parse_scan(scan, request.tag, status, body, max_value)?;
                 // The echo and the status line come first.
                 Ok((Reply::Scan(scan), used.map(|n| n + 2)))
             }
@@ -616,6 +628,7 @@ fn parse_scan(
     tag: Option<String>,
     status: Status,
     body: &[Vec<u8>],
+    max_value: u32,
 ) -> Result<(Scan, Option<usize>), ScipError> {
     let (ts_line, lines) = body
         .split_first()
@@ -659,10 +672,23 @@ fn parse_scan(
         }
     }
     let width = request.encoding.width();
+    let blocks_of = |i: usize| (i * width / BLOCK_LEN, (i * width + width - 1) / BLOCK_LEN);
+    // A value the sensor cannot send damns the blocks that carry it.
+    for (i, chars) in data.chunks_exact(width).enumerate() {
+        let (first, last) = blocks_of(i);
+        if verified[first] && verified[last] && decode_value(chars).is_ok_and(|v| v > max_value) {
+            verified[first] = false;
+            verified[last] = false;
+            first_error.get_or_insert(ScipError::ValueTooLarge {
+                value: decode_value(chars).unwrap_or_default(),
+                width,
+            });
+        }
+    }
     let mut ranges_mm = Vec::with_capacity(request.points());
     let mut lost: Vec<Range<usize>> = Vec::new();
     for (i, chars) in data.chunks_exact(width).enumerate() {
-        let (first, last) = (i * width / BLOCK_LEN, (i * width + width - 1) / BLOCK_LEN);
+        let (first, last) = blocks_of(i);
         if verified[first] && verified[last] {
             ranges_mm.push(decode_value(chars)?);
             continue;

@@ -45,8 +45,8 @@ use crate::odometry::{OdomHistory, OdomSample};
 use crate::poses::{odometry_jumped, pose, pose2};
 use geometry::{Matrix3, Pose2, Vector2};
 use ipc_types::{
-    DoorEstimate, DoorObservation, DoorSource, DoorState, Header, Odometry, PlanarScan, Stage,
-    TraceEvent,
+    BeamMask, DoorEstimate, DoorObservation, DoorSource, DoorState, Header, Odometry, PlanarScan,
+    Stage, TraceEvent,
 };
 use laser::{Beam, HoleDetector};
 use relocation::{DoorMeasurement, DoorTracker, DoorView, EkfError, Flank, TrackerState};
@@ -104,6 +104,16 @@ pub enum ObservationOutcome {
     Ignored(&'static str),
 }
 
+/// A planar scan's ranges on the grid `first_rad + i * step_rad`: 0 is no return, unless the
+/// beam is in `lost` (unknown, damaged on the line).
+#[derive(Debug, Clone, Copy)]
+pub struct Ranges<'a> {
+    pub first_rad: f64,
+    pub step_rad: f64,
+    pub ranges: &'a [f32],
+    pub lost: &'a BeamMask,
+}
+
 /// What a planar scan did.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PlanarOutcome {
@@ -151,6 +161,8 @@ pub struct Relocator {
     cfg: Config,
     detector: HoleDetector,
     beams: Vec<Beam>,
+    /// Per beam of the planar scan: unknown (lost on the line).
+    lost: Vec<bool>,
     measurements: Vec<DoorMeasurement>,
     widths: Vec<f64>,
     /// The last odometry samples, to place an observation at its own time.
@@ -228,6 +240,7 @@ impl Relocator {
             cfg: cfg.clone(),
             detector: HoleDetector::new(&cfg.laser())?,
             beams: Vec::with_capacity(ipc_types::MAX_BEAMS),
+            lost: Vec::with_capacity(ipc_types::MAX_BEAMS),
             measurements: Vec::with_capacity(16),
             widths: Vec::with_capacity(16),
             odometry: OdomHistory::new(cfg.odometry_history),
@@ -528,24 +541,30 @@ impl Relocator {
             scan.header.stamp_ns,
             pose2(&scan.robot_in_odom),
             pose2(&scan.laser_in_robot),
-            f64::from(scan.first_angle_rad),
-            f64::from(scan.angle_step_rad),
-            scan.ranges(),
+            Ranges {
+                first_rad: f64::from(scan.first_angle_rad),
+                step_rad: f64::from(scan.angle_step_rad),
+                ranges: scan.ranges(),
+                lost: &scan.lost,
+            },
         )
     }
 
-    /// [`Self::on_planar`] on the scan's fields: ranges on the grid `first + i * step` (laser
-    /// frame `laser_in_robot`, the mount the scan names; 0 = no return), taken at `stamp_ns`
-    /// from `robot_in_odom`.
+    /// [`Self::on_planar`] on the scan's fields: `scan` in the laser frame `laser_in_robot`
+    /// (the mount the scan names), taken at `stamp_ns` from `robot_in_odom`.
     pub fn on_scan(
         &mut self,
         stamp_ns: u64,
         robot_in_odom: Pose2,
         laser_in_robot: Pose2,
-        first: f64,
-        step: f64,
-        ranges: &[f32],
+        scan: Ranges<'_>,
     ) -> PlanarOutcome {
+        let Ranges {
+            first_rad: first,
+            step_rad: step,
+            ranges,
+            lost,
+        } = scan;
         let mut out = PlanarOutcome::default();
         let Some(tracker) = &mut self.tracker else {
             out.skipped = Some("no door to relocate yet");
@@ -566,8 +585,13 @@ impl Relocator {
                 rho_m: f64::from(r),
                 theta_rad: first + i as f64 * step,
             }));
+        self.lost.clear();
+        self.lost
+            .extend((0..ranges.len()).map(|i| lost.contains(i)));
         self.detector.set_mount(laser_in_robot);
-        let holes = self.detector.detect(&self.beams, Some(&predicted_at_scan));
+        let holes = self
+            .detector
+            .detect(&self.beams, &self.lost, Some(&predicted_at_scan));
         out.holes = holes.len();
         self.holes_seen = self.holes_seen.saturating_add(holes.len() as u32);
         if self.cfg.no_relocation {
@@ -588,14 +612,15 @@ impl Relocator {
                 self.widths.push(h.width_m);
             }
         }
-        let view = match self
-            .detector
-            .opening(&self.beams, &predicted_at_scan, self.width_m)
-        {
-            laser::Opening::Blocked => DoorView::Blocked,
-            laser::Opening::Clear => DoorView::Clear,
-            laser::Opening::Unseen => DoorView::Unseen,
-        };
+        let view =
+            match self
+                .detector
+                .opening(&self.beams, &self.lost, &predicted_at_scan, self.width_m)
+            {
+                laser::Opening::Blocked => DoorView::Blocked,
+                laser::Opening::Clear => DoorView::Clear,
+                laser::Opening::Unseen => DoorView::Unseen,
+            };
         out.view = Some(view);
         let outcome = tracker.update(&self.measurements, view);
         out.d2_min = outcome.update.d2_min;
@@ -939,9 +964,12 @@ mod tests {
                 1000 * MS,
                 Pose2::new(1.0, 0.0, 0.0),
                 Pose2::new(mount_x, 0.0, 0.0),
-                first,
-                step,
-                &ranges,
+                Ranges {
+                    first_rad: first,
+                    step_rad: step,
+                    ranges: &ranges,
+                    lost: &BeamMask::default(),
+                },
             );
             (out, r.tracker().unwrap().door())
         };
@@ -1000,9 +1028,12 @@ mod tests {
                     t * MS,
                     Pose2::new(1.0, 0.0, 0.0),
                     Pose2::new(0.15, 0.0, 0.0),
-                    first,
-                    step,
-                    &ranges,
+                    Ranges {
+                        first_rad: first,
+                        step_rad: step,
+                        ranges: &ranges,
+                        lost: &BeamMask::default(),
+                    },
                 )
             })
             .collect();
@@ -1033,12 +1064,37 @@ mod tests {
             1000 * MS,
             Pose2::new(1.0, 0.0, 0.0),
             Pose2::new(0.15, 0.0, 0.0),
-            first,
-            step,
-            &ranges,
+            Ranges {
+                first_rad: first,
+                step_rad: step,
+                ranges: &ranges,
+                lost: &BeamMask::default(),
+            },
         );
         assert!(
             out.relocated && out.view == Some(DoorView::Clear),
+            "{out:?}"
+        );
+        // The same doorway with every beam lost on the line: no hole, nothing seen.
+        let mut r = relocator();
+        drive(&mut r, 0, 1000);
+        r.observe(&observation(1000, Pose2::new(2.0, 0.0, 0.0)))
+            .unwrap();
+        let mut all_lost = BeamMask::default();
+        all_lost.insert_range(0..ranges.len());
+        let out = r.on_scan(
+            1000 * MS,
+            Pose2::new(1.0, 0.0, 0.0),
+            Pose2::new(0.15, 0.0, 0.0),
+            Ranges {
+                first_rad: first,
+                step_rad: step,
+                ranges: &ranges,
+                lost: &all_lost,
+            },
+        );
+        assert!(
+            out.holes == 0 && !out.relocated && out.view == Some(DoorView::Unseen),
             "{out:?}"
         );
     }

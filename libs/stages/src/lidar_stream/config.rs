@@ -15,15 +15,23 @@ pub struct Config {
     /// How long a start-up command waits for its reply before it is sent again (default
     /// 300 ms).
     pub reply_timeout_ms: u64,
-    /// Times a start-up command is sent before the connection is given up (default 3).
+    /// Times a start-up command is sent without a reply before the connection is given up
+    /// (default 3); a corrupted reply is asked for again at once, up to 20 times, on top.
     pub startup_attempts: u32,
-    /// No verified scan for this long: the link is taken as lost and reopened (default 500 ms,
-    /// five scan periods).
+    /// Nothing decodable for this long (no scan, whole or with lost beams, and no other
+    /// verified reply): the link is taken as lost and reopened (default 500 ms, five scan
+    /// periods). A noisy line that still delivers is not reopened.
     pub scan_timeout_ms: u64,
-    /// This many bad frames in a row (a garbage stream) also reopen the link (default 10: one
-    /// second of scans).
+    /// This many undecodable frames in a row (a garbage stream) also reopen the link (default
+    /// 10: one second of scans).
     pub max_bad_frames_in_row: u32,
+    /// A scan whose damaged data blocks leave fewer than this fraction of its beams is dropped
+    /// (default 0.25). The lost beams of the others are flagged, never guessed: on a line with
+    /// one bad byte in a hundred half of the beams survive, and the navigator integrates ten
+    /// scans, so a direction lost in one is seen in the next.
+    pub min_valid_fraction: f64,
     /// First delay before reopening a lost link (default 100 ms); it doubles per failed attempt.
+    /// A port that is not there (unplugged) is looked for at this pace, without doubling.
     pub retry_initial_ms: u64,
     /// Longest delay between two reopening attempts (default 1000 ms).
     pub retry_max_ms: u64,
@@ -43,6 +51,7 @@ impl Default for Config {
             startup_attempts: 3,
             scan_timeout_ms: 500,
             max_bad_frames_in_row: 10,
+            min_valid_fraction: 0.25,
             retry_initial_ms: 100,
             retry_max_ms: 1000,
             clock_window_s: 10.0,
@@ -77,6 +86,11 @@ impl Config {
             (1..=1000).contains(&self.max_bad_frames_in_row),
             "max_bad_frames_in_row",
             "must be 1 to 1000",
+        )?;
+        require(
+            self.min_valid_fraction.is_finite() && (0.0..=1.0).contains(&self.min_valid_fraction),
+            "min_valid_fraction",
+            "must be 0 to 1",
         )?;
         require(
             (10..=200).contains(&self.retry_initial_ms),

@@ -6,7 +6,9 @@
 //! the sample's angles, times and range limits. [`ScanStream`] takes the bytes of the stream
 //! with the host time of each read, verifies every line through the checked [`ReplyDecoder`],
 //! maps the sensor's timestamp with the [`DeviceClock`], and hands out one [`Frame`] per reply:
-//! a verified scan, or the reason a frame was dropped.
+//! a verified scan, or the reason a frame was dropped. A scan whose damaged data blocks cost it
+//! some beams is published with those beams flagged lost, as long as
+//! [`Config::min_valid_fraction`] of them survived.
 
 pub mod clock;
 pub mod config;
@@ -14,7 +16,7 @@ pub mod config;
 pub use config::Config;
 
 use clock::{ClockError, DeviceClock};
-use ipc_types::{LidarScan, MAX_BEAMS, Stage, TraceEvent};
+use ipc_types::{BeamMask, LidarScan, MAX_BEAMS, Stage, TraceEvent};
 use protocols::scip::{
     Command, RangeEncoding, Reply, ReplyDecoder, Request, Scan, ScanMode, ScanRequest, ScipError,
     SensorParameters, Status,
@@ -148,6 +150,21 @@ pub enum FrameError {
     Status(Status),
     #[error("scan has {actual} ranges, {expected} requested")]
     Count { expected: usize, actual: usize },
+    #[error("only {valid} of {beams} beams survived the line (at least {min} needed)")]
+    TooFewBeams {
+        valid: usize,
+        beams: usize,
+        min: usize,
+    },
+}
+
+impl FrameError {
+    /// Whether the frame itself verified (the sensor is there and talking) and was dropped for
+    /// what it says: too few beams left, a clock jump, an error status. A line that sends only
+    /// these is not garbage.
+    pub fn decoded(&self) -> bool {
+        !matches!(self, FrameError::Protocol(_))
+    }
 }
 
 /// One verified scan, with its host times.
@@ -178,17 +195,35 @@ pub struct ScanStream {
     geometry: ScanGeometry,
     clock: DeviceClock,
     rx_ns: u64,
+    /// Fewer surviving beams than this drop the scan.
+    min_valid: usize,
 }
 
 impl ScanStream {
     /// `decoder` must expect the geometry's request (the driver's start-up decoder does).
-    pub fn new(decoder: ReplyDecoder, geometry: ScanGeometry, clock: DeviceClock) -> ScanStream {
-        ScanStream {
+    /// Values above the sensor's `DMAX` are taken as line damage ([`ReplyDecoder::limit_values`]).
+    pub fn new(
+        mut decoder: ReplyDecoder,
+        geometry: ScanGeometry,
+        clock: DeviceClock,
+    ) -> ScanStream {
+        decoder.limit_values(geometry.params.max_range_mm);
+        let mut stream = ScanStream {
             decoder,
             geometry,
             clock,
             rx_ns: 0,
-        }
+            min_valid: 0,
+        };
+        stream.set_min_valid_fraction(Config::default().min_valid_fraction);
+        stream
+    }
+
+    /// A scan keeps at least this fraction of its beams (those of the data blocks that
+    /// verified) or is dropped ([`Config::min_valid_fraction`]).
+    pub fn set_min_valid_fraction(&mut self, fraction: f64) {
+        let beams = self.geometry.beams() as f64;
+        self.min_valid = ((fraction.clamp(0.0, 1.0) * beams).ceil() as usize).max(1);
     }
 
     /// A stream on a fresh checked decoder that expects the geometry's request.
@@ -235,6 +270,14 @@ impl ScanStream {
                 actual: scan.ranges_mm.len(),
             });
         }
+        let valid = expected - scan.lost_count().min(expected);
+        if valid < self.min_valid {
+            return Frame::Bad(FrameError::TooFewBeams {
+                valid,
+                beams: expected,
+                min: self.min_valid,
+            });
+        }
         match self.clock.observe(
             scan.timestamp_ms,
             self.geometry.measured_for_ns(),
@@ -253,7 +296,8 @@ impl ScanStream {
 impl DecodedScan {
     /// Writes the sample in place (the loaned, zeroed shared-memory sample): the header's stamp
     /// and `acquired` trace stamp, the geometry, and the ranges in metres. Codes below `DMIN`
-    /// (the sensor's error codes) and above `DMAX` become 0, "no return".
+    /// (the sensor's error codes) become 0, "no return" (so would codes above `DMAX`, but the
+    /// decoder takes those as line damage); beams lost on the line are 0 and flagged in `lost`.
     pub fn fill(&self, geometry: &ScanGeometry, out: &mut LidarScan) {
         out.header.stamp_ns = self.stamp_ns;
         out.header
@@ -275,6 +319,13 @@ impl DecodedScan {
                 code as f32 / 1000.0
             };
         }
+        out.lost.clear();
+        for run in &self.scan.lost {
+            let run = run.start.min(n)..run.end.min(n);
+            out.range_m[run.clone()].fill(0.0);
+            out.lost.insert_range(run);
+        }
+        out.lost_beams = out.lost.count();
     }
 }
 
@@ -291,7 +342,8 @@ pub fn blank_scan() -> Box<LidarScan> {
         min_range_m: 0.0,
         max_range_m: 0.0,
         range_m: [0.0; MAX_BEAMS],
-        _reserved: 0,
+        lost_beams: 0,
+        lost: BeamMask::default(),
     })
 }
 
@@ -311,7 +363,7 @@ pub fn utm30lx_parameters() -> SensorParameters {
 
 #[cfg(test)]
 mod tests {
-    #![allow(clippy::unwrap_used, clippy::panic)]
+    #![allow(clippy::unwrap_used, clippy::panic, clippy::single_range_in_vec_init)]
     use super::*;
     use ipc_types::Topic;
     use protocols::scip::device::{continuous_scan_frame, status_reply};
@@ -391,7 +443,7 @@ mod tests {
         codes[0] = 0; // no echo
         codes[1] = 19; // below DMIN: an error code
         codes[2] = 20; // exactly DMIN: a range
-        codes[3] = 6501; // above DMAX
+        codes[3] = 6500; // exactly DMAX: a range
         s.push(&status_reply(&echo, Status::OK), 1);
         let frame = continuous_scan_frame(&echo, 0, 1000, &codes).unwrap();
         let rx = 10_000_000_000;
@@ -412,25 +464,80 @@ mod tests {
             out.header.find(Stage::LidarStream, TraceEvent::Acquired),
             Some(rx)
         );
-        assert_eq!(&out.range_m[..5], &[0.0, 0.0, 0.02, 0.0, 1.004]);
+        assert_eq!(&out.range_m[..5], &[0.0, 0.0, 0.02, 6.5, 1.004]);
         assert_eq!(out.range_m[1080], 2.08);
+        assert_eq!(out.lost_beams, 0);
+        // Above DMAX the sensor sends nothing: such a value is line damage, and its data block
+        // (characters 0..64: beams 0 to 21) is lost.
+        codes[3] = 6501;
+        s.push(
+            &continuous_scan_frame(&echo, 0, 1100, &codes).unwrap(),
+            rx + 100_000_000,
+        );
+        let Some(Frame::Scan(d)) = s.next_frame() else {
+            panic!("no scan")
+        };
+        d.fill(s.geometry(), &mut out);
+        assert_eq!(d.scan.lost, [0..22]);
+        assert_eq!(
+            (out.lost_beams, out.range_m[3], out.range_m[22]),
+            (22, 0.0, 1.022)
+        );
     }
 
     #[test]
-    fn a_bad_line_drops_the_scan_and_the_next_one_still_decodes() {
+    fn a_bad_data_line_costs_its_beams_and_a_bad_header_the_scan() {
         let mut s = stream();
         let echo = s.geometry().request().line().unwrap();
         let codes = vec![1500u32; 1081];
-        let mut bad = continuous_scan_frame(&echo, 0, 1000, &codes).unwrap();
-        bad[200] ^= 0x01;
-        s.push(&bad, 1_000_000_000);
-        s.push(
-            &continuous_scan_frame(&echo, 0, 1100, &codes).unwrap(),
-            1_100_000_000,
-        );
+        let frame = |t| continuous_scan_frame(&echo, 0, t, &codes).unwrap();
+        // Echo 16 bytes, status 4, timestamp 6: byte 200 is in data block 2 (characters
+        // 128..192), which carries beams 42 (126..129, also in block 1) to 63.
+        let mut bad_data = frame(1000);
+        bad_data[200] ^= 0x01;
+        let mut bad_stamp = frame(1100);
+        bad_stamp[22] ^= 0x01;
+        s.push(&bad_data, 1_000_000_000);
+        s.push(&bad_stamp, 1_100_000_000);
+        s.push(&frame(1200), 1_200_000_000);
         let frames: Vec<Frame> = std::iter::from_fn(|| s.next_frame()).collect();
-        assert_eq!(frames.len(), 2, "{frames:?}");
-        assert!(matches!(frames[0], Frame::Bad(FrameError::Protocol(_))));
-        assert!(matches!(&frames[1], Frame::Scan(d) if d.scan.timestamp_ms == 1100));
+        assert_eq!(frames.len(), 3, "{frames:?}");
+        let Frame::Scan(partial) = &frames[0] else {
+            panic!("{frames:?}")
+        };
+        let mut out = blank_scan();
+        partial.fill(s.geometry(), &mut out);
+        assert!(out.validate().is_ok());
+        assert_eq!(out.lost_beams, 22);
+        for i in 0..1081 {
+            let lost = (42..64).contains(&i);
+            assert_eq!(out.lost.contains(i), lost, "beam {i}");
+            assert_eq!(out.range_m[i], if lost { 0.0 } else { 1.5 }, "beam {i}");
+        }
+        assert!(matches!(frames[1], Frame::Bad(FrameError::Protocol(_))));
+        assert!(matches!(&frames[2], Frame::Scan(d) if d.scan.is_complete()));
+    }
+
+    #[test]
+    fn a_scan_with_too_few_beams_left_is_dropped() {
+        let mut s = stream();
+        s.set_min_valid_fraction(0.5);
+        let echo = s.geometry().request().line().unwrap();
+        let codes = vec![1500u32; 1081];
+        let mut frame = continuous_scan_frame(&echo, 0, 1000, &codes).unwrap();
+        // Damage one character in each of the first 26 data blocks (66 bytes apart): 26 * 64
+        // = 1664 characters, beams 0..555 lost, 526 of 1081 left, below half.
+        for block in 0..26 {
+            frame[26 + 66 * block + 10] ^= 0x01;
+        }
+        s.push(&frame, 1_000_000_000);
+        assert!(matches!(
+            s.next_frame(),
+            Some(Frame::Bad(FrameError::TooFewBeams {
+                valid: 526,
+                beams: 1081,
+                min: 541
+            }))
+        ));
     }
 }

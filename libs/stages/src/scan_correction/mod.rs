@@ -18,7 +18,9 @@
 //!
 //! A scan is not corrected ([`Skip`]) without odometry within `max_odometry_age_ms` of it (a
 //! wrong correction would move obstacles), or with returns on fewer than `min_return_fraction`
-//! of its beams (a blinded or failing laser, which would otherwise read as free space). After
+//! of its known beams (a blinded or failing laser, which would otherwise read as free space).
+//! Beams lost on the line (`LidarScan::lost`) give no sector point, like a no-return, and stay
+//! lost in the planar scan, where the hole detector must not take them for an opening. After
 //! `integration_reset_gap_ms` without a corrected scan, or when the odometry restarted, the
 //! integrated history is dropped. The per-scan work reuses its buffers: no allocation.
 
@@ -130,12 +132,16 @@ impl Corrected<'_> {
         out.first_angle_rad = scan.first_angle_rad;
         out.angle_step_rad = scan.angle_step_rad;
         out.max_range_m = scan.max_range_m;
-        planar::resample(
+        let dropped = planar::resample(
             self.beams,
+            &scan.lost,
             f64::from(scan.first_angle_rad),
             f64::from(scan.angle_step_rad),
             &mut out.range_m[..n],
-        )
+            &mut out.lost,
+        );
+        out.lost_beams = out.lost.count();
+        dropped
     }
 }
 
@@ -203,10 +209,12 @@ impl Correction {
             .iter()
             .filter(|&&r| geometry.is_return(f64::from(r)))
             .count();
-        if (returns as f64) < self.cfg.min_return_fraction * ranges.len() as f64 {
+        // Of the beams known: those lost on the line (range 0) are not a blinded laser.
+        let known = ranges.len().saturating_sub(scan.lost_beams as usize);
+        if (returns as f64) < self.cfg.min_return_fraction * known as f64 {
             return Err(Skip::FewReturns {
                 returns,
-                beams: ranges.len(),
+                beams: known,
             });
         }
         let span_ns = ranges.len().saturating_sub(1) as u64 * u64::from(scan.beam_dt_ns);

@@ -10,22 +10,35 @@
 //! - a cell no beam fell into (the scan is stretched): it takes the value of the previous cell
 //!   (the next one for cell 0), so a stretched wall does not get one-beam holes; the hole
 //!   detector's median would remove them anyway, and a door's edge moves by at most one cell;
-//! - beams that fall outside the grid (the ends of a scan taken while turning) are dropped.
+//! - beams that fall outside the grid (the ends of a scan taken while turning) are dropped;
+//! - a beam lost on the line (unknown) makes its cell lost unless a return fell there too:
+//!   an unknown beam may have been an obstacle, so it is never turned into a no-return.
 //!
 //! The error of this nearest-cell representation is at most half a step in bearing (0.125 deg
 //! for a UTM-class laser), below the laser's own angular resolution.
 
+use ipc_types::BeamMask;
 use laser::Beam;
 use std::f64::consts::TAU;
 
 /// Marks a cell no beam fell into yet (ranges are >= 0).
 const UNFILLED: f32 = -1.0;
+/// Marks a cell only lost beams fell into.
+const LOST: f32 = -2.0;
 
-/// Writes `beams` (corrected, laser frame) into `out` on the grid `first + i * step`, `i <
-/// out.len()`. `step` may be negative (clockwise scans). Returns the beams dropped off the
-/// grid.
-pub fn resample(beams: &[Beam], first_rad: f64, step_rad: f64, out: &mut [f32]) -> usize {
+/// Writes `beams` (corrected, laser frame; beam `i` lost if `lost` has it) into `out` on the
+/// grid `first + i * step`, `i < out.len()`, and the lost cells into `out_lost`. `step` may be
+/// negative (clockwise scans). Returns the beams dropped off the grid.
+pub fn resample(
+    beams: &[Beam],
+    lost: &BeamMask,
+    first_rad: f64,
+    step_rad: f64,
+    out: &mut [f32],
+    out_lost: &mut BeamMask,
+) -> usize {
     out.fill(UNFILLED);
+    out_lost.clear();
     let n = out.len();
     if n == 0 || !(step_rad.is_finite() && step_rad != 0.0 && first_rad.is_finite()) {
         out.fill(0.0);
@@ -35,7 +48,7 @@ pub fn resample(beams: &[Beam], first_rad: f64, step_rad: f64, out: &mut [f32]) 
     let step = step_rad.abs();
     let cells_per_turn = (TAU / step).round() as i64;
     let mut dropped = 0;
-    for b in beams {
+    for (i, b) in beams.iter().enumerate() {
         if !b.theta_rad.is_finite() {
             dropped += 1;
             continue;
@@ -49,17 +62,20 @@ pub fn resample(beams: &[Beam], first_rad: f64, step_rad: f64, out: &mut [f32]) 
             dropped += 1;
             continue;
         };
-        let r = if b.rho_m.is_finite() && b.rho_m > 0.0 {
+        let r = if lost.contains(i) {
+            LOST
+        } else if b.rho_m.is_finite() && b.rho_m > 0.0 {
             b.rho_m as f32
         } else {
             0.0
         };
-        *cell = if *cell == UNFILLED || *cell == 0.0 {
-            r
-        } else if r > 0.0 {
-            cell.min(r)
-        } else {
-            *cell
+        // Precedence: the nearest return, then lost, then no return.
+        *cell = match (*cell, r) {
+            (c, r) if c > 0.0 && r > 0.0 => c.min(r),
+            (c, _) if c > 0.0 => c,
+            (_, r) if r > 0.0 => r,
+            (LOST, _) | (_, LOST) => LOST,
+            (_, r) => r,
         };
     }
     // Unfilled cells copy their predecessor; a leading run copies the first filled cell.
@@ -76,6 +92,12 @@ pub fn resample(beams: &[Beam], first_rad: f64, step_rad: f64, out: &mut [f32]) 
             }
         }
     }
+    for (i, r) in out.iter_mut().enumerate() {
+        if *r == LOST {
+            *r = 0.0;
+            out_lost.insert(i);
+        }
+    }
     dropped
 }
 
@@ -83,6 +105,7 @@ pub fn resample(beams: &[Beam], first_rad: f64, step_rad: f64, out: &mut [f32]) 
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
+    use ipc_types::BeamMask;
 
     fn beam(rho: f64, theta: f64) -> Beam {
         Beam {
@@ -107,7 +130,17 @@ mod tests {
             })
             .collect();
         let mut out = vec![0.0; 1081];
-        assert_eq!(resample(&beams, first, step, &mut out), 0);
+        assert_eq!(
+            resample(
+                &beams,
+                &BeamMask::default(),
+                first,
+                step,
+                &mut out,
+                &mut BeamMask::default()
+            ),
+            0
+        );
         for (i, (b, r)) in beams.iter().zip(&out).enumerate() {
             assert_eq!(*r, b.rho_m as f32, "cell {i}");
         }
@@ -122,7 +155,14 @@ mod tests {
             .map(|i| beam(2.0, first + i as f64 * step * 1.016))
             .collect();
         let mut out = vec![0.0; 200];
-        resample(&stretched, first, step, &mut out);
+        resample(
+            &stretched,
+            &BeamMask::default(),
+            first,
+            step,
+            &mut out,
+            &mut BeamMask::default(),
+        );
         assert!(out[..152].iter().all(|&r| r == 2.0), "{out:?}");
         let compressed: Vec<Beam> = (0..100)
             .map(|i| {
@@ -133,7 +173,14 @@ mod tests {
             })
             .collect();
         let mut out = vec![0.0; 100];
-        resample(&compressed, first, step, &mut out);
+        resample(
+            &compressed,
+            &BeamMask::default(),
+            first,
+            step,
+            &mut out,
+            &mut BeamMask::default(),
+        );
         let k = (50.0f64 * 0.9).round() as usize;
         assert_eq!(out[k], 1.0);
         assert_eq!(out.iter().filter(|&&r| r == 1.0).count(), 1);
@@ -150,10 +197,44 @@ mod tests {
             beam(5.0, 0.9),
             beam(f64::NAN, 0.2),
         ];
-        let dropped = resample(&beams, 0.0, 0.1, &mut out);
+        let dropped = resample(
+            &beams,
+            &BeamMask::default(),
+            0.0,
+            0.1,
+            &mut out,
+            &mut BeamMask::default(),
+        );
         assert_eq!(dropped, 2);
         // cell 2 is the no-return of the NaN range, cell 3 copies it
         assert_eq!(out, [2.0, 1.0, 0.0, 0.0]);
+    }
+
+    /// A lost beam leaves its cell lost, unless a return fell there too; an empty cell after
+    /// it copies it, so a stretched scan does not make a lost stretch look like a known one.
+    #[test]
+    fn lost_beams_stay_lost_unless_a_return_shares_the_cell() {
+        let beams = [
+            beam(0.0, 0.0),   // lost, alone: cell 0 lost
+            beam(0.0, 0.1),   // lost...
+            beam(2.0, 0.101), // ...with a return: cell 1 is the return
+            beam(0.0, 0.2),   // lost...
+            beam(0.0, 0.201), // ...with a no-return: cell 2 lost
+            // cell 3 empty: copies cell 2, lost
+            beam(0.0, 0.4), // no return
+        ];
+        let mut lost = BeamMask::default();
+        for i in [0, 1, 3] {
+            lost.insert(i);
+        }
+        let mut out = vec![9.0; 5];
+        let mut out_lost = BeamMask::default();
+        resample(&beams, &lost, 0.0, 0.1, &mut out, &mut out_lost);
+        assert_eq!(out, [0.0, 2.0, 0.0, 0.0, 0.0]);
+        assert_eq!(
+            (0..5).map(|i| out_lost.contains(i)).collect::<Vec<_>>(),
+            [true, false, true, true, false]
+        );
     }
 
     /// A 270 degree scan crossing +-pi with a negative step maps onto its cells.
@@ -169,7 +250,17 @@ mod tests {
             })
             .collect();
         let mut out = vec![0.0; 20];
-        assert_eq!(resample(&beams, first, step, &mut out), 0);
+        assert_eq!(
+            resample(
+                &beams,
+                &BeamMask::default(),
+                first,
+                step,
+                &mut out,
+                &mut BeamMask::default()
+            ),
+            0
+        );
         for (i, r) in out.iter().enumerate() {
             assert_eq!(*r, 1.0 + i as f32);
         }
