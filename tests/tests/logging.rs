@@ -1,7 +1,7 @@
 //! Log formats as a deployed process writes them: the error a process stops with comes in the
 //! format chosen by `--log-format`, and `journald` sends native journal entries (a level as
 //! `PRIORITY`, fields as fields) or, with no journal, says so and writes JSON to stderr. A
-//! process whose stderr closes (its reader went away) keeps running.
+//! process whose stderr closes (its reader went away) or fills (nobody reads it) keeps running.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod common;
@@ -158,12 +158,13 @@ fn fields(mut d: &[u8]) -> Vec<(String, String)> {
     out
 }
 
-/// The reader of a process's stderr goes away (`navigator 2>&1 | head -1`): the process keeps
-/// running and beating, and still stops cleanly on SIGTERM.
-#[test]
-fn a_closed_stderr_does_not_stop_a_process() {
+/// Spawns navigator (`RUST_LOG=debug`: with no input it logs about it) in a namespace of its
+/// own, with its stderr a pipe handed to `stderr`, then counts its heartbeats from 1 s to 3 s
+/// after that: a process that logs into a pipe nobody reads, or a closed one, must keep its
+/// loop (and its heartbeat) going.
+fn beats_with_stderr(name: &str, stderr: impl FnOnce(std::process::ChildStderr)) -> usize {
     use ipc_types::Heartbeat;
-    let ns = runtime::Namespace::new(&common::unique_ns("closed-stderr")).unwrap();
+    let ns = runtime::Namespace::new(&common::unique_ns(name)).unwrap();
     let ctx = runtime::Context::new(
         ns.clone(),
         "e2e-observer",
@@ -182,32 +183,58 @@ fn a_closed_stderr_does_not_stop_a_process() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let mut err = BufReader::new(child.stderr.take().unwrap());
-    let mut first = String::new();
-    err.read_line(&mut first).unwrap();
-    drop(err); // the reader goes away; every later log line fails with EPIPE
-    // It keeps beating (and so logging: it has no input, and says so) well after.
-    let closed = Instant::now();
+    stderr(child.stderr.take().unwrap());
+    let since = Instant::now();
     let mut beats_after = 0;
-    while closed.elapsed() < Duration::from_secs(3) {
+    while since.elapsed() < Duration::from_secs(3) {
         assert!(
             child.try_wait().unwrap().is_none(),
-            "navigator died with its stderr"
+            "{name}: navigator died with its stderr"
         );
         while let Some(b) = beats.receive().unwrap() {
-            if b.payload().process_name() == "navigator"
-                && closed.elapsed() > Duration::from_secs(1)
+            if b.payload().process_name() == "navigator" && since.elapsed() > Duration::from_secs(1)
             {
                 beats_after += 1;
             }
         }
         std::thread::sleep(Duration::from_millis(20));
     }
-    assert!(
-        beats_after > 5,
-        "{beats_after} heartbeats after the stderr closed"
-    );
     common::signal(child.id(), nix::sys::signal::Signal::SIGTERM);
     let status = child.wait().unwrap();
-    assert_eq!(status.code(), Some(0), "{status:?}");
+    assert_eq!(status.code(), Some(0), "{name}: {status:?}");
+    beats_after
+}
+
+/// The reader of a process's stderr goes away (`navigator 2>&1 | head -1`): the process keeps
+/// running and beating, and still stops cleanly on SIGTERM.
+#[test]
+fn a_closed_stderr_does_not_stop_a_process() {
+    let beats = beats_with_stderr("closed-stderr", |stderr| {
+        let mut err = BufReader::new(stderr);
+        let mut first = String::new();
+        err.read_line(&mut first).unwrap();
+        drop(err); // the reader goes away; every later log line fails with EPIPE
+    });
+    assert!(beats > 5, "{beats} heartbeats after the stderr closed");
+}
+
+/// Nobody reads a process's stderr (a stalled log reader): its loop goes on, the lines that do
+/// not fit are dropped, and it still stops cleanly on SIGTERM.
+#[test]
+fn a_full_stderr_does_not_block_a_process() {
+    let mut kept = None;
+    let beats = beats_with_stderr("full-stderr", |stderr| {
+        // The smallest pipe (a page), never read: it is full after a few lines, and a write
+        // to it blocks until someone reads.
+        nix::fcntl::fcntl(&stderr, nix::fcntl::FcntlArg::F_SETPIPE_SZ(4096)).unwrap();
+        kept = Some(stderr);
+    });
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut kept.unwrap(), &mut rest).unwrap();
+    assert!(
+        rest.len() >= 4096,
+        "the pipe never filled: {} bytes",
+        rest.len()
+    );
+    assert!(beats > 5, "{beats} heartbeats while the stderr was full");
 }

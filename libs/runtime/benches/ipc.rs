@@ -577,7 +577,7 @@ impl Sender {
 /// best-effort.
 fn realtime_from_env() {
     // Logs what was applied or refused, on stderr.
-    runtime::logging::init(runtime::logging::LogFormat::Text);
+    let _log = runtime::logging::init(runtime::logging::LogFormat::Text);
     let settings = runtime::realtime::Settings::from_env().unwrap();
     runtime::realtime::apply(&settings).unwrap();
 }

@@ -11,6 +11,12 @@
 //!
 //! stdout stays free for a tool's output (`robotctl echo`). A fatal error ([`fatal`]) is logged
 //! in the same format: a `NAME: reason` line in text, an `ERROR` event otherwise.
+//!
+//! Lines for stderr go through `tracing-appender`'s non-blocking writer: a thread of its own
+//! writes them, so a full stderr (a log reader that stalls, a pipe nobody drains) never blocks
+//! the loop. While stderr cannot take them, up to [`BUFFERED_LINES`] wait and later ones are
+//! dropped; a closed stderr drops them all. The thread starts in [`init`], before the process
+//! takes its real-time settings, so it keeps the normal scheduling class and every CPU.
 
 use std::io::{IsTerminal as _, Write as _};
 use std::sync::OnceLock;
@@ -33,8 +39,24 @@ fn filter() -> EnvFilter {
     EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"))
 }
 
+/// Lines waiting for a stderr that does not take them before later ones are dropped.
+pub const BUFFERED_LINES: usize = 4096;
+
+/// Keeps the log writer's thread; dropping it writes out the lines still waiting (for at most
+/// about a second). Hold it for the life of the process.
+#[must_use = "dropping the guard stops the log writer"]
+#[derive(Debug)]
+pub struct LogGuard {
+    _writer: Option<tracing_appender::non_blocking::WorkerGuard>,
+}
+
 /// Installs the global subscriber; a second call is ignored (tests start several contexts).
-pub fn init(format: LogFormat) {
+pub fn init(format: LogFormat) -> LogGuard {
+    let (writer, guard) = tracing_appender::non_blocking::NonBlockingBuilder::default()
+        .lossy(true)
+        .buffered_lines_limit(BUFFERED_LINES)
+        .thread_name("log-writer")
+        .finish(std::io::stderr());
     // A log line that cannot be written (stderr closed: a reader that went away, `| head`) is
     // dropped. tracing-subscriber would report it with eprintln!, which panics on that same
     // closed stderr and, with panic = abort, kills the process.
@@ -42,7 +64,7 @@ pub fn init(format: LogFormat) {
         tracing_subscriber::fmt()
             .with_env_filter(filter())
             .with_ansi(std::io::stderr().is_terminal())
-            .with_writer(std::io::stderr)
+            .with_writer(writer.clone())
             .log_internal_errors(false)
     };
     let (installed, fallback) = match format {
@@ -69,6 +91,9 @@ pub fn init(format: LogFormat) {
     }
     if let Some(e) = fallback {
         tracing::warn!(reason = %e, "journald is not reachable: logging JSON to stderr");
+    }
+    LogGuard {
+        _writer: installed.then_some(guard),
     }
 }
 

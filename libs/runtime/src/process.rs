@@ -102,7 +102,7 @@ where
     C: serde::de::DeserializeOwned + serde::Serialize + Default,
     E: std::fmt::Display,
 {
-    crate::logging::init(common.log_format);
+    let _log = crate::logging::init(common.log_format);
     // Every line of this process names it: the processes of a supervisor share its stderr.
     let _named = tracing::info_span!("process", name).entered();
     let cfg = match crate::config::load_validated(config.config.as_deref(), validate) {

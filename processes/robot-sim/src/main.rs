@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let args: Args = runtime::process::parse_args("robot-sim");
-    runtime::logging::init(args.common.log_format);
+    let _log = runtime::logging::init(args.common.log_format);
     let outcome = check(&args).and_then(|()| {
         let shutdown = runtime::Shutdown::install()?;
         run(&args, shutdown)

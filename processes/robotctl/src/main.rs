@@ -6,7 +6,7 @@ use std::process::ExitCode;
 fn main() -> ExitCode {
     runtime::process::end_on_closed_pipe();
     let cli: robotctl::Cli = runtime::process::parse_args("robotctl");
-    runtime::logging::init(cli.common.log_format);
+    let _log = runtime::logging::init(cli.common.log_format);
     match robotctl::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -31,7 +31,7 @@ pub fn name_arg(default: &str) -> String {
 /// Publishes heartbeats at 10 Hz as a pipeline process does, misbehaving as told.
 pub fn heartbeat_process(default_name: &str, behaviour: Behaviour) -> ExitCode {
     let name = name_arg(default_name);
-    runtime::logging::init(runtime::logging::LogFormat::Text);
+    let _log = runtime::logging::init(runtime::logging::LogFormat::Text);
     // As every pipeline process does at start (runtime::process::run_with_config).
     if let Err(code) = runtime::process::apply_realtime(&name) {
         return code;

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let cli: supervisor::Cli = runtime::process::parse_args("supervisor");
-    runtime::logging::init(cli.common.log_format);
+    let _log = runtime::logging::init(cli.common.log_format);
     match supervisor::run(cli) {
         Ok(code) => ExitCode::from(code),
         Err(e) => {
