@@ -226,7 +226,10 @@ fn publish_pgm(
         }
         Err(e) => {
             health.count("bad_input", 1);
-            tracing::warn!(reason = %e, "pgm triplet skipped");
+            let total = health.counter("bad_input");
+            if total.is_power_of_two() {
+                tracing::warn!(reason = %e, total, "pgm triplet skipped");
+            }
             Ok(Tick::NoFrame("a pgm triplet could not be read".into()))
         }
     }

@@ -162,7 +162,11 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
                 }
                 Err(e) => {
                     health.count("rejected", 1);
-                    tracing::warn!(error = %e, "door observation rejected by the EKF");
+                    // Rate limited (1st, 2nd, 4th...): a bad source repeats at its rate.
+                    let total = health.counter("rejected");
+                    if total.is_power_of_two() {
+                        tracing::warn!(error = %e, total, "door observation rejected by the EKF");
+                    }
                 }
             }
         }
@@ -199,13 +203,19 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
                 Ok(estimate) => estimate,
                 Err(e) => {
                     health.count("rejected", 1);
-                    tracing::warn!(error = %e, "odometry sample rejected by the EKF");
+                    let total = health.counter("rejected");
+                    if total.is_power_of_two() {
+                        tracing::warn!(error = %e, total, "odometry sample rejected by the EKF");
+                    }
                     continue;
                 }
             };
             if let Some(anomaly) = estimate.anomaly {
                 health.count("odometry_resets", 1);
-                tracing::warn!(reason = anomaly, "odometry not continuous");
+                let total = health.counter("odometry_resets");
+                if total.is_power_of_two() {
+                    tracing::warn!(reason = anomaly, total, "odometry not continuous");
+                }
             }
             estimates.send(|e| estimate.fill(e))?;
             health.set_state(ProcessState::Running, "");

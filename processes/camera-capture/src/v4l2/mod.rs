@@ -476,8 +476,12 @@ impl Worker {
                 }
                 Err(why) => {
                     c.bad_frames += 1;
+                    let total = c.bad_frames;
                     drop(shared);
-                    tracing::warn!(device = camera.name(), reason = %why, "frame skipped");
+                    // Rate limited (1st, 2nd, 4th...): a bad camera repeats at its frame rate.
+                    if total.is_power_of_two() {
+                        tracing::warn!(device = camera.name(), reason = %why, total, "frame skipped");
+                    }
                 }
             }
         }
