@@ -60,9 +60,14 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
     tracing::info!(namespace = %ctx.namespace(), deadline_ms = cfg.deadline_ms, "navigator running");
 
     let mut deadline = Deadline::new(cfg.deadline(), clock::now_ns());
+    // The first pass does not wait: the topics' history is there at once, so a restarted
+    // navigator commands on the last `scan/sectors` it holds rather than waiting for the next one.
+    let mut first = true;
     while !ctx.shutdown().requested() {
-        let timeout = deadline.remaining(clock::now_ns()).min(Health::PERIOD);
-        wait_once(&waitset, timeout, |_| {})?;
+        if !std::mem::take(&mut first) {
+            let timeout = deadline.remaining(clock::now_ns()).min(Health::PERIOD);
+            wait_once(&waitset, timeout, |_| {})?;
+        }
         if let Some(e) = estimates.latest()? {
             ctx.tap_input(clock::now_ns(), e.payload());
             pilot.on_estimate(e.payload());

@@ -62,9 +62,14 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
     );
 
     let mut deadline = Deadline::new(cfg.scan_deadline(), clock::now_ns());
+    // The first pass does not wait: the topics' history is there at once, so a restarted
+    // scan-correction corrects the last `lidar/scan` it holds rather than waiting for the next one.
+    let mut first = true;
     while !ctx.shutdown().requested() {
-        let timeout = deadline.remaining(clock::now_ns()).min(Health::PERIOD);
-        wait_once(&waitset, timeout, |_| {})?;
+        if !std::mem::take(&mut first) {
+            let timeout = deadline.remaining(clock::now_ns()).min(Health::PERIOD);
+            wait_once(&waitset, timeout, |_| {})?;
+        }
         while let Some(o) = odometry.receive()? {
             ctx.tap_input(clock::now_ns(), o.payload());
             if correction.on_odometry(o.payload()) {

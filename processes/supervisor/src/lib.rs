@@ -13,9 +13,10 @@
 //!   runs each process given a `--config` with `--check-config` (every refusal reported, naming
 //!   the process and the key), and prints the start order. A process starts once every process of its `after` is ready or
 //!   has ended for good (as `Wants=` in the units: it then runs degraded without it).
-//! - Supervision ([`supervise`]): one loop woken every 50 ms and by SIGCHLD. A process that exits
-//!   or is killed is restarted by policy after its back-off (100 ms, doubling up to
-//!   `backoff_max_ms`, reset after a run of 1 s); more than `restart_limit.count` restarts in
+//! - Supervision ([`supervise`]): one loop woken every 50 ms and at once by SIGCHLD. A process
+//!   that exits or is killed is restarted by policy: at once if it had run for 1 s (so the
+//!   control loop resumes within a cycle), else after its back-off (`backoff_ms`, 100 ms,
+//!   doubling up to `backoff_max_ms`: only repeated crashes wait); more than `restart_limit.count` restarts in
 //!   `restart_limit.window_s` and it is given up (`failed`). One that exits 2 (a bad argument
 //!   or config, `runtime::process::USAGE_ERROR`) is not restarted at all. A process whose
 //!   heartbeat is missing for `heartbeat_deadline_ms` is hung: SIGKILL, then restart. Stale iceoryx2

@@ -313,11 +313,16 @@ impl Supervisor {
         let stable = inst
             .ready_at
             .is_some_and(|r| now.duration_since(r) >= STABLE_RUN);
-        if stable {
+        // A crash after a stable run restarts at once: the control loop resumes within a
+        // cycle. Only repeated crashes back off (backoff_ms, doubling to backoff_max_ms).
+        let delay = if stable {
             slot.next_backoff = slot.spec.backoff;
-        }
-        let delay = slot.next_backoff;
-        slot.next_backoff = (slot.next_backoff * 2).min(slot.spec.backoff_max);
+            Duration::ZERO
+        } else {
+            let d = slot.next_backoff;
+            slot.next_backoff = (slot.next_backoff * 2).min(slot.spec.backoff_max);
+            d
+        };
         slot.backoff_until = Some(now + delay);
         slot.state = SupervisedState::Backoff;
         slot.reason = format!(

@@ -19,8 +19,8 @@ fn heartbeat_entry(name: &str, extra: &str) -> String {
 }
 
 /// A process that exits (SIGTERM to it, exit 0 with `restart = "always"`) or is killed
-/// (SIGKILL) is restarted, and its new instance heartbeats within 1 s; the other process keeps
-/// its pid throughout.
+/// (SIGKILL) after a stable run is restarted at once, and its new instance heartbeats within
+/// 1 s; the other process keeps its pid throughout.
 #[test]
 fn restarts_within_one_second_after_exit_and_kill() {
     let m = heartbeat_entry("a", "restart = \"always\"\nheartbeat_deadline_ms = 3000")
@@ -29,7 +29,7 @@ fn restarts_within_one_second_after_exit_and_kill() {
     let (b_pid, _) = sup.wait_beat("b", 0);
     let (mut pid, _) = sup.wait_beat("a", 0);
     for sig in [Signal::SIGTERM, Signal::SIGKILL] {
-        // Past the stable run, so the back-off is back at its initial 100 ms.
+        // Past the stable run, so it restarts at once, without a back-off.
         std::thread::sleep(Duration::from_millis(1200));
         let t0 = Instant::now();
         kill(pid, sig);
@@ -63,6 +63,8 @@ fn restarts_within_one_second_after_exit_and_kill() {
             && log.contains("killed by SIGKILL"),
         "{log}"
     );
+    // Both crashes came after a stable run: no back-off.
+    assert_eq!(log.matches("restarting in 0 ms").count(), 2, "{log}");
 }
 
 /// A supervisor that dies (SIGKILL) leaves no process running unsupervised: the kernel sends
