@@ -36,6 +36,10 @@ const RESTART_ASSERT: Duration = Duration::from_secs(3);
 /// asserted with a 3x margin.
 const DEADMAN_BOUND: Duration = Duration::from_millis(500);
 const DEADMAN_ASSERT: Duration = Duration::from_millis(1500);
+/// The issue's bound on a hung motor driver is 0.5 s plus the base's deceleration (SIGSTOP of
+/// motor-command at speed to the base at rest); asserted with a 3x margin.
+const HANG_BOUND: Duration = Duration::from_millis(500);
+const HANG_ASSERT: Duration = Duration::from_millis(1500);
 /// The issue's bound on a full stop is 2 s (SIGTERM to the supervisor until it and every child
 /// are gone); asserted with a 2x margin.
 const SHUTDOWN_BOUND: Duration = Duration::from_secs(2);
@@ -117,8 +121,8 @@ fn wait_output(p: &mut Pipeline, name: &str, pid: u32, t_kill: Instant) -> Optio
 /// Live restart of every stage, during one run to the door.
 ///
 /// Proves, with the real binaries under the supervisor on `deploy/sim.toml`:
-/// - each of camera-capture, door-vision, lidar-stream, scan-correction, door-relocation,
-///   navigator and motor-command, killed with SIGKILL while the robot drives, is restarted by
+/// - each of camera-capture, door-vision, lidar-stream, scan-correction, door-relocation and
+///   navigator, killed with SIGKILL while the robot drives (motor-command: hung, below), is restarted by
 ///   the supervisor and beats again (a heartbeat from a new pid) within the issue's 1 s (measured and printed; asserted < 3 s),
 ///   and then works again: its heartbeat counts output (frames, scans, commands, SIPs; the
 ///   time is printed);
@@ -133,6 +137,10 @@ fn wait_output(p: &mut Pipeline, name: &str, pid: u32, t_kill: Instant) -> Optio
 ///   deadman; motor-command's `deadman_stops` counter must rise in its heartbeat, asserted
 ///   < 1.5 s, measured up to the heartbeat that shows it, so up to 0.1 s late; then the navigator
 ///   gets its SIGKILL);
+/// - motor-command, frozen with SIGSTOP at speed (hung, not dead), is found hung by the
+///   supervisor (300 ms without a heartbeat), killed and restarted, and the base is at rest
+///   within the issue's 0.5 s plus its deceleration (printed; asserted < 1.5 s plus it): the new
+///   driver stops the base before its handshake;
 /// - and through all of it the robot never collides and still passes the door.
 #[test]
 fn live_restart_of_every_stage() {
@@ -161,6 +169,7 @@ fn live_restart_of_every_stage() {
     let mut restarts = Vec::new();
     let mut outputs = Vec::new();
     let mut deadman = None;
+    let mut hang = None;
     let mut last_kill: Option<Instant> = None;
     for name in STAGES {
         if let Some(t) = last_kill {
@@ -237,6 +246,45 @@ fn live_restart_of_every_stage() {
                 restarts.push((name, old_pid, pid, dt, v, secs(t_kill - p.started)));
                 outputs.push(wait_output(&mut p, name, pid, t_kill));
             }
+            "motor-command" => {
+                // Hung, not killed: the supervisor finds it hung (no heartbeat for 300 ms),
+                // kills it and restarts it, and the new instance's first act stops the base.
+                let v = speed(&p);
+                let old_pid = current(&p);
+                p.assert_ours(old_pid, name);
+                let t_stop = Instant::now();
+                signal(old_pid, Signal::SIGSTOP);
+                let (pid, at) = p.wait_for(
+                    "a heartbeat of a new motor-command after the hang",
+                    Duration::from_secs(30),
+                    |p| {
+                        first_beat_since(p, t_stop, |hb| {
+                            hb.process_name() == name && hb.pid != old_pid
+                        })
+                    },
+                );
+                let rest = p.wait_for(
+                    "the base at rest after motor-command hung",
+                    Duration::from_secs(10),
+                    |p| {
+                        p.truths
+                            .iter()
+                            .filter(|(t, _)| *t >= t_stop)
+                            .find(|(_, g)| g.v_mps.abs() < 0.01 && g.w_radps.abs() < 0.02)
+                            .map(|(t, _)| t.duration_since(t_stop))
+                    },
+                );
+                hang = Some((rest, v));
+                restarts.push((
+                    name,
+                    old_pid,
+                    pid,
+                    at.duration_since(t_stop),
+                    v,
+                    secs(t_stop - p.started),
+                ));
+                outputs.push(wait_output(&mut p, name, pid, t_stop));
+            }
             _ => {
                 let v = speed(&p);
                 let old_pid = current(&p);
@@ -269,6 +317,14 @@ fn live_restart_of_every_stage() {
     println!(
         "deadman          navigator silent to deadman_stops {before} -> {after}: {:.3} s (true v {v_nav:.2} m/s when frozen, {v_deadman:.2} m/s then)",
         secs(dt_deadman)
+    );
+    let (dt_rest, v_hang) = hang.expect("motor-command was hung");
+    // The simulated base decelerates at its wheels' 0.5 m/s^2.
+    let decel = Duration::from_secs_f64(v_hang.abs() / 0.5);
+    println!(
+        "hung driver      motor-command stopped at {v_hang:.2} m/s to the base at rest: {:.3} s ({:.3} s of it the base's deceleration)",
+        secs(dt_rest),
+        secs(decel)
     );
     println!(
         "passed the door  {:.1} s after the start",
@@ -322,6 +378,21 @@ fn live_restart_of_every_stage() {
             secs(DEADMAN_BOUND)
         );
     }
+    if dt_rest > HANG_BOUND + decel {
+        println!(
+            "NOTE: the base came to rest {:.3} s after motor-command hung, over the issue's {:.1} s plus deceleration",
+            secs(dt_rest),
+            secs(HANG_BOUND)
+        );
+    }
+    assert!(
+        dt_rest < HANG_ASSERT + decel,
+        "the base at rest {:.3} s after motor-command hung (issue bound {:.1} s + {:.3} s deceleration, asserted < {:.1} s + it)",
+        secs(dt_rest),
+        secs(HANG_BOUND),
+        secs(decel),
+        secs(HANG_ASSERT)
+    );
     assert!(
         dt_deadman < DEADMAN_ASSERT,
         "deadman stop {:.3} s after the navigator went silent (issue bound {:.1} s, asserted < {:.1} s)",

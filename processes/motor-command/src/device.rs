@@ -86,6 +86,9 @@ impl SynchronousMultiplexing for PortReadiness {}
 ///
 /// A server left open by an earlier session reads SYNC0 as `PULSE` and never answers, so a
 /// `CLOSE` goes first (ignored by a server waiting for SYNC0), and again before each retry.
+/// Before the first, the base is stopped ([`BasePort::stop_base`]): a server left open by a
+/// driver that hung or was killed still drives on its last command, and this is the new
+/// driver's first act on the wire.
 pub fn handshake(
     port: &mut Port,
     timeout: Duration,
@@ -94,6 +97,7 @@ pub fn handshake(
     shutdown: &Shutdown,
 ) -> Result<RobotIdentity, LinkError> {
     let mut buf = vec![0u8; 4096];
+    port.stop_base()?;
     for attempt in 1..=attempts {
         port.send(&Command::Close)?;
         // Let the server act on it, and drop the SIPs of the old session still in flight.
