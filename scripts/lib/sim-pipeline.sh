@@ -6,7 +6,10 @@
 #                      namespace NS with a fresh run folder and state folder, output to LOG;
 #                      with WORLD, robot-sim runs that world file instead of paper-room (a copy
 #                      of the manifest beside deploy/config as the world's [mission] sets it,
-#                      `robotctl mission-config`, and a link to deploy/worlds)
+#                      `robotctl mission-config`, and a link to deploy/worlds); with
+#                      SIM_ROBOT_ARGS set (e.g. "--corrupt-rate 0.001"), robot-sim gets those
+#                      arguments too (a copy of the manifest beside links to deploy/config and
+#                      deploy/worlds)
 #   sim_wait_loop NS   waits until the base applies commands: the control loop runs
 #   sim_stop           stops it (SIGTERM, the supervisor stops the motors first) and removes the
 #                      folders; call it from the script's EXIT trap
@@ -31,6 +34,20 @@ sim_start() {
     sed "s|{manifest_dir}/worlds/paper-room.toml|$world|" deploy/sim.toml > "$SIM_RUN/manifest/sim.toml"
     grep -q "$world" "$SIM_RUN/manifest/sim.toml" || { echo "sim.toml names no paper-room world to replace" >&2; return 1; }
     manifest=$SIM_RUN/manifest/sim.toml
+  fi
+  if [ -n "${SIM_ROBOT_ARGS:-}" ]; then
+    local extra="" a
+    for a in $SIM_ROBOT_ARGS; do extra="$extra\"$a\", "; done
+    local dir
+    dir=$(cd "$(dirname "$manifest")" && pwd)
+    mkdir -p "$SIM_RUN/faulty"
+    [ -e "$dir/config" ] && ln -sfn "$dir/config" "$SIM_RUN/faulty/config"
+    [ -e "$dir/worlds" ] && ln -sfn "$dir/worlds" "$SIM_RUN/faulty/worlds"
+    # robot-sim's is the first argument list that ends with the namespace.
+    sed "0,/\"--namespace\", \"{namespace}\"]/s//$extra\"--namespace\", \"{namespace}\"]/" \
+      "$manifest" > "$SIM_RUN/faulty/sim.toml"
+    grep -qF "$extra" "$SIM_RUN/faulty/sim.toml" || { echo "no robot-sim argument list to extend" >&2; return 1; }
+    manifest=$SIM_RUN/faulty/sim.toml
   fi
   "$SIM_BIN/supervisor" --manifest "$manifest" --namespace "$1" --run-dir "$SIM_RUN" \
     > "$2" 2>&1 &

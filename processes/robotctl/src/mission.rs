@@ -4,7 +4,8 @@
 //! prints and writes the summary of the run:
 //! passed or not, time, planar scans and relocations, the door estimate's error against the
 //! simulator's ground truth, and the control loop's latency and period jitter from the trace
-//! stamps. Exit 0 only on success.
+//! stamps, the longest gap between two commands, and every process's heartbeat counters (the
+//! faults each saw, summed over its restarts). Exit 0 only on success.
 
 use crate::latency::{Latency, LatencyHistogram, PERIOD_NS};
 use anyhow::{Context as _, Result, bail};
@@ -58,6 +59,46 @@ pub struct MissionSummary {
     pub latency_scan_to_command: Latency,
     /// Deviation of command-to-command intervals from the 100 ms period.
     pub period_jitter: Latency,
+    /// Longest time between two motor commands (published stamps), ms.
+    pub max_command_gap_ms: Option<f64>,
+    /// Every heartbeat counter of every process that was not 0 at the end, summed over the
+    /// process's restarts (a restarted process counts from 0 again): the faults it saw.
+    pub counters: BTreeMap<String, BTreeMap<String, u64>>,
+}
+
+/// Heartbeat counters summed over restarts: a counter that goes down is a new process.
+#[derive(Debug, Default)]
+struct Counters {
+    /// Per process and counter: (sum of earlier instances' last values, last value).
+    seen: BTreeMap<String, BTreeMap<String, (u64, u64)>>,
+}
+
+impl Counters {
+    fn observe(&mut self, b: &Heartbeat) {
+        let process = self.seen.entry(b.process_name()).or_default();
+        for (name, value) in b.counters() {
+            let (base, last) = process.entry(name).or_default();
+            if value < *last {
+                *base += *last;
+            }
+            *last = value;
+        }
+    }
+
+    fn totals(&self) -> BTreeMap<String, BTreeMap<String, u64>> {
+        self.seen
+            .iter()
+            .map(|(p, c)| {
+                let c: BTreeMap<String, u64> = c
+                    .iter()
+                    .map(|(n, (base, last))| (n.clone(), base + last))
+                    .filter(|(_, v)| *v > 0)
+                    .collect();
+                (p.clone(), c)
+            })
+            .filter(|(_, c)| !c.is_empty())
+            .collect()
+    }
 }
 
 pub fn run(ctx: &Context, args: &MissionArgs) -> Result<()> {
@@ -77,6 +118,8 @@ pub fn run(ctx: &Context, args: &MissionArgs) -> Result<()> {
     let mut last_estimate: Option<DoorEstimate> = None;
     let mut last_command_ns: Option<u64> = None;
     let mut states: BTreeMap<String, String> = BTreeMap::new();
+    let mut counters = Counters::default();
+    let mut max_gap_ns = None::<u64>;
     let mut still_since: Option<Instant> = None;
     let mut closed_since: Option<Instant> = None;
     let mut navigator_reason = String::new();
@@ -98,6 +141,7 @@ pub fn run(ctx: &Context, args: &MissionArgs) -> Result<()> {
         wait_once(&waitset, Duration::from_millis(100), |_| {})?;
         while let Some(b) = beats.receive()? {
             let b = b.payload();
+            counters.observe(b);
             let state = b.state().map_or("?", |s| s.name()).to_owned();
             let line = if b.reason_text().is_empty() {
                 state
@@ -126,7 +170,9 @@ pub fn run(ctx: &Context, args: &MissionArgs) -> Result<()> {
             }
             if let Some(pubd) = h.find(Stage::Navigator, TraceEvent::Published) {
                 if let Some(prev) = last_command_ns {
-                    jitter.record_ns(pubd.saturating_sub(prev).abs_diff(PERIOD_NS));
+                    let gap = pubd.saturating_sub(prev);
+                    jitter.record_ns(gap.abs_diff(PERIOD_NS));
+                    max_gap_ns = max_gap_ns.max(Some(gap));
                 }
                 last_command_ns = Some(pubd);
             }
@@ -214,6 +260,8 @@ pub fn run(ctx: &Context, args: &MissionArgs) -> Result<()> {
     summary.reason = reason;
     summary.latency_scan_to_command = latency.summary();
     summary.period_jitter = jitter.summary();
+    summary.max_command_gap_ms = max_gap_ns.map(|g| g as f64 * 1e-6);
+    summary.counters = counters.totals();
 
     let s = &summary;
     println!("\n== mission summary ({})", ctx.namespace());
@@ -249,6 +297,16 @@ pub fn run(ctx: &Context, args: &MissionArgs) -> Result<()> {
         "period jitter (100 ms)  p50 {:.0} us  p99 {:.0} us  max {:.0} us",
         j.p50_us, j.p99_us, j.max_us
     );
+    println!(
+        "longest command gap     {}",
+        s.max_command_gap_ms
+            .map_or("-".into(), |g| format!("{g:.0} ms"))
+    );
+    println!("counters (over restarts)");
+    for (process, c) in &s.counters {
+        let list: Vec<String> = c.iter().map(|(n, v)| format!("{n} {v}")).collect();
+        println!("  {process:<20} {}", list.join(", "));
+    }
     if let Some(path) = &args.json {
         std::fs::write(path, serde_json::to_string_pretty(&summary)? + "\n")
             .with_context(|| format!("writing {}", path.display()))?;
