@@ -121,7 +121,7 @@ impl Scan {
     }
 }
 
-/// A complete, verified reply.
+/// A verified reply (a scan may have lost values: [`Scan::lost`]).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Reply {
     /// Replies without a body (`SCIP2.0`, `BM`, `QT`, `RS`, `TM0`, `TM2`, the `MD`/`MS`
@@ -618,11 +618,15 @@ fn parse_timestamp(line: &[u8], index: usize) -> Result<u32, ScipError> {
 /// no value survives. Returns the scan and the body lines it takes (see [`parse_reply`]).
 ///
 /// Which block a line is decides which beams its values are, so a line is used only where its
-/// place is certain. Bit errors and lost bytes can cut a line in two (a character read as LF)
+/// place is clear. Bit errors and lost bytes can cut a line in two (a character read as LF)
 /// or join two (a lost or damaged LF), but they do not move the lines around it: a line of a
-/// block's exact length is that block if every line before it has its exact length too (the
-/// prefix), or if the damaged lines between, taken as the blocks their lengths allow, still
-/// come to the scan's block count. Everything else is lost, never guessed.
+/// block's exact length is taken as that block if every line before it has its exact length
+/// and verifies (the prefix), or if the damaged lines between, taken as the blocks their
+/// lengths allow, still come to the scan's block count. A frame whose last line is there but
+/// whose lines do not add up (a loss of whole lines) gives nothing. Everything else is lost,
+/// never guessed. What remains is the protocol's own limit: damage that keeps every length
+/// and every 6-bit sum (two bit errors that cancel in one block, or a lost line made up by an
+/// inserted one) is not seen.
 fn parse_scan(
     request: ScanRequest,
     tag: Option<String>,
@@ -638,15 +642,21 @@ fn parse_scan(
         return Err(ScipError::MissingLine("data"));
     }
     let layout = BlockLayout::new(request.data_len());
-    let placed = layout.place(lines);
+    // Whether each line verifies on its own (sum, encoding characters), wherever it goes.
+    let sound: Vec<bool> = lines
+        .iter()
+        .map(|l| check_summed_line(l, 0).is_ok_and(|c| c.iter().all(|b| (0x30..=0x6f).contains(b))))
+        .collect();
+    let placed = layout.place(lines, &sound);
     let mut data = vec![b'0'; layout.data_len];
     let mut verified = vec![false; layout.blocks];
     let mut first_error = None;
     for (block, line) in placed.lines.iter().enumerate() {
         let Some(k) = *line else {
-            first_error.get_or_insert(ScipError::BadBlockLength {
-                block,
-                len: lines.get(block).map_or(0, |l| l.len().saturating_sub(1)),
+            // Not placed: damaged, or its place is not certain.
+            first_error.get_or_insert(ScipError::DataLengthMismatch {
+                expected: layout.data_len,
+                actual: lines.iter().map(|l| l.len().saturating_sub(1)).sum(),
             });
             continue;
         };
@@ -746,10 +756,13 @@ impl BlockLayout {
         }
     }
 
-    fn place(&self, lines: &[Vec<u8>]) -> Placement {
+    /// `sound[k]`: line `k` verifies on its own.
+    fn place(&self, lines: &[Vec<u8>], sound: &[bool]) -> Placement {
         // (block, line) of every line with its block's exact length.
         let mut exact: Vec<(usize, usize)> = Vec::with_capacity(self.blocks);
-        // How many of `exact` come before the first damaged line.
+        // How many of `exact` come before the first damaged line. A line of the right length
+        // that does not verify ends it too: it may be the head of one line joined to the tail
+        // of a later one, by a loss of whole lines' worth of bytes.
         let mut prefix = None;
         let mut block = 0;
         let mut k = 0;
@@ -757,6 +770,9 @@ impl BlockLayout {
             let want = self.line_len(block);
             let len = line.len();
             if len == want {
+                if !sound.get(k).copied().unwrap_or(false) {
+                    prefix.get_or_insert(exact.len());
+                }
                 exact.push((block, k));
                 block += 1;
                 k += 1;
@@ -792,7 +808,16 @@ impl BlockLayout {
             }
         }
         let consistent = block == self.blocks;
-        let prefix = prefix.unwrap_or(exact.len());
+        let mut prefix = prefix.unwrap_or(exact.len());
+        // The frame's last line is here, but the lines before it do not add up: whole lines
+        // were lost (or made) somewhere, and a join that happened to verify could have shifted
+        // every line after it. Nothing of the damaged frame is placed then.
+        let ends_here = lines
+            .last()
+            .is_some_and(|l| l.len() == self.line_len(self.blocks - 1));
+        if !consistent && prefix < self.blocks && ends_here {
+            prefix = 0;
+        }
         let mut placed = vec![None; self.blocks];
         for (i, &(b, line)) in exact.iter().enumerate() {
             if (i < prefix || consistent)
@@ -1026,8 +1051,8 @@ mod tests {
 
     #[test]
     fn a_damaged_data_block_costs_only_its_beams() {
-        // Block 10 holds characters 640..704: beams 213 (640..643) to 234 (702..705, which
-        // runs into block 11).
+        // Block 10 holds characters 640..704: beams 213 (639..642, which starts in block 9) to
+        // 234 (702..705, which runs into block 11).
         let block10 = Some(vec![213..235]);
         let flipped = damaged_md(|b, at| b[at[13] + 5] ^= 0x04);
         assert_eq!(lost(&flipped), [block10.clone(), Some(vec![])]);
@@ -1040,7 +1065,7 @@ mod tests {
         // 'J' with bit 6 flipped is an LF: the block comes in two pieces.
         let split = damaged_md(|b, at| b[at[13] + 5] = b'\n');
         assert_eq!(lost(&split), [block10, Some(vec![])]);
-        // A lost LF joins blocks 10 and 11 (beams 213 to 255, which runs into block 12).
+        // A lost LF joins blocks 10 and 11: beams 213 to 255 (765..768, the last one of block 11).
         let joined = damaged_md(|b, at| {
             b.remove(at[14] - 1);
         });
@@ -1051,9 +1076,27 @@ mod tests {
             b.remove(at[4] + 3);
         });
         assert_eq!(lost(&two), [Some(vec![21..43, 789..811]), Some(vec![])]);
-        // The last block (beams 1067..1081) and the terminator.
+        // The last block (characters 3200..3243): beams 1066 (3198..3201, also in block 49) to 1080.
         let last = damaged_md(|b, at| b[at[53] + 2] ^= 0x02);
         assert_eq!(lost(&last), [Some(vec![1066..1081]), Some(vec![])]);
+    }
+
+    /// A loss of a whole line's worth of bytes from the middle of line 13 (block 10) joins its
+    /// head to the tail of block 11 in a line of exactly a block's length: every later line
+    /// would sit one block early. Nothing of that frame is used; the next one is whole.
+    #[test]
+    fn a_loss_of_whole_lines_costs_the_frame_not_a_shift() {
+        for lines in [1, 2] {
+            let replies = damaged_md(|b, at| {
+                b.drain(at[13] + 20..at[13] + 20 + 66 * lines);
+            });
+            assert_eq!(lost(&replies), [None, Some(vec![])], "{lines} lines");
+        }
+        // The same loss at the end of a line: the lines that follow are whole and verify.
+        let replies = damaged_md(|b, at| {
+            b.drain(at[13]..at[14]);
+        });
+        assert_eq!(lost(&replies), [None, Some(vec![])]);
     }
 
     #[test]
