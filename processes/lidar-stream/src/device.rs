@@ -182,7 +182,8 @@ impl Transactor<'_> {
             self.decoder.expect(&request);
             self.port.write_all(&bytes)?;
             let deadline = Instant::now() + self.cfg.reply_timeout();
-            'wait: while Instant::now() < deadline {
+            let mut ask_again = false;
+            while Instant::now() < deadline && !ask_again {
                 if self.shutdown.requested() {
                     return Err(LinkError::Shutdown);
                 }
@@ -203,12 +204,12 @@ impl Transactor<'_> {
                                 tracing::warn!(command = command.name(), error = %e, total,
                                     "bad frame dropped during start-up");
                             }
-                            // Likely the reply, damaged: ask again now, without using up an
-                            // attempt.
-                            if corrupt < CORRUPT_RETRIES {
+                            // Likely the reply, damaged: ask again now (once what came with
+                            // it is read), without using up an attempt.
+                            if corrupt < CORRUPT_RETRIES && !ask_again {
                                 corrupt += 1;
                                 attempt -= 1;
-                                break 'wait;
+                                ask_again = true;
                             }
                         }
                         Err(e) => tracing::debug!(error = %e, "old stream's frame dropped"),

@@ -22,7 +22,8 @@
 //! - `beam_dt_ns = 60 s / SCAN / ARES`, `scan_period_ns = 60 s / SCAN` (one revolution, from
 //!   the real motor speed whatever the scan interval),
 //!   `first_angle_rad = (AMIN - AFRT) * 2 pi / ARES`, `angle_step_rad = 2 pi / ARES`, the
-//!   range limits, and `range_m` (code / 1000; codes below DMIN or above DMAX are 0, no return);
+//!   range limits, and `range_m` (code / 1000; codes below DMIN are 0, no return; a code
+//!   above DMAX is line damage, its block lost);
 //! - trace: `acquired` (the read that completed the scan), then `published`.
 //!
 //! A noisy line costs beams, not scans: a data line with a bad sum (or a lost or extra byte)

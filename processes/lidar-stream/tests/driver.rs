@@ -13,7 +13,7 @@
 //!   damaged data lines flagged lost, their other beams correct, and the link is never reopened;
 //! - with 2e-5 of the bytes corrupted (P(scan intact) = (1 - 2e-5)^3393 = 0.934), at least
 //!   80 % of the scans arrive (counted against the device's own clock) and every one is correct;
-//! - after an unplug/replug (`--unplug lidar@2+1`) data flows again within 2 s of the replug;
+//! - an unplug of 1.5 s (`--unplug lidar@2+1.5`) costs at most 2 s without scans (asserted < 3 s);
 //! - SIGTERM ends the driver with exit code 0.
 //!
 //! No wall-clock maximum is asserted except the issue's own recovery bound: every wait is a
@@ -287,19 +287,19 @@ fn rare_corruption_loses_few_scans_and_publishes_none_wrong() {
 }
 
 #[test]
-fn unplug_and_replug_recovers_within_two_seconds() {
+fn a_short_unplug_costs_little_more_than_itself() {
     let ns = unique_namespace("unplug");
     let ctx = probe(&ns);
     let (scans, truth, health) = subscribers(&ctx);
-    // Unplugged 2 s after robot-sim's start, for 1 s.
-    let rig = SimRig::start(&ns, &["--unplug", "lidar@2+1"]);
+    // Unplugged 2 s after robot-sim's start, for 1.5 s.
+    let rig = SimRig::start(&ns, &["--unplug", "lidar@2+1.5"]);
     let _lidar = driver(&ns, &rig);
     let gt = next(&truth, "ground truth");
     let robot = gt.robot_in_world;
     // robot-sim's start in host time: its truth is stamped at sim time `sim_time_ns` (the sim
     // runs in real time, a physics step of 10 ms behind at most).
     let sim_start_ns = gt.header.stamp_ns - gt.sim_time_ns;
-    let replug_ns = sim_start_ns + 3_000_000_000;
+    let replug_ns = sim_start_ns + 3_500_000_000;
 
     let mut got: Vec<LidarScan> = Vec::new();
     let start = Instant::now();
@@ -326,17 +326,23 @@ fn unplug_and_replug_recovers_within_two_seconds() {
             .unwrap()
     };
     let before = got.iter().filter(|s| acquired(s) < replug_ns).count();
+    let last_before = got.iter().map(acquired).filter(|&t| t < replug_ns).max().unwrap();
     let first_after = got.iter().map(acquired).find(|&t| t > replug_ns).unwrap();
     let recovery_s = (first_after - replug_ns) as f64 * 1e-9;
+    let without_s = (first_after - last_before) as f64 * 1e-9;
     let hb = heartbeat_of(&health, lidar_stream::PROCESS);
     eprintln!(
-        "unplug lidar@2+1: {before} scans before, first scan {recovery_s:.3} s after the replug, reconnects {}",
+        "unplug lidar@2+1.5: {before} scans before, first scan {recovery_s:.3} s after the replug, \
+         {without_s:.3} s without scans, reconnects {}",
         counter(&hb, "reconnects")
     );
     assert!(before > 0, "no scans before the unplug");
     assert!(counter(&hb, "reconnects") >= 1);
+    // The issue's bound: a 1.5 s unplug costs at most 2 s without scans (the absent port is
+    // looked for every 100 ms, not at a back-off grown to 1 s). Asserted with a margin for a
+    // loaded machine: 3 s.
     assert!(
-        recovery_s < 2.0,
-        "data flowed again only {recovery_s:.3} s after the replug"
+        without_s < 3.0,
+        "{without_s:.3} s without scans for a 1.5 s unplug"
     );
 }

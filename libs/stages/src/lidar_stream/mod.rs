@@ -160,10 +160,11 @@ pub enum FrameError {
 
 impl FrameError {
     /// Whether the frame itself verified (the sensor is there and talking) and was dropped for
-    /// what it says: too few beams left, a clock jump, an error status. A line that sends only
-    /// these is not garbage.
+    /// what it says: too few beams left, a clock jump, a beam count not asked for. A line that
+    /// sends only these is not garbage. An error status is not: a sensor that reports only
+    /// errors is reopened (its start-up redone), as before.
     pub fn decoded(&self) -> bool {
-        !matches!(self, FrameError::Protocol(_))
+        !matches!(self, FrameError::Protocol(_) | FrameError::Status(_))
     }
 }
 
