@@ -16,7 +16,15 @@ pub struct Health {
     period_ns: u64,
     next_beat_ns: u64,
     watchdog: Option<systemd::Watchdog>,
+    /// Times each degraded reason was entered, for rate-limited logging (a link that flaps
+    /// between degraded and running would otherwise log twice per flap).
+    entered: Vec<(String, u64)>,
+    /// Whether the last change was logged: a recovery is logged only after a logged degradation.
+    logged: bool,
 }
+
+/// Distinct degraded reasons whose entries are counted; more are logged every time.
+const MAX_COUNTED_REASONS: usize = 32;
 
 impl Health {
     pub const PERIOD: Duration = Duration::from_millis(100);
@@ -32,6 +40,8 @@ impl Health {
             period_ns: Self::PERIOD.as_nanos() as u64,
             next_beat_ns: 0,
             watchdog: systemd::Watchdog::from_env(),
+            entered: Vec::new(),
+            logged: true,
         })
     }
 
@@ -43,16 +53,41 @@ impl Health {
         self.beat()
     }
 
-    /// Sets the state and the reason shown in the heartbeat; logs the change.
+    /// Sets the state and the reason shown in the heartbeat; logs the change. Entering the same
+    /// degraded reason again is logged the 1st, 2nd, 4th, 8th... time (with the count), and
+    /// the recovery from an entry that was not logged is not logged either.
     pub fn set_state(&mut self, state: ProcessState, reason: &str) {
         if state != self.state || reason != self.reason {
             match state {
-                ProcessState::Degraded => tracing::warn!(reason, "degraded"),
-                _ => tracing::info!(state = state.name(), reason, "state"),
+                ProcessState::Degraded => {
+                    let times = self.entered(reason);
+                    self.logged = times.is_power_of_two();
+                    if self.logged {
+                        tracing::warn!(reason, times, "degraded");
+                    }
+                }
+                _ => {
+                    if self.logged || self.state != ProcessState::Degraded {
+                        tracing::info!(state = state.name(), reason, "state");
+                    }
+                    self.logged = true;
+                }
             }
         }
         self.state = state;
         reason.clone_into(&mut self.reason);
+    }
+
+    /// Counts one entry into the degraded `reason`; the count so far.
+    fn entered(&mut self, reason: &str) -> u64 {
+        if let Some((_, n)) = self.entered.iter_mut().find(|(r, _)| r == reason) {
+            *n += 1;
+            return *n;
+        }
+        if self.entered.len() < MAX_COUNTED_REASONS {
+            self.entered.push((reason.to_owned(), 1));
+        }
+        1
     }
 
     pub fn state(&self) -> ProcessState {

@@ -128,4 +128,9 @@ impl RateLimited {
         self.last = Some(what);
         log
     }
+
+    /// Occurrences counted so far.
+    pub fn total(&self) -> u64 {
+        self.total
+    }
 }

@@ -135,8 +135,8 @@ where
 }
 
 /// Applies the real-time settings the supervisor or the systemd unit asked for in the
-/// environment ([`crate::realtime`]). Call it from the main thread before any other thread
-/// starts. On failure it prints `NAME: realtime: reason` and returns the exit code: 2 for a
+/// environment ([`crate::realtime`]). Call it from the main thread before the process's own
+/// threads start (only the log writer is older, and keeps the normal class). On failure it prints `NAME: realtime: reason` and returns the exit code: 2 for a
 /// malformed variable, 1 for a required setting that is not permitted.
 pub fn apply_realtime(name: &str) -> Result<(), ExitCode> {
     let result = crate::realtime::Settings::from_env()

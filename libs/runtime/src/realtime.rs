@@ -5,8 +5,8 @@
 //! ([`Settings`]) becomes the environment variables [`ENV_CPUS`], [`ENV_FIFO`], [`ENV_MLOCKALL`],
 //! [`ENV_WAKE_LATENCY`] and [`ENV_MODE`] ([`Settings::to_env`]): the supervisor sets them for
 //! the child, the generated systemd unit with `Environment=`. The process applies them itself at
-//! start ([`apply`], called by [`crate::process`] from the main thread before any other thread
-//! exists, so every thread inherits them). systemd only *permits* them (`LimitRTPRIO=`,
+//! start ([`apply`], called by [`crate::process`] from the main thread before its other threads
+//! start, so they inherit them; the log writer, older, keeps the normal class on every CPU). systemd only *permits* them (`LimitRTPRIO=`,
 //! `LimitMEMLOCK=infinity`); it does not set them a second way (no `CPUAffinity=` or
 //! `CPUSchedulingPolicy=`).
 //!

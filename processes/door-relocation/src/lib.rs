@@ -30,6 +30,7 @@ pub use stages::door_relocation::{
 
 use anyhow::anyhow;
 use ipc_types::{DoorEstimate, DoorObservation, Odometry, PlanarScan, ProcessState, Stage, Topic};
+use runtime::logging::RateLimited;
 use runtime::state::{JsonState, StateStore};
 use runtime::{
     Context, Deadline, Health, Namespace, Publisher, Shutdown, Subscriber, clock, wait_once,
@@ -129,6 +130,8 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
     );
 
     let mut deadline = Deadline::new(cfg.odometry_deadline(), clock::now_ns());
+    let (mut rejected_observations, mut rejected_odometry) =
+        (RateLimited::default(), RateLimited::default());
     while !ctx.shutdown().requested() {
         let timeout = deadline.remaining(clock::now_ns()).min(Health::PERIOD);
         wait_once(&waitset, timeout, |_| {})?;
@@ -163,9 +166,9 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
                 Err(e) => {
                     health.count("rejected", 1);
                     // Rate limited (1st, 2nd, 4th...): a bad source repeats at its rate.
-                    let total = health.counter("rejected");
-                    if total.is_power_of_two() {
-                        tracing::warn!(error = %e, total, "door observation rejected by the EKF");
+                    if rejected_observations.should_log("rejected") {
+                        tracing::warn!(error = %e, total = rejected_observations.total(),
+                            "door observation rejected by the EKF");
                     }
                 }
             }
@@ -203,9 +206,9 @@ pub fn run(cfg: Config, namespace: Namespace, shutdown: Shutdown) -> anyhow::Res
                 Ok(estimate) => estimate,
                 Err(e) => {
                     health.count("rejected", 1);
-                    let total = health.counter("rejected");
-                    if total.is_power_of_two() {
-                        tracing::warn!(error = %e, total, "odometry sample rejected by the EKF");
+                    if rejected_odometry.should_log("rejected") {
+                        tracing::warn!(error = %e, total = rejected_odometry.total(),
+                            "odometry sample rejected by the EKF");
                     }
                     continue;
                 }

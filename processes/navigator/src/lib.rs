@@ -146,8 +146,15 @@ fn report(health: &mut Health, outcome: Outcome, last: &mut Option<Outcome>) {
             if reason != StopReason::MissedDeadline {
                 health.count(reason.counter(), 1);
             }
-            if *last != Some(outcome) {
-                tracing::warn!(reason = %reason, "commanding a stop");
+            // On a change, rate limited per reason (1st, 2nd, 4th... time): a noisy input
+            // flips between driving and a deadline stop every few cycles.
+            let times = health.counter(if reason == StopReason::MissedDeadline {
+                "missed_deadlines"
+            } else {
+                reason.counter()
+            });
+            if *last != Some(outcome) && times.is_power_of_two() {
+                tracing::warn!(reason = %reason, times, "commanding a stop");
             }
             health.set_state(ProcessState::Degraded, &reason.to_string());
         }
