@@ -6,7 +6,8 @@
 #   scripts/fault-missions.sh [--runs N] [--timeout SECONDS] [--world FILE] -- ROBOT_SIM_ARGS...
 #
 # e.g. scripts/fault-missions.sh --runs 10 -- --corrupt-rate 0.001
-# Builds the release binaries first. Exit 0 only if every mission succeeded.
+# Mission i runs robot-sim with --seed i (so do not pass --seed). Builds the release binaries
+# first. Exit 0 only if every mission succeeded.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -19,7 +20,7 @@ while [ $# -gt 0 ]; do
     --timeout) timeout="$2"; shift 2 ;;
     --world) world="$2"; shift 2 ;;
     --) shift; break ;;
-    -h|--help) sed -n '2,9p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,10p' "$0"; exit 0 ;;
     *) echo "fault-missions: unknown argument $1 (see --help)" >&2; exit 2 ;;
   esac
 done

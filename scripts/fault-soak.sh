@@ -29,7 +29,7 @@ export SIM_ROBOT_ARGS
 ns="soak-$$"
 log=$(mktemp)
 killer=
-trap '[ -n "$killer" ] && kill "$killer" 2>/dev/null; sim_stop; rm -f "$log"' EXIT
+trap '[ -z "$killer" ] || kill "$killer" 2>/dev/null || true; sim_stop; rm -f "$log"' EXIT
 
 echo "== fault soak: robot-sim $SIM_ROBOT_ARGS; a SIGKILL of every process from t = 6 s"
 sim_start "$ns" "$log"
