@@ -36,8 +36,9 @@ const RESTART_ASSERT: Duration = Duration::from_secs(3);
 /// asserted with a 3x margin.
 const DEADMAN_BOUND: Duration = Duration::from_millis(500);
 const DEADMAN_ASSERT: Duration = Duration::from_millis(1500);
-/// The issue's bound on a hung motor driver is 0.5 s plus the base's deceleration (SIGSTOP of
-/// motor-command at speed to the base at rest); asserted with a 3x margin.
+/// The issue's bound on a hung motor driver is 0.5 s plus the base's deceleration: SIGSTOP of
+/// motor-command at speed to the base obeying a stop (the deceleration is the base's own);
+/// asserted with a 3x margin.
 const HANG_BOUND: Duration = Duration::from_millis(500);
 const HANG_ASSERT: Duration = Duration::from_millis(1500);
 /// The issue's bound on a full stop is 2 s (SIGTERM to the supervisor until it and every child
@@ -138,9 +139,9 @@ fn wait_output(p: &mut Pipeline, name: &str, pid: u32, t_kill: Instant) -> Optio
 ///   < 1.5 s, measured up to the heartbeat that shows it, so up to 0.1 s late; then the navigator
 ///   gets its SIGKILL);
 /// - motor-command, frozen with SIGSTOP at speed (hung, not dead), is found hung by the
-///   supervisor (300 ms without a heartbeat), killed and restarted, and the base is at rest
-///   within the issue's 0.5 s plus its deceleration (printed; asserted < 1.5 s plus it): the new
-///   driver stops the base before its handshake;
+///   supervisor (300 ms without a heartbeat), killed and restarted, and the base begins to stop
+///   within the issue's 0.5 s (printed; asserted < 1.5 s): the new driver stops the base before
+///   its handshake, then takes over;
 /// - and through all of it the robot never collides and still passes the door.
 #[test]
 fn live_restart_of_every_stage() {
@@ -263,18 +264,25 @@ fn live_restart_of_every_stage() {
                         })
                     },
                 );
-                let rest = p.wait_for(
-                    "the base at rest after motor-command hung",
+                // The base obeys a stop: it decelerates (by 0.03 m/s, a third of the 0.1 s
+                // truth period at 0.5 m/s^2, beyond its noise) or is at rest. It does not stay
+                // at rest: the new driver's handshake follows and the navigator's commands
+                // resume.
+                let stopping = p.wait_for(
+                    "the base stopping after motor-command hung",
                     Duration::from_secs(10),
                     |p| {
                         p.truths
                             .iter()
                             .filter(|(t, _)| *t >= t_stop)
-                            .find(|(_, g)| g.v_mps.abs() < 0.01 && g.w_radps.abs() < 0.02)
+                            .find(|(_, g)| {
+                                g.v_mps.abs() < (v.abs() - 0.03).max(0.01)
+                                    || (g.v_mps.abs() < 0.01 && g.w_radps.abs() < 0.02)
+                            })
                             .map(|(t, _)| t.duration_since(t_stop))
                     },
                 );
-                hang = Some((rest, v));
+                hang = Some((stopping, v));
                 restarts.push((
                     name,
                     old_pid,
@@ -318,13 +326,10 @@ fn live_restart_of_every_stage() {
         "deadman          navigator silent to deadman_stops {before} -> {after}: {:.3} s (true v {v_nav:.2} m/s when frozen, {v_deadman:.2} m/s then)",
         secs(dt_deadman)
     );
-    let (dt_rest, v_hang) = hang.expect("motor-command was hung");
-    // The simulated base decelerates at its wheels' 0.5 m/s^2.
-    let decel = Duration::from_secs_f64(v_hang.abs() / 0.5);
+    let (dt_stop, v_hang) = hang.expect("motor-command was hung");
     println!(
-        "hung driver      motor-command stopped at {v_hang:.2} m/s to the base at rest: {:.3} s ({:.3} s of it the base's deceleration)",
-        secs(dt_rest),
-        secs(decel)
+        "hung driver      motor-command frozen at {v_hang:.2} m/s to the base decelerating: {:.3} s",
+        secs(dt_stop)
     );
     println!(
         "passed the door  {:.1} s after the start",
@@ -378,19 +383,18 @@ fn live_restart_of_every_stage() {
             secs(DEADMAN_BOUND)
         );
     }
-    if dt_rest > HANG_BOUND + decel {
+    if dt_stop > HANG_BOUND {
         println!(
-            "NOTE: the base came to rest {:.3} s after motor-command hung, over the issue's {:.1} s plus deceleration",
-            secs(dt_rest),
+            "NOTE: the base began to stop {:.3} s after motor-command hung, over the issue's {:.1} s",
+            secs(dt_stop),
             secs(HANG_BOUND)
         );
     }
     assert!(
-        dt_rest < HANG_ASSERT + decel,
-        "the base at rest {:.3} s after motor-command hung (issue bound {:.1} s + {:.3} s deceleration, asserted < {:.1} s + it)",
-        secs(dt_rest),
+        dt_stop < HANG_ASSERT,
+        "the base began to stop {:.3} s after motor-command hung (issue bound {:.1} s, asserted < {:.1} s)",
+        secs(dt_stop),
         secs(HANG_BOUND),
-        secs(decel),
         secs(HANG_ASSERT)
     );
     assert!(

@@ -326,7 +326,12 @@ fn a_short_unplug_costs_little_more_than_itself() {
             .unwrap()
     };
     let before = got.iter().filter(|s| acquired(s) < replug_ns).count();
-    let last_before = got.iter().map(acquired).filter(|&t| t < replug_ns).max().unwrap();
+    let last_before = got
+        .iter()
+        .map(acquired)
+        .filter(|&t| t < replug_ns)
+        .max()
+        .unwrap();
     let first_after = got.iter().map(acquired).find(|&t| t > replug_ns).unwrap();
     let recovery_s = (first_after - replug_ns) as f64 * 1e-9;
     let without_s = (first_after - last_before) as f64 * 1e-9;
