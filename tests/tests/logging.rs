@@ -158,11 +158,14 @@ fn fields(mut d: &[u8]) -> Vec<(String, String)> {
     out
 }
 
-/// Spawns navigator (`RUST_LOG=debug`: with no input it logs about it) in a namespace of its
-/// own, with its stderr a pipe handed to `stderr`, then counts its heartbeats from 1 s to 3 s
-/// after that: a process that logs into a pipe nobody reads, or a closed one, must keep its
-/// loop (and its heartbeat) going.
-fn beats_with_stderr(name: &str, stderr: impl FnOnce(std::process::ChildStderr)) -> usize {
+/// Spawns navigator (`RUST_LOG=debug`) in a namespace of its own with `stderr`, hands the
+/// child to `spawned`, then counts its heartbeats from 1 s to 3 s after that: a process that
+/// logs into a pipe nobody reads, or a closed one, must keep its loop (and its heartbeat) going.
+fn beats_with_stderr(
+    name: &str,
+    stderr: Stdio,
+    spawned: impl FnOnce(&mut std::process::Child),
+) -> usize {
     use ipc_types::Heartbeat;
     let ns = runtime::Namespace::new(&common::unique_ns(name)).unwrap();
     let ctx = runtime::Context::new(
@@ -180,10 +183,10 @@ fn beats_with_stderr(name: &str, stderr: impl FnOnce(std::process::ChildStderr))
         .env("RUST_LOG", "debug")
         .stdin(Stdio::null())
         .stdout(Stdio::null())
-        .stderr(Stdio::piped())
+        .stderr(stderr)
         .spawn()
         .unwrap();
-    stderr(child.stderr.take().unwrap());
+    spawned(&mut child);
     let since = Instant::now();
     let mut beats_after = 0;
     while since.elapsed() < Duration::from_secs(3) {
@@ -209,8 +212,8 @@ fn beats_with_stderr(name: &str, stderr: impl FnOnce(std::process::ChildStderr))
 /// running and beating, and still stops cleanly on SIGTERM.
 #[test]
 fn a_closed_stderr_does_not_stop_a_process() {
-    let beats = beats_with_stderr("closed-stderr", |stderr| {
-        let mut err = BufReader::new(stderr);
+    let beats = beats_with_stderr("closed-stderr", Stdio::piped(), |child| {
+        let mut err = BufReader::new(child.stderr.take().unwrap());
         let mut first = String::new();
         err.read_line(&mut first).unwrap();
         drop(err); // the reader goes away; every later log line fails with EPIPE
@@ -218,23 +221,20 @@ fn a_closed_stderr_does_not_stop_a_process() {
     assert!(beats > 5, "{beats} heartbeats after the stderr closed");
 }
 
-/// Nobody reads a process's stderr (a stalled log reader): its loop goes on, the lines that do
-/// not fit are dropped, and it still stops cleanly on SIGTERM.
+/// Nobody reads a process's stderr (a stalled log reader): a pipe of one page, full before the
+/// process starts, so its very first log line could not be written. Its loop goes on, the
+/// lines are dropped, and it still stops cleanly on SIGTERM.
 #[test]
 fn a_full_stderr_does_not_block_a_process() {
-    let mut kept = None;
-    let beats = beats_with_stderr("full-stderr", |stderr| {
-        // The smallest pipe (a page), never read: it is full after a few lines, and a write
-        // to it blocks until someone reads.
-        nix::fcntl::fcntl(&stderr, nix::fcntl::FcntlArg::F_SETPIPE_SZ(4096)).unwrap();
-        kept = Some(stderr);
-    });
-    let mut rest = String::new();
-    std::io::Read::read_to_string(&mut kept.unwrap(), &mut rest).unwrap();
-    assert!(
-        rest.len() >= 4096,
-        "the pipe never filled: {} bytes",
-        rest.len()
-    );
+    use nix::fcntl::{FcntlArg, fcntl};
+    let (read_end, write_end) = nix::unistd::pipe().unwrap();
+    let size = fcntl(&write_end, FcntlArg::F_SETPIPE_SZ(4096)).unwrap();
+    let size = usize::try_from(size).unwrap();
+    // Exactly the capacity: this write does not block, and the pipe is then full.
+    nix::unistd::write(&write_end, &vec![b'#'; size]).unwrap();
+    let beats = beats_with_stderr("full-stderr", Stdio::from(write_end), |_| {});
+    let mut held = Vec::new();
+    std::io::Read::read_to_end(&mut std::fs::File::from(read_end), &mut held).unwrap();
+    assert_eq!(held.len(), size, "the pipe was full throughout");
     assert!(beats > 5, "{beats} heartbeats while the stderr was full");
 }
