@@ -263,7 +263,6 @@ fn committed_units_are_what_the_generator_writes() {
                 "Environment=ROBOT_STATE_DIR=/run/robot/state",
                 "RuntimeDirectory=robot",
                 "RuntimeDirectoryPreserve=yes",
-                "WatchdogSec=2000ms",
                 "Restart=always",
                 "RestartPreventExitStatus=2",
                 "RestartSec=100ms",
@@ -273,6 +272,13 @@ fn committed_units_are_what_the_generator_writes() {
             ] {
                 assert!(directives.contains(&required), "{name} lacks {required}");
             }
+            // motor-command's hang must be found well before the base's own 2 s watchdog.
+            let watchdog = if name == "motor-command.service" {
+                "WatchdogSec=300ms"
+            } else {
+                "WatchdogSec=2000ms"
+            };
+            assert!(directives.contains(&watchdog), "{name} lacks {watchdog}");
             let exec = directives
                 .iter()
                 .find(|l| l.starts_with("ExecStart=/usr/local/bin/"))
