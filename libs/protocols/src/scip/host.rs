@@ -642,11 +642,14 @@ fn parse_scan(
         return Err(ScipError::MissingLine("data"));
     }
     let layout = BlockLayout::new(request.data_len());
-    // Whether each line verifies on its own (sum, encoding characters), wherever it goes.
-    let sound: Vec<bool> = lines
+    // Each line verified once, on its own, wherever it goes. Body lines are numbered from 3 in
+    // errors: 0 is the echo, 1 the status, 2 the time.
+    let checked: Vec<Result<&[u8], ScipError>> = lines
         .iter()
-        .map(|l| check_summed_line(l, 0).is_ok_and(|c| c.iter().all(|b| (0x30..=0x6f).contains(b))))
+        .enumerate()
+        .map(|(k, l)| data_line(l, k + 3))
         .collect();
+    let sound: Vec<bool> = checked.iter().map(Result::is_ok).collect();
     let placed = layout.place(lines, &sound);
     let mut data = vec![b'0'; layout.data_len];
     let mut verified = vec![false; layout.blocks];
@@ -660,24 +663,13 @@ fn parse_scan(
             });
             continue;
         };
-        // Body lines are numbered from 3 in errors: 0 is the echo, 1 the status, 2 the time.
-        match check_summed_line(&lines[k], k + 3) {
-            // The range check catches a flipped bit 6 or 7, which the 6-bit sum cannot see;
-            // such a block may hold other damage the sum missed, so all of it is lost.
-            Ok(content) if content.iter().all(|c| (0x30..=0x6f).contains(c)) => {
+        match &checked[k] {
+            Ok(content) => {
                 data[block * BLOCK_LEN..][..content.len()].copy_from_slice(content);
                 verified[block] = true;
             }
-            Ok(content) => {
-                let byte = content
-                    .iter()
-                    .copied()
-                    .find(|c| !(0x30..=0x6f).contains(c))
-                    .unwrap_or_default();
-                first_error.get_or_insert(ScipError::InvalidEncodingChar { byte });
-            }
             Err(e) => {
-                first_error.get_or_insert(e);
+                first_error.get_or_insert_with(|| e.clone());
             }
         }
     }
@@ -722,6 +714,17 @@ fn parse_scan(
     };
     // The timestamp line comes first.
     Ok((scan, placed.used.map(|n| n + 1)))
+}
+
+/// A data line's content, if its sum matches and every character is an encoding character.
+/// The character check catches a flipped bit 6 or 7, which the 6-bit sum cannot see; such a
+/// line may hold other damage the sum missed, so all of it is refused.
+fn data_line(line: &[u8], index: usize) -> Result<&[u8], ScipError> {
+    let content = check_summed_line(line, index)?;
+    match content.iter().find(|c| !(0x30..=0x6f).contains(*c)) {
+        Some(&byte) => Err(ScipError::InvalidEncodingChar { byte }),
+        None => Ok(content),
+    }
 }
 
 /// How a scan's data characters are cut into blocks: `BLOCK_LEN` each, the last one shorter.
